@@ -1,0 +1,1 @@
+"""Experiment entry points (Hydra) and report builders."""

@@ -1,0 +1,1 @@
+"""DoUT: proposers, mandatory and advisory criteria, evaluator, decision loop, DoT baseline."""

@@ -1,0 +1,1 @@
+"""Maps: semantic occupancy octomap, ESDF window, sparse roadmap."""

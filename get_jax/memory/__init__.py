@@ -1,0 +1,1 @@
+"""Experience: task probability maps (GMM layers) and their persistence."""

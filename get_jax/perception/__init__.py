@@ -1,0 +1,1 @@
+"""Perception: equirectangular panorama geometry, segments, point labelling, rendering."""

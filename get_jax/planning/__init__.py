@@ -1,0 +1,1 @@
+"""Planning: A*, TSP tours, local-target rules, B-spline trajectory refinement."""

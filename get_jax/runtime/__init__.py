@@ -1,0 +1,1 @@
+"""Robot runtime: control loop, export bundle, ROS 2 bag I/O."""

@@ -1,0 +1,1 @@
+"""The search agent: reasoning, experienced and coverage search."""

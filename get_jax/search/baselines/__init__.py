@@ -1,0 +1,1 @@
+"""Baseline exploration strategies sharing the agent's maps, planner and simulator."""

@@ -1,0 +1,1 @@
+"""Simulator: procedural worlds, LiDAR and panoramic camera, agents, robot, episodes."""
