@@ -260,3 +260,24 @@ def test_inflation_and_world_wrappers():
     )
     with pytest.raises(ValueError, match="start_xy_m"):
         A.astar_world(grid, np.array([np.nan, 0.0]), goal)
+
+
+def test_config_node_drives_astar_world():
+    from pathlib import Path
+
+    from hydra import compose, initialize_config_dir
+
+    root = Path(__file__).resolve().parents[2]
+    with initialize_config_dir(str(root / "configs"), version_base=None):
+        if (root / "configs" / "config.yaml").exists():
+            node = compose(config_name="config", overrides=["+planner=default"]).planner
+        else:
+            node = compose(config_name="planner/default").planner
+    values = np.zeros((40, 40), np.int8)
+    values[20, 5:35] = OCCUPIED
+    grid = Grid2D(values=values, origin_xy_m=np.zeros(2, np.float32), resolution_m=0.1)
+    p = A.astar_world(grid, np.array([0.55, 2.05]), np.array([3.55, 2.05]), **node.astar)
+    assert p.found and not p.shortcut
+    inflated = A.grid_obstacles(grid, inflate_radius_m=node.astar.inflate_radius_m)
+    assert not inflated[p.path_cells[:, 0], p.path_cells[:, 1]].any()
+    assert inflated[20, 1] and inflated[20, 38] and not inflated[20, 0]

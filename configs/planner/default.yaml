@@ -1,0 +1,20 @@
+# Motion planning (get_jax/planning/): local target rules, A*, B-spline trajectory refinement.
+# Nodes map to Spec/Params fields: LocalTargetPlanner.from_config(cfg.planner.local_target), ...
+astar:
+  inflate_radius_m: 0.4  # obstacle inflation by the robot radius (cell centre to cell centre)
+  unknown_is_obstacle: false  # plan through unknown cells (the map is built while moving)
+  shortcut: true  # take the direct line when its supercover is free (paper: "direct path")
+  corner_rule: strict  # a diagonal step needs both side cells free
+local_target:
+  spec:
+    n_angular: 9  # rays per direction over [-tol, +tol]
+    n_radial: 64  # ranges per ray (range step d*/64 = 0.09 m at d* = 6 m)
+    require_line_of_sight: true  # the ray to the target crosses no occupied cell
+  params:
+    robot_radius_m: 0.4  # clearance the target cell needs (reachability rule)
+    v_max_mps: 1.0  # cruise speed
+    decision_latency_s: 6.0  # expected reasoning-cycle time: d* = v_max * latency = 6 m
+    min_distance_m: 1.0
+    max_distance_m: 8.0
+    angle_tolerance_rad: 0.2856  # pi/11: half of one of the 11 segments
+    angle_weight: 1.0  # weight of the angular offset against the range shortfall
