@@ -120,6 +120,25 @@ def test_segment_of_points_pose_and_transform_agree():
 # ---------------------------------------------------------------------------------- projection
 
 
+@settings(deadline=None, max_examples=40)
+@given(st.integers(0, 2**31 - 1))
+def test_atan2_matches_numpy(seed):
+    rng = np.random.default_rng(seed)
+    x = (rng.normal(size=500) * 10.0 ** rng.uniform(-6, 6, size=500)).astype(np.float32)
+    y = (rng.normal(size=500) * 10.0 ** rng.uniform(-6, 6, size=500)).astype(np.float32)
+    got = np.asarray(pn.atan2(jnp.asarray(y), jnp.asarray(x)))
+    np.testing.assert_allclose(got, np.arctan2(y.astype(np.float64), x), rtol=0, atol=4e-7)
+
+
+def test_atan2_special_values():
+    inf, nan = np.inf, np.nan
+    y = np.float32([0, -0.0, 0, -0.0, 1, -1, 0, inf, -inf, inf, 1, nan, 0])
+    x = np.float32([1, 1, -1, -1, 0, 0, 0, 1, 1, inf, -inf, 1, nan])
+    got = np.asarray(pn.atan2(jnp.asarray(y), jnp.asarray(x)))
+    np.testing.assert_allclose(got, np.arctan2(y, x), atol=1e-6)
+    assert np.signbit(got[3]) and got[3] == np.float32(-np.pi)  # the seam keeps its side
+
+
 def test_pixel_to_ray_conventions():
     spec = pn.PanoramaSpec(width_px=400, height_px=200, n_segments=11)
     ray = np.asarray(pn.pixel_to_ray(spec, jnp.float32(200.0), jnp.float32(100.0)))
