@@ -1,0 +1,223 @@
+"""A recorded sequence of decisions: the on-disk format the DoUT experiments replay.
+
+One ``.npz`` file (written atomically) with, for T decisions of N segments and K classes:
+
+==================== ============ =========================================================
+key                  shape/dtype  meaning
+==================== ============ =========================================================
+class_histogram      (T,N,K) f32  pixel fraction of class k in segment D_i
+                                  (``perception.panorama.segment_class_histogram``)
+obstacle_distance_m  (T,N) f32    d_i, m, +inf where no obstacle
+                                  (``perception.panorama.segment_obstacle_distance``)
+cover_area_m2        (T,N) f32    S_cover of sector i (``mapping.roadmap``)
+overlap_area_m2      (T,N) f32    S_overlap of sector i (``mapping.roadmap``)
+segment_yaw_rad      (T,N) f32    theta_i, world frame (``segment_directions_world``)
+prev_heading_rad     (T,) f32     theta_(t-1), world frame
+task_index           (T,) i32     index into ``meta.tasks``
+meta                 ()  str      JSON: format_version, class_names, tasks
+                                  [{target, description, instance}], synthetic (bool),
+                                  source (free text)
+==================== ============ =========================================================
+
+Segment convention: D_0 at the image's left edge (behind, round the robot's left), D_(N-1)/2
+holds the heading, D_(N-1) at the right edge. The search agent records real sequences in this
+format; :func:`synthetic_sequence` makes procedural ones (documented as synthetic).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from get_jax.dout.loop import SegmentInputs
+from get_jax.dout.protocol import ProposerObservation, Task
+from get_jax.io import atomic_write_bytes
+
+FORMAT_VERSION = 1
+ARRAY_KEYS = (
+    "class_histogram",
+    "obstacle_distance_m",
+    "cover_area_m2",
+    "overlap_area_m2",
+    "segment_yaw_rad",
+    "prev_heading_rad",
+    "task_index",
+)
+
+CAMPUS_CLASSES = ("road", "sidewalk", "building", "vegetation", "vehicle", "parking", "person")
+BUILDINGS_CLASSES = (
+    "corridor",
+    "wall",
+    "door",
+    "door_sign",
+    "building_sign_a",
+    "building_sign_b",
+    "building_sign_c",
+    "building_sign_d",
+    "stairs",
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class DecisionSequence:
+    """T recorded decisions (see the module docstring for the fields)."""
+
+    class_histogram: np.ndarray  # (T, N, K) float32
+    obstacle_distance_m: np.ndarray  # (T, N) float32
+    cover_area_m2: np.ndarray  # (T, N) float32
+    overlap_area_m2: np.ndarray  # (T, N) float32
+    segment_yaw_rad: np.ndarray  # (T, N) float32
+    prev_heading_rad: np.ndarray  # (T,) float32
+    task_index: np.ndarray  # (T,) int32
+    class_names: tuple[str, ...]
+    tasks: tuple[Task, ...]
+    synthetic: bool = True
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        t, n, k = np.shape(self.class_histogram)
+        for key in ARRAY_KEYS[1:5]:
+            if np.shape(getattr(self, key)) != (t, n):
+                raise ValueError(f"{key} must be ({t}, {n}), got {np.shape(getattr(self, key))}")
+        for key in ARRAY_KEYS[5:]:
+            if np.shape(getattr(self, key)) != (t,):
+                raise ValueError(f"{key} must be ({t},), got {np.shape(getattr(self, key))}")
+        if len(self.class_names) != k:
+            raise ValueError(f"{len(self.class_names)} class names for K={k} histogram columns")
+        ti = np.asarray(self.task_index)
+        if t and (ti.min() < 0 or ti.max() >= len(self.tasks)):
+            raise ValueError("task_index out of range of tasks")
+
+    @property
+    def num_decisions(self) -> int:
+        return int(np.shape(self.class_histogram)[0])
+
+    @property
+    def num_segments(self) -> int:
+        return int(np.shape(self.class_histogram)[1])
+
+    def task(self, t: int) -> Task:
+        return self.tasks[int(self.task_index[t])]
+
+    def observation(self, t: int, image: bytes | None = None) -> ProposerObservation:
+        return ProposerObservation(
+            num_segments=self.num_segments,
+            image=image,
+            class_histogram=self.class_histogram[t],
+            class_names=self.class_names,
+            obstacle_distance_m=self.obstacle_distance_m[t],
+            decision_id=t,
+        )
+
+    def segments(self, t: int) -> SegmentInputs:
+        return SegmentInputs(
+            obstacle_distance_m=self.obstacle_distance_m[t],
+            cover_area_m2=self.cover_area_m2[t],
+            overlap_area_m2=self.overlap_area_m2[t],
+            segment_yaw_rad=self.segment_yaw_rad[t],
+            prev_heading_rad=float(self.prev_heading_rad[t]),
+        )
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        meta = {
+            "format_version": FORMAT_VERSION,
+            "class_names": list(self.class_names),
+            "tasks": [dataclasses.asdict(t) for t in self.tasks],
+            "synthetic": bool(self.synthetic),
+            "source": self.source,
+        }
+        buf = io.BytesIO()
+        np.savez(
+            buf, meta=np.asarray(json.dumps(meta)), **{k: getattr(self, k) for k in ARRAY_KEYS}
+        )
+        return atomic_write_bytes(path, buf.getvalue())
+
+    @staticmethod
+    def load(path: str | os.PathLike[str]) -> DecisionSequence:
+        with np.load(path, allow_pickle=False) as z:
+            missing = [k for k in (*ARRAY_KEYS, "meta") if k not in z.files]
+            if missing:
+                raise ValueError(f"{path}: not a decision sequence, missing {missing}")
+            meta: dict[str, Any] = json.loads(str(z["meta"]))
+            if meta.get("format_version") != FORMAT_VERSION:
+                raise ValueError(
+                    f"{path}: format_version {meta.get('format_version')}, expected "
+                    f"{FORMAT_VERSION}"
+                )
+            arrays = {k: np.asarray(z[k]) for k in ARRAY_KEYS}
+        return DecisionSequence(
+            **arrays,
+            class_names=tuple(meta["class_names"]),
+            tasks=tuple(Task(**t) for t in meta["tasks"]),
+            synthetic=bool(meta["synthetic"]),
+            source=str(meta.get("source", "")),
+        )
+
+
+def synthetic_sequence(
+    seed: int = 0,
+    num_tasks: int = 8,
+    decisions_per_task: int = 10,
+    scene: str = "campus",
+    num_segments: int = 11,
+) -> DecisionSequence:
+    """A procedural (synthetic) decision sequence; deterministic given ``seed``.
+
+    Per decision: a class histogram per segment (a few dominant classes, target-relevant ones
+    in some segments), obstacle distances (log-normal about 3 m, about 1 in 5 segments closer
+    than 1 m, some with no obstacle: +inf), covered areas 5-40 m^2 with high explored overlap
+    behind the robot (where it came from) and random overlap elsewhere, segment directions
+    ``theta_i = yaw - 2 pi (i - c) / N`` (D_0 behind via the left) and ``theta_(t-1)`` near the
+    current yaw.
+    """
+    if scene == "campus":
+        classes = CAMPUS_CLASSES
+        tasks = (Task("vehicle", "Find the target vehicle."),)
+    elif scene == "buildings":
+        classes = BUILDINGS_CLASSES
+        tasks = (Task("classroom", "Find classroom A-105.", instance="A-105"),)
+    else:
+        raise ValueError(f"scene must be 'campus' or 'buildings', got {scene!r}")
+    rng = np.random.default_rng(seed)
+    n, k = num_segments, len(classes)
+    t_total = num_tasks * decisions_per_task
+    hist = rng.dirichlet(np.full(k, 0.3), size=(t_total, n)).astype(np.float32)
+    dist = np.exp(rng.normal(np.log(3.0), 0.6, size=(t_total, n)))
+    close = rng.random((t_total, n)) < 0.2
+    dist = np.where(close, rng.uniform(0.2, 1.0, size=(t_total, n)), dist)
+    dist = np.where(rng.random((t_total, n)) < 0.1, np.inf, dist).astype(np.float32)
+    cover = rng.uniform(5.0, 40.0, size=(t_total, n))
+    c = (n - 1) / 2
+    behind = np.abs(np.arange(n) - c) >= c - 1  # the two segments at either edge
+    frac = np.where(behind, rng.uniform(0.5, 1.0, (t_total, n)), rng.beta(1.0, 3.0, (t_total, n)))
+    overlap = (cover * frac).astype(np.float32)
+    yaw = np.cumsum(rng.normal(0.0, 0.5, size=t_total))
+    theta = yaw[:, None] - 2 * np.pi * (np.arange(n)[None, :] - c) / n
+    theta = np.angle(np.exp(1j * theta)).astype(np.float32)
+    prev = np.angle(np.exp(1j * (yaw + rng.normal(0.0, 0.3, size=t_total)))).astype(np.float32)
+    task_index = np.zeros(t_total, np.int32)
+    return DecisionSequence(
+        class_histogram=hist,
+        obstacle_distance_m=dist,
+        cover_area_m2=cover.astype(np.float32),
+        overlap_area_m2=overlap,
+        segment_yaw_rad=theta,
+        prev_heading_rad=prev,
+        task_index=task_index,
+        class_names=classes,
+        tasks=tasks,
+        synthetic=True,
+        source=f"synthetic_sequence(seed={seed}, scene={scene!r}, tasks={num_tasks}x"
+        f"{decisions_per_task})",
+    )
+
+
+def task_boundaries(decisions_per_task: int, num_decisions: int) -> np.ndarray:
+    """Task number of each decision when a sequence holds equal-length tasks."""
+    return np.arange(num_decisions) // max(1, decisions_per_task)

@@ -1,0 +1,244 @@
+"""A simulated Proposer for offline experiments: an LLM-like ranker that learns in context.
+
+It ranks segments from what the panorama shows, with an LLM's typical weaknesses:
+
+- **Commonsense relevance.** Per segment ``i``, ``rel_i = sum_k hist[i, k] * R[target][class_k]``
+  from the visible-class histogram (``ProposerObservation.class_histogram``, pixel fraction of
+  class k in D_i) and a relevance table per target (``relevance`` in config, e.g. vehicle ->
+  parking, vehicle, road; classroom -> building sign, corridor, door). A relevance key may hold
+  ``{instance_prefix}``, replaced by the task instance's prefix in lower case ("A-105" -> "a"), so
+  the "Building A" sign class ``building_sign_a`` is relevant to classroom A-105.
+- **Poor distance sense.** It sees ``d~_i = d_i * exp(distance_noise * eps)`` (log-normal, so
+  "how far" is only roughly known) through the feature ``near_i = exp(-d~_i / 1 m)``.
+- **No exploration history.** It never sees S_cover / S_overlap (the Evaluator's C_r).
+- **Noise** ``score_noise`` on every score, and **format or count errors** at rate
+  ``format_error_rate`` (missing braces, commas, a dropped item, a duplicate, an out-of-range
+  index).
+
+Its score of segment ``i`` is ``s_i = w . z_i + noise`` over per-decision standardised features
+``z = (rel, near, turn)`` with ``turn_i = 1 - cos(2 pi (i - c) / N)`` (it knows the segment
+geometry from the prompt); it lists segments by ascending ``s``. Initial weights ``w0`` rank by
+relevance with a slight preference for the heading.
+
+Initial weights ``w0`` slightly favour turning (an LLM tends to propose course corrections and
+already-explored areas, paper Fig. 5).
+
+**In-context learning** (``learning: true``): each Evaluator feedback in the memory (D*, C* of a
+past decision) is consumed once. The Evaluator's correction of each segment's place,
+``delta_i = pos_D*(i) - pos_D(i)`` (standardised), drives a normalised step
+``w += learning_rate * z^T delta / |z|^2`` on the criteria weights (near, turn); the commonsense
+relevance weight is kept. The step vanishes when D = D*, so the agreement rises and settles
+(paper Fig. 6), below 1 because the proposer cannot see C_r and is noisy. Mandatory feedback lowers
+the format error rate by the factor ``format_learning`` each time it is received. With learning
+off the ranking rule and the error rate stay fixed. Deterministic given ``seed``.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from get_jax.dout.criteria import format_propositions
+from get_jax.dout.prompts import PromptTemplate, build_prompt, request_key
+from get_jax.dout.protocol import FeedbackMemory, ProposerObservation, ProposerReply, Task, Usage
+
+DEFAULT_RELEVANCE: dict[str, dict[str, float]] = {
+    "vehicle": {"vehicle": 1.0, "parking": 0.9, "road": 0.5, "building": 0.05},
+    "classroom": {
+        "building_sign_{instance_prefix}": 1.0,
+        "door_sign": 0.8,
+        "door": 0.7,
+        "corridor": 0.6,
+        "building_sign": 0.2,
+        "building": 0.2,
+    },
+}
+
+ERROR_KINDS = ("no_braces", "commas", "drop_item", "duplicate", "out_of_range")
+
+
+@dataclasses.dataclass(frozen=True)
+class SimulatedProposerConfig:
+    """``configs/proposer/simulated.yaml`` (keys equal these field names)."""
+
+    seed: int = 0
+    learning: bool = True  # in-context learning from the Evaluator's feedback
+    learning_rate: float = 1.0  # normalised step per consumed feedback
+    w0: tuple[float, float, float] = (-1.0, 0.0, -0.3)  # initial weights of (rel, near, turn)
+    score_noise: float = 0.1  # std of the score noise, in standardised units
+    distance_noise: float = 0.5  # log-normal sigma of the perceived obstacle distance
+    format_error_rate: float = 0.5  # initial probability of a mandatory violation per reply
+    format_learning: float = 0.5  # error rate multiplier per mandatory feedback received
+    error_kinds: tuple[str, ...] = ERROR_KINDS
+    relevance: Mapping[str, Mapping[str, float]] | None = None  # target -> class -> relevance
+    prompt: str = "dout_v1"  # prompt template name (for tokens and the cassette key)
+    chars_per_token: float = 4.0  # token estimate of the prompt and reply
+
+    @staticmethod
+    def from_config(cfg: Mapping[str, Any]) -> SimulatedProposerConfig:
+        names = {f.name for f in dataclasses.fields(SimulatedProposerConfig)}
+        kw = {k: v for k, v in dict(cfg).items() if k in names}
+        for k in ("w0", "error_kinds"):
+            if k in kw:
+                kw[k] = tuple(kw[k])
+        if "relevance" in kw and kw["relevance"] is not None:
+            kw["relevance"] = {t: dict(m) for t, m in dict(kw["relevance"]).items()}
+        cfg_obj = SimulatedProposerConfig(**kw)
+        bad = [e for e in cfg_obj.error_kinds if e not in ERROR_KINDS]
+        if bad:
+            raise ValueError(f"unknown error_kinds {bad}; allowed {ERROR_KINDS}")
+        return cfg_obj
+
+
+def _standardise(x: np.ndarray) -> np.ndarray:
+    s = x.std()
+    return (x - x.mean()) / s if s > 1e-9 else np.zeros_like(x)
+
+
+class SimulatedProposer:
+    """See the module docstring. ``weights`` is the current (rel, near, turn) rule."""
+
+    def __init__(
+        self,
+        config: SimulatedProposerConfig = SimulatedProposerConfig(),
+        template: PromptTemplate | None = None,
+        name: str = "simulated",
+    ):
+        self.config = config
+        self.name = name
+        self.template = template or PromptTemplate.load(config.prompt)
+        self.rng = np.random.default_rng(config.seed)
+        self.weights = np.asarray(config.w0, np.float64)
+        self.format_error_rate = float(config.format_error_rate)
+        self.relevance = {t: dict(m) for t, m in (config.relevance or DEFAULT_RELEVANCE).items()}
+        self._features: collections.OrderedDict[int, np.ndarray] = collections.OrderedDict()
+        self._consumed: set[int] = set()
+        self.updates = 0
+
+    # -- perception ------------------------------------------------------------------------
+    def relevance_vector(self, task: Task, class_names: tuple[str, ...]) -> np.ndarray:
+        """(K,) relevance of each class to the task's target (0 for unknown classes)."""
+        table = self.relevance.get(task.target, {})
+        prefix = (task.instance or "").split("-")[0].strip().lower()
+        resolved: dict[str, float] = {}
+        for key, val in table.items():
+            if "{instance_prefix}" in key:
+                if not prefix:
+                    continue
+                key = key.replace("{instance_prefix}", prefix)
+            resolved[key.lower()] = max(float(val), resolved.get(key.lower(), 0.0))
+        return np.array([resolved.get(c.lower(), 0.0) for c in class_names], np.float64)
+
+    def features(self, task: Task, obs: ProposerObservation) -> np.ndarray:
+        """(N, 3) standardised (rel, near, turn) as this proposer perceives them (draws noise)."""
+        n = obs.num_segments
+        if obs.class_histogram is not None and len(obs.class_names):
+            hist = np.asarray(obs.class_histogram, np.float64)
+            if hist.shape != (n, len(obs.class_names)):
+                raise ValueError(
+                    f"class_histogram must be ({n}, {len(obs.class_names)}), got {hist.shape}"
+                )
+            rel = np.nan_to_num(hist) @ self.relevance_vector(task, obs.class_names)
+        else:
+            rel = np.zeros(n)
+        if obs.obstacle_distance_m is not None:
+            d = np.asarray(obs.obstacle_distance_m, np.float64)
+            d = np.where(np.isfinite(d), d, 1e3)
+            d_seen = np.maximum(d, 0.0) * np.exp(
+                self.config.distance_noise * self.rng.normal(size=n)
+            )
+            near = np.exp(-d_seen / 1.0)
+        else:
+            near = np.zeros(n)
+        c = (n - 1) / 2
+        turn = 1.0 - np.cos(2 * np.pi * (np.arange(n) - c) / n)
+        return np.stack([_standardise(rel), _standardise(near), _standardise(turn)], axis=1)
+
+    # -- learning --------------------------------------------------------------------------
+    def _learn(self, memory: FeedbackMemory) -> None:
+        if not self.config.learning:
+            return
+        for fb in memory.evaluations:
+            if fb.decision_id in self._consumed or fb.decision_id not in self._features:
+                continue
+            self._consumed.add(fb.decision_id)
+            z, own = self._features[fb.decision_id]
+            n = z.shape[0]
+            pos_star = np.empty(n)
+            pos_star[np.asarray(fb.ranking)] = np.arange(n)
+            pos_own = np.empty(n)
+            pos_own[np.asarray(own)] = np.arange(n)
+            # The Evaluator's correction of each segment's place, in standardised units.
+            delta = (pos_star - pos_own) / max(1.0, float(np.std(np.arange(n))))
+            step = self.config.learning_rate * (z.T @ delta) / (float((z * z).sum()) + 1e-9)
+            step[0] = 0.0  # the commonsense relevance prior is kept; only the criteria are learnt
+            self.weights = self.weights + step
+            self.updates += 1
+
+    # -- the protocol ----------------------------------------------------------------------
+    def propose(
+        self,
+        task: Task,
+        observation: ProposerObservation,
+        memory: FeedbackMemory,
+        deadline: float | None = None,
+    ) -> ProposerReply:
+        t0 = time.perf_counter()
+        del deadline
+        n = observation.num_segments
+        retry = len(memory.mandatory) > 0
+        if retry and self.config.learning:
+            self.format_error_rate *= self.config.format_learning
+        self._learn(memory)
+        prompt = build_prompt(self.template, task, n, memory)
+        z = self.features(task, observation)
+        score = z @ self.weights + self.config.score_noise * self.rng.normal(size=n)
+        order = [int(i) for i in np.lexsort((np.arange(n), score))]
+        self._features[observation.decision_id] = (z, order)
+        while len(self._features) > 64:
+            self._features.popitem(last=False)
+        if self.rng.random() < self.format_error_rate and self.config.error_kinds:
+            kind = self.config.error_kinds[int(self.rng.integers(len(self.config.error_kinds)))]
+            listing = self._corrupt(order, kind)
+        else:
+            listing = format_propositions(order)
+        top = order[0]
+        text = f"D{top} looks most promising for {task.description.rstrip('.')}. {listing}"
+        cpt = self.config.chars_per_token
+        usage = Usage(
+            prompt_tokens=int((len(prompt.system) + len(prompt.user)) / cpt),
+            completion_tokens=max(1, int(len(text) / cpt)),
+        )
+        return ProposerReply(
+            text=text,
+            usage=usage,
+            latency_ms=(time.perf_counter() - t0) * 1e3,
+            cost_usd=0.0,
+            calls=1,
+            finish_reason="stop",
+            model=self.name,
+            prompt_version=prompt.version,
+            prompt_key=request_key(prompt, observation.image),
+        )
+
+    def _corrupt(self, order: list[int], kind: str) -> str:
+        n = len(order)
+        if kind == "no_braces":
+            return " ".join(f"D{i}" for i in order)
+        if kind == "commas":
+            return "{" + ", ".join(f"D{i}" for i in order) + "}"
+        if kind == "drop_item":
+            k = int(self.rng.integers(1, 3))
+            return format_propositions(order[: n - k])
+        if kind == "duplicate":
+            out = list(order)
+            out[-1] = out[0]
+            return format_propositions(out)
+        out = list(order)
+        out[int(self.rng.integers(n))] = n + int(self.rng.integers(0, 3))
+        return format_propositions(out)

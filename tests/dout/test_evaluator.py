@@ -1,0 +1,248 @@
+import dataclasses
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from get_jax.dout.evaluator import (
+    AdvisoryInputs,
+    Evaluator,
+    EvaluatorParams,
+    EvaluatorSpec,
+    numpy_reference_ranking,
+    numpy_reference_scores,
+    order_from_propositions,
+    rank_batch,
+    rank_batch_kernel,
+    rank_kernel,
+    score_batch,
+    top1_batch,
+)
+from get_jax.testing import TraceCounter
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+
+N = 11
+SPEC = EvaluatorSpec(N)
+PAPER = (2.5, 10.0, 3.0, 1.5)
+
+
+def random_inputs(rng, n=N, t=None):
+    shape = (n,) if t is None else (t, n)
+    d = rng.uniform(0.0, 3.0, shape)
+    cover = rng.uniform(0.0, 30.0, shape)
+    cover = np.where(rng.random(shape) < 0.1, 0.0, cover)
+    overlap = cover * rng.uniform(0.0, 1.0, shape)
+    yaw = rng.uniform(-np.pi, np.pi, shape)
+    prev = rng.uniform(-np.pi, np.pi, shape[:-1])
+    props = np.stack([rng.permutation(n) for _ in range(1 if t is None else t)])
+    order = order_from_propositions(props)
+    if t is None:
+        order = order[0]
+    return order, d, cover, overlap, yaw, prev
+
+
+def to_inputs(order, d, cover, overlap, yaw, prev):
+    f = lambda a: jnp.asarray(np.asarray(a, np.float32))  # noqa: E731
+    return AdvisoryInputs(
+        jnp.asarray(order, jnp.int32), f(d), f(cover), f(overlap), f(yaw), f(prev)
+    )
+
+
+def test_paper_config_loads_with_readable_names():
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(str(CONFIGS), version_base=None):
+        cfg = compose(config_name="evaluator/paper")
+    ev = Evaluator.from_config(cfg.evaluator if "evaluator" in cfg else cfg)
+    p = ev.params
+    got = (float(p.w_order), float(p.w_safety), float(p.w_revisit), float(p.w_turn))
+    assert got == PAPER
+    assert float(p.d_safe_m) == 1.0
+
+
+def test_hand_computed_decision():
+    # Proposer D = 0..10 (Order(i) = i); segment 1 is 0.5 m from an obstacle; segment 2 fully
+    # explored; heading theta_(t-1) = theta_5.
+    n = N
+    d = np.full(n, 5.0)
+    d[1] = 0.5
+    cover = np.full(n, 10.0)
+    overlap = np.zeros(n)
+    overlap[2] = 10.0
+    yaw = np.zeros(n)
+    yaw[0] = np.pi
+    ev = Evaluator()
+    r = ev.evaluate(ev.make_inputs(list(range(n)), d, cover, overlap, yaw, 0.0))
+    expected = 2.5 * np.arange(n, dtype=float)
+    expected[1] += 10.0 * 0.25
+    expected[2] += 3.0
+    expected[0] += 1.5 * 2.0
+    np.testing.assert_allclose(r.scores, expected, rtol=1e-6)
+    assert r.ranking.tolist() == np.lexsort((np.arange(n), expected)).tolist()
+    np.testing.assert_allclose(r.sorted_scores, np.sort(expected), rtol=1e-6)
+
+
+@settings(deadline=None, max_examples=40)
+@given(seed=st.integers(0, 2**31 - 1), w=st.tuples(*[st.floats(0.0, 20.0)] * 4))
+def test_matches_numpy_port(seed, w):
+    rng = np.random.default_rng(seed)
+    order, d, cover, overlap, yaw, prev = random_inputs(rng)
+    params = EvaluatorParams.create(*w, d_safe_m=1.0)
+    r = jax.device_get(rank_kernel(SPEC, params, to_inputs(order, d, cover, overlap, yaw, prev)))
+    f32 = lambda a: np.asarray(a, np.float32).astype(np.float64)  # noqa: E731
+    ref = numpy_reference_scores(
+        w, 1.0, order, f32(d), f32(cover), f32(overlap), f32(yaw), f32(prev)
+    )
+    np.testing.assert_allclose(r.terms.score, ref, rtol=1e-5, atol=1e-4)
+    # JAX's ranking sorts the reference scores (up to float32 rounding).
+    assert np.all(np.diff(ref[r.ranking]) >= -1e-3)
+    assert sorted(r.ranking.tolist()) == list(range(N))
+
+
+@settings(deadline=None, max_examples=30)
+@given(seed=st.integers(0, 2**31 - 1), n_tied=st.integers(2, N))
+def test_ties_broken_by_proposer_order(seed, n_tied):
+    rng = np.random.default_rng(seed)
+    order = order_from_propositions(rng.permutation(N))
+    # w_order = 0 and identical inputs on a subset -> exactly equal scores there.
+    d = rng.uniform(0, 2, N)
+    cover = rng.uniform(1, 10, N)
+    overlap = cover * rng.uniform(0, 1, N)
+    yaw = rng.uniform(-3, 3, N)
+    tied = rng.choice(N, n_tied, replace=False)
+    d[tied], cover[tied], overlap[tied], yaw[tied] = (
+        d[tied[0]],
+        cover[tied[0]],
+        overlap[tied[0]],
+        yaw[tied[0]],
+    )
+    params = EvaluatorParams.create(0.0, 10.0, 3.0, 1.5)
+    r = jax.device_get(rank_kernel(SPEC, params, to_inputs(order, d, cover, overlap, yaw, 0.3)))
+    pos = {int(s): k for k, s in enumerate(r.ranking)}
+    tied_sorted = sorted(tied.tolist(), key=lambda i: order[i])
+    assert [pos[i] for i in tied_sorted] == sorted(pos[i] for i in tied_sorted)
+    ref = numpy_reference_ranking(np.asarray(r.terms.score), order)
+    assert r.ranking.tolist() == ref.tolist()
+
+
+@settings(deadline=None, max_examples=30)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    k=st.integers(1, 4),
+    field=st.sampled_from(
+        ["obstacle_distance_m", "cover_area_m2", "overlap_area_m2", "segment_yaw_rad"]
+    ),
+)
+def test_nan_is_ranked_last_explicitly_never_silently(seed, k, field):
+    rng = np.random.default_rng(seed)
+    order, d, cover, overlap, yaw, prev = random_inputs(rng)
+    clean = to_inputs(order, d, cover, overlap, yaw, prev)
+    bad_idx = rng.choice(N, k, replace=False)
+    arr = np.asarray(getattr(clean, field)).copy()
+    arr[bad_idx] = np.nan
+    dirty = dataclasses.replace(clean, **{field: jnp.asarray(arr)})
+    params = EvaluatorParams.create()
+    r0 = jax.device_get(rank_kernel(SPEC, params, clean))
+    r1 = jax.device_get(rank_kernel(SPEC, params, dirty))
+    assert set(np.flatnonzero(r1.terms.invalid).tolist()) == set(bad_idx.tolist())
+    assert set(r1.ranking[-k:].tolist()) == set(bad_idx.tolist())
+    assert np.all(np.isinf(r1.sorted_scores[-k:]))
+    # The valid segments keep their relative order.
+    keep = [i for i in r0.ranking.tolist() if i not in set(bad_idx.tolist())]
+    assert r1.ranking[:-k].tolist() == keep
+    # The shell raises by default, naming the field.
+    ev = Evaluator()
+    vals = {
+        f: np.asarray(getattr(clean, f))
+        for f in ["obstacle_distance_m", "cover_area_m2", "overlap_area_m2", "segment_yaw_rad"]
+    }
+    vals[field] = arr
+    props = np.argsort(order)
+    with pytest.raises(ValueError, match=field):
+        ev.make_inputs(props, prev_heading_rad=float(prev), **vals)
+    ev_last = Evaluator(nan_policy="last")
+    res = ev_last.evaluate(ev_last.make_inputs(props, prev_heading_rad=float(prev), **vals))
+    assert res.to_dict()["invalid"] == sorted(bad_idx.tolist())
+
+
+def test_inf_distance_means_no_obstacle_and_nan_heading_invalidates_all():
+    rng = np.random.default_rng(0)
+    order, d, cover, overlap, yaw, prev = random_inputs(rng)
+    d[3] = np.inf
+    r = jax.device_get(
+        rank_kernel(SPEC, EvaluatorParams.create(), to_inputs(order, d, cover, overlap, yaw, prev))
+    )
+    assert not r.terms.invalid.any() and r.terms.safety[3] == 0.0
+    r = jax.device_get(
+        rank_kernel(
+            SPEC, EvaluatorParams.create(), to_inputs(order, d, cover, overlap, yaw, np.nan)
+        )
+    )
+    assert r.terms.invalid.all()
+    assert r.ranking.tolist() == np.argsort(order).tolist()  # all last, then by Proposer order
+
+
+def test_changing_weights_never_recompiles():
+    counter = TraceCounter(rank_kernel)
+    f = jax.jit(counter)
+    inputs = to_inputs(*random_inputs(np.random.default_rng(1)))
+    for w in [(2.5, 10, 3, 1.5), (0, 0, 0, 0), (1, 2, 3, 4)]:
+        for ds in (0.5, 1.0, 2.0):
+            jax.block_until_ready(f(SPEC, EvaluatorParams.create(*w, d_safe_m=ds), inputs))
+    assert counter.count == 1
+    counter_b = TraceCounter(rank_batch_kernel)
+    fb = jax.jit(counter_b)
+    rng = np.random.default_rng(3)
+    x = to_inputs(*random_inputs(rng, t=4))
+    for _ in range(3):
+        jax.block_until_ready(fb(SPEC, EvaluatorParams.stack(rng.uniform(0, 5, (6, 4)), 1.0), x))
+    assert counter_b.count == 1
+
+
+def test_batched_over_weights_and_decisions_matches_single():
+    rng = np.random.default_rng(2)
+    t, w = 7, 5
+    order, d, cover, overlap, yaw, prev = random_inputs(rng, t=t)
+    inputs = to_inputs(order, d, cover, overlap, yaw, prev)
+    weights = rng.uniform(0, 10, (w, 4))
+    params = EvaluatorParams.stack(weights, rng.uniform(0.5, 2.0, w))
+    scores = np.asarray(score_batch(SPEC, params, inputs))
+    ranks = np.asarray(rank_batch(SPEC, params, inputs))
+    top1 = np.asarray(top1_batch(SPEC, params, inputs))
+    assert scores.shape == (w, t, N) and ranks.shape == (w, t, N) and top1.shape == (w, t)
+    for a in range(w):
+        p = jax.tree.map(lambda x, a=a: x[a], params)
+        for b in range(t):
+            x = jax.tree.map(lambda v, b=b: v[b], inputs)
+            r = rank_kernel(SPEC, p, x)
+            np.testing.assert_allclose(scores[a, b], r.terms.score, rtol=1e-6)
+            assert ranks[a, b].tolist() == np.asarray(r.ranking).tolist()
+            assert top1[a, b] == int(r.ranking[0])
+    ref = numpy_reference_scores(
+        tuple(weights.T[:, :, None, None]),
+        np.asarray(params.d_safe_m)[:, None, None],
+        order,
+        d,
+        cover,
+        overlap,
+        yaw,
+        prev,
+    )
+    np.testing.assert_allclose(scores, ref, rtol=1e-4, atol=1e-3)
+
+
+def test_bad_shapes_and_params_are_refused():
+    ev = Evaluator()
+    with pytest.raises(ValueError, match="obstacle_distance_m"):
+        ev.make_inputs(list(range(N)), np.zeros(3), np.ones(N), np.ones(N), np.zeros(N), 0.0)
+    with pytest.raises(ValueError, match="permutation"):
+        ev.make_inputs([0] * N, np.zeros(N), np.ones(N), np.ones(N), np.zeros(N), 0.0)
+    with pytest.raises(ValueError, match="finite"):
+        EvaluatorParams.create(w_order=float("nan"))
+    with pytest.raises(ValueError):
+        Evaluator(nan_policy="ignore")

@@ -1,0 +1,97 @@
+from pathlib import Path
+
+import numpy as np
+from omegaconf import OmegaConf
+
+from get_jax.dout.evaluator import Evaluator
+from get_jax.dout.loop import LoopConfig, dout_decide
+from get_jax.dout.protocol import FeedbackMemory, Task
+from get_jax.dout.sequence import DecisionSequence, synthetic_sequence
+from get_jax.dout.simulated import SimulatedProposer, SimulatedProposerConfig
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+
+
+def run(seq, **kw):
+    p = SimulatedProposer(SimulatedProposerConfig(**kw))
+    ev, mem = Evaluator(), FeedbackMemory()
+    recs = [
+        dout_decide(
+            p, ev, seq.task(t), seq.observation(t), seq.segments(t), mem, LoopConfig()
+        ).record
+        for t in range(seq.num_decisions)
+    ]
+    return p, recs
+
+
+def series(recs, key):
+    return np.array([np.nan if r[key] is None else r[key] for r in (x.to_dict() for x in recs)])
+
+
+def test_config_file_instantiates():
+    cfg = OmegaConf.to_container(OmegaConf.load(CONFIGS / "proposer" / "simulated.yaml"))
+    c = SimulatedProposerConfig.from_config(cfg)
+    assert c.learning and c.relevance["vehicle"]["parking"] == 0.9
+
+
+def test_deterministic_given_seed():
+    seq = synthetic_sequence(3, 2, 5)
+    _, a = run(seq, seed=7)
+    _, b = run(seq, seed=7)
+    _, c = run(seq, seed=8)
+    ta = [r.attempts[0]["text"] for r in a]
+    assert ta == [r.attempts[0]["text"] for r in b]
+    assert ta != [r.attempts[0]["text"] for r in c]
+
+
+def test_relevance_table_drives_the_first_choice():
+    p = SimulatedProposer(
+        SimulatedProposerConfig(score_noise=0.0, format_error_rate=0.0, w0=(-1.0, 0.0, 0.0))
+    )
+    names = ("road", "vehicle", "parking", "building")
+    hist = np.zeros((11, 4), np.float32)
+    hist[:, 3] = 1.0
+    hist[8] = [0.2, 0.3, 0.5, 0.0]
+    from get_jax.dout.protocol import ProposerObservation
+
+    obs = ProposerObservation(11, class_histogram=hist, class_names=names)
+    r = p.propose(Task("vehicle", "Find the target vehicle."), obs, FeedbackMemory())
+    assert "{D8;" in r.text
+    rel = p.relevance_vector(
+        Task("classroom", "Find classroom A-105.", "A-105"),
+        ("building_sign_a", "building_sign_b", "door"),
+    )
+    assert rel.tolist() == [1.0, 0.0, 0.7]
+
+
+def test_learning_on_rises_and_settles_learning_off_does_not():
+    seq = synthetic_sequence(0, 10, 10)
+    p_on, on = run(seq, seed=1, learning=True)
+    p_off, off = run(seq, seed=1, learning=False)
+    for key in ("kendall_tau", "cosine_similarity"):
+        a, b = series(on, key), series(off, key)
+        early_on, late_on = np.nanmean(a[:20]), np.nanmean(a[-40:])
+        early_off, late_off = np.nanmean(b[:20]), np.nanmean(b[-40:])
+        assert late_on - early_on > 0.03, (key, early_on, late_on)
+        assert late_on > late_off + 0.03, (key, late_on, late_off)
+        assert abs(late_off - early_off) < 0.03, (key, early_off, late_off)
+        # settles: the last two quarters differ little
+        assert abs(np.nanmean(a[-40:-20]) - np.nanmean(a[-20:])) < 0.05
+    assert p_on.updates > 90 and p_off.updates == 0
+    # mandatory stage: with learning the format errors die out, without they persist
+    calls_on, calls_off = series(on, "calls"), series(off, "calls")
+    assert calls_on[-50:].mean() < 1.05 and calls_off[-50:].mean() > 1.3
+
+
+def test_sequence_roundtrip(tmp_path):
+    seq = synthetic_sequence(1, 2, 3, scene="buildings")
+    path = seq.save(tmp_path / "seq.npz")
+    back = DecisionSequence.load(path)
+    assert back.tasks == seq.tasks and back.class_names == seq.class_names and back.synthetic
+    np.testing.assert_array_equal(back.obstacle_distance_m, seq.obstacle_distance_m)
+    np.save(tmp_path / "bad.npy", np.zeros(3))
+    import pytest
+
+    with pytest.raises(ValueError):
+        np.savez(tmp_path / "bad.npz", x=np.zeros(3))
+        DecisionSequence.load(tmp_path / "bad.npz")
