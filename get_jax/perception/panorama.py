@@ -184,7 +184,8 @@ def _as_float(x: Any) -> jax.Array:
 def pixel_to_ray(spec: PanoramaSpec, u: jax.Array, v: jax.Array) -> jax.Array:
     """Unit rays (..., 3) in the camera frame for image coordinates ``u``, ``v`` (broadcast).
 
-    Float ``u``, ``v`` are continuous coordinates (pixel centre at ``c + 0.5``). Integer arrays
+    Float ``u``, ``v`` are continuous coordinates (pixel centre at ``c + 0.5``; non-finite ones
+    give NaN rays). Integer arrays
     are pixel indices and their centres are used, so ``pixel_to_ray(spec, cols, rows)`` with
     integer index grids gives each pixel's centre ray. ``cos(el)`` is computed as
     ``sin(pi * min(v, H - v) / H)``, so it is >= 0 and exactly 0 at the poles.
@@ -198,14 +199,26 @@ def pixel_to_ray(spec: PanoramaSpec, u: jax.Array, v: jax.Array) -> jax.Array:
     az = PI - u * (TWO_PI / W)
     el = (H * 0.5 - v) * (PI / H)
     cos_el = jnp.sin(jnp.minimum(v, H - v) * (PI / H))
-    return jnp.stack([cos_el * jnp.cos(az), cos_el * jnp.sin(az), jnp.sin(el)], axis=-1)
+    ray = jnp.stack([cos_el * jnp.cos(az), cos_el * jnp.sin(az), jnp.sin(el)], axis=-1)
+    finite = jnp.isfinite(u) & jnp.isfinite(v)
+    return jnp.where(finite[..., None], ray, jnp.nan)
 
 
 def pixel_center_rays(spec: PanoramaSpec) -> jax.Array:
-    """(H, W, 3) float32 unit rays through every pixel centre, indexed ``[row, col]``."""
-    rows = jnp.arange(spec.height_px, dtype=jnp.int32)[:, None]
-    cols = jnp.arange(spec.width_px, dtype=jnp.int32)[None, :]
-    return pixel_to_ray(spec, cols, rows)
+    """(H, W, 3) float32 unit rays through every pixel centre, indexed ``[row, col]``.
+
+    Same values as ``pixel_to_ray`` on the integer index grids, computed separably (the
+    trigonometry once per row and once per column, then products).
+    """
+    W, H = spec.width_px, spec.height_px
+    u = jnp.arange(W, dtype=jnp.float32) + 0.5
+    v = jnp.arange(H, dtype=jnp.float32) + 0.5
+    az = PI - u * (TWO_PI / W)
+    cos_el = jnp.sin(jnp.minimum(v, H - v) * (PI / H))[:, None]
+    sin_el = jnp.sin((H * 0.5 - v) * (PI / H))[:, None]
+    x = cos_el * jnp.cos(az)[None, :]
+    y = cos_el * jnp.sin(az)[None, :]
+    return jnp.stack([x, y, jnp.broadcast_to(sin_el, (H, W))], axis=-1)
 
 
 _TAN_PI_8 = 0.41421356237309503
@@ -246,7 +259,9 @@ def azimuth_elevation(rays_camera: jax.Array) -> tuple[jax.Array, jax.Array]:
 def ray_to_pixel(spec: PanoramaSpec, rays_camera: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Continuous image coordinates ``(u, v)`` of (..., 3) camera-frame directions (any length).
 
-    ``u`` is wrapped into [0, W) (the seam az = +-pi is u = 0), ``v`` lies in [0, H].
+    ``u`` is wrapped into [0, W) (the seam az = +-pi is u = 0), ``v`` lies in [0, H]. A zero
+    vector maps to the image centre and a non-finite one to NaN: use ``world_to_pixel``, which
+    returns a ``valid`` flag, for data that may hold either.
     """
     az, el = azimuth_elevation(rays_camera)
     W, H = spec.width_px, spec.height_px
@@ -314,7 +329,11 @@ def segment_center_azimuths(spec: PanoramaSpec) -> jax.Array:
 
 
 def segment_directions_world(spec: PanoramaSpec, yaw_rad: jax.Array) -> jax.Array:
-    """(..., N) world-frame yaw theta_i of each segment's centre for a robot heading ``yaw_rad``."""
+    """(..., N) world yaw theta_i in [-pi, pi) of each segment's centre for heading ``yaw_rad``.
+
+    A non-finite heading gives NaN directions (there is no direction to give); the evaluator's
+    shell refuses such a pose before calling.
+    """
     yaw = jnp.asarray(yaw_rad, jnp.float32)[..., None]
     return wrap_angle(yaw + segment_center_azimuths(spec))
 

@@ -220,6 +220,27 @@ def test_point_pixel_ray_round_trip(wh, az, el, r, yaw):
     assert err_rad < 1e-2 * np.pi / h + 2e-4
 
 
+def test_segment_of_points_matches_label_columns():
+    spec = pn.PanoramaSpec(width_px=720, height_px=360, n_segments=11)
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(-30, 30, size=(2000, 3)).astype(np.float32)
+    T = jnp.asarray(make_transform(rpy_to_rotation3(0.0, 0.0, -2.5), np.array([1.0, 2.0, 0.5])))
+    u, v, _, ok = pn.world_to_pixel(spec, T, pts)
+    seg_pix = np.asarray(pn.segment_of_pixel(spec, pn.pixel_indices(spec, u, v)[0]))
+    seg_pts = np.asarray(pn.segment_of_points(spec, T, pts))
+    x = np.asarray(u) * 11 / 720  # distance from a border in segment units
+    safe = np.asarray(ok) & (np.abs(x - np.round(x)) > 0.01)
+    np.testing.assert_array_equal(seg_pix[safe], seg_pts[safe])
+    assert pn.segment_of_points(spec, T, np.zeros((0, 3), np.float32)).shape == (0,)
+
+
+def test_documented_nan_outputs():
+    assert np.all(np.isnan(np.asarray(pn.segment_directions_world(SPEC, np.float32(np.nan)))))
+    assert np.all(np.isnan(np.asarray(pn.pixel_to_ray(SPEC, np.float32(np.nan), 1.0))))
+    u, v = pn.ray_to_pixel(SPEC, jnp.asarray([np.nan, 0.0, 1.0], jnp.float32))
+    assert np.isnan(float(u)) and np.isnan(float(v))
+
+
 def test_world_to_pixel_marks_bad_points_and_poses():
     T = jnp.asarray(pose_to_transform(jnp.array([0.0, 0.0, 1.0]), 0.0))
     pts = jnp.asarray(
