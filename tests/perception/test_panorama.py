@@ -444,7 +444,11 @@ def test_config_composes_and_builds():
 
     with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base=None):
         if (ROOT / "configs" / "config.yaml").exists():
-            node = compose(config_name="config", overrides=["+perception=default"]).perception
+            base = compose(config_name="config")
+            if "perception" in base:  # the primary config already selects a perception option
+                node = compose(config_name="config", overrides=["perception=default"]).perception
+            else:
+                node = compose(config_name="config", overrides=["+perception=default"]).perception
         else:  # the primary config is not there yet: compose the group on its own
             node = compose(config_name="perception/default").perception
     pc = pn.config_from_dict(node)
