@@ -1,0 +1,108 @@
+"""The Hydra launcher configs (configs/hydra/launcher/): each composes, and tiny 2-job multiruns
+go through joblib and through submitit's local executor (ray: where the extra is installed)."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+ROOT = Path(__file__).resolve().parents[2]
+CONFIGS = ROOT / "configs"
+HERE = Path(__file__).resolve().parent
+TINY_JOB = HERE / "tiny_job.py"
+SEARCHPATH = f"hydra.searchpath=[file://{CONFIGS}]"
+
+# Our launcher files share their names with the plugins' schemas, which Hydra 1.3 still uses to
+# validate them, with a deprecation warning.
+pytestmark = pytest.mark.filterwarnings("ignore:(?s).*validated against ConfigStore schema")
+
+TARGETS = {
+    "joblib": "hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher",
+    "submitit_local": "hydra_plugins.hydra_submitit_launcher.submitit_launcher.LocalLauncher",
+    "submitit_slurm": "hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher",
+    "ray": "hydra_plugins.hydra_ray_launcher.ray_launcher.RayLauncher",
+}
+
+
+@pytest.mark.parametrize("option", sorted(TARGETS))
+def test_launcher_config_composes(option: str) -> None:
+    with initialize_config_dir(str(HERE / "conf"), version_base="1.3"):
+        cfg = compose(
+            "tiny", overrides=[SEARCHPATH, f"hydra/launcher={option}"], return_hydra_config=True
+        )
+    launcher = OmegaConf.to_container(cfg.hydra.launcher, resolve=False)
+    assert launcher["_target_"] == TARGETS[option]
+    on_disk = yaml.safe_load((CONFIGS / "hydra" / "launcher" / f"{option}.yaml").read_text())
+    for key, value in on_disk.items():  # our file, not the plugin's defaults, was used
+        assert launcher[key] == value, key
+    assert set(launcher) >= set(on_disk)
+
+
+def _multirun(tmp_path: Path, *overrides: str, timeout_s: float = 120) -> Path:
+    sweep = tmp_path / "sweep"
+    env = dict(os.environ)
+    for var in ("WANDB_API_KEY", "WANDB_MODE", "WANDB_DIR", "WANDB_RUN_ID"):
+        env.pop(var, None)
+    env["WANDB_BASE_URL"] = "http://127.0.0.1:9"  # a closed port: any traffic would fail
+    for var in ("WANDB_CONFIG_DIR", "WANDB_CACHE_DIR", "WANDB_DATA_DIR"):
+        env[var] = str(tmp_path / "wandb_home" / var.lower())
+    cmd = [sys.executable, str(TINY_JOB), "--multirun", "x=3,4", f"hydra.sweep.dir={sweep}"]
+    proc = subprocess.run(
+        [*cmd, SEARCHPATH, *overrides],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return sweep
+
+
+def _results(sweep: Path) -> dict[int, dict]:
+    results = [json.loads(p.read_text()) for p in sorted(sweep.glob("*/result.json"))]
+    return {r["x"]: r for r in results}
+
+
+def test_joblib_two_jobs_each_with_its_own_wandb_run(tmp_path: Path) -> None:
+    sweep = _multirun(
+        tmp_path, "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "+logger=wandb_offline"
+    )
+    results = _results(sweep)
+    assert sorted(results) == [3, 4]
+    assert [results[x]["y"] for x in (3, 4)] == [9.0, 16.0]
+    assert {r["launcher"] for r in results.values()} == {"joblib"}
+    for job in ("0", "1"):  # each job: its own run, with its own resolved config
+        (run,) = (sweep / job / "wandb").glob("offline-run-*")
+        config = yaml.safe_load((run / "files" / "resolved_config.yaml").read_text())
+        assert config["x"] == (3 if job == "0" else 4)
+        assert config["logger"]["kind"] == "wandb_offline"
+        assert f"tiny_job-{job}".encode() in next(run.glob("run-*.wandb")).read_bytes()
+
+
+def test_submitit_local_executor_runs_two_jobs(tmp_path: Path) -> None:
+    sweep = _multirun(tmp_path, "hydra/launcher=submitit_local", "hydra.launcher.timeout_min=5")
+    results = _results(sweep)
+    assert sorted(results) == [3, 4] and results[4]["y"] == 16.0
+    assert {r["launcher"] for r in results.values()} == {"submitit_local"}
+    assert list((sweep / ".submitit").glob("*/*_result.pkl"))  # went through submitit
+
+
+@pytest.mark.skipif(
+    importlib.util.find_spec("hydra_plugins.hydra_ray_launcher") is None
+    or importlib.util.find_spec("ray") is None,
+    reason="the optional `ray` extra (hydra-ray-launcher, ray) is not installed",
+)
+def test_ray_local_instance_runs_two_jobs(tmp_path: Path) -> None:
+    sweep = _multirun(tmp_path, "hydra/launcher=ray", timeout_s=300)
+    assert sorted(_results(sweep)) == [3, 4]
