@@ -17,8 +17,9 @@ Solvers (:func:`solve_open_tour` picks one):
 
 - :func:`held_karp`: exact dynamic programme over subsets, O(2ⁿ n²), for ``n <= exact_max_n``
   (13 by default: 2¹³·13 states, about 1-3 ms).
-- :func:`local_search`: iterated local search for larger n. Each restart builds a tour (the first
-  by nearest neighbour, later ones at random), then repeats: descend with asymmetric-safe moves
+- :func:`local_search`: iterated local search for larger n. Each restart builds a greedy tour
+  (the first by nearest neighbour, later ones picking one of the three nearest at random), then
+  repeats: descend with asymmetric-safe moves
   until none improves — segment exchange (the orientation-preserving 3-opt move, which contains
   Or-opt), Or-opt of 1–3 nodes reversed, and 2-opt segment reversal with the reversed cost read
   from prefix sums (so it is exact for asymmetric costs) — then kick the best tour with a random
@@ -345,24 +346,33 @@ def _local_search_nb(c: np.ndarray, restarts: int, iterations: int, seed: int):
     for r in range(restarts):
         cur[0] = 0
         cur[L - 1] = n + 1
-        if r == 0:  # nearest neighbour from the start
-            used = np.zeros(n + 1, np.bool_)
-            used[0] = True
-            last = 0
-            for t in range(1, n + 1):
-                nxt = -1
-                bc = np.inf
-                for v in range(1, n + 1):
-                    if not used[v] and (nxt < 0 or ce[last, v] < bc):
-                        bc = ce[last, v]
-                        nxt = v
-                cur[t] = nxt
-                used[nxt] = True
-                last = nxt
-        else:
-            perm = np.random.permutation(n) + 1  # noqa: NPY002
-            for t in range(n):
-                cur[t + 1] = perm[t]
+        # greedy construction: the nearest unvisited target (restart 0), or one of the three
+        # nearest at random (later restarts), so every descent starts from a good tour
+        used = np.zeros(n + 1, np.bool_)
+        used[0] = True
+        last = 0
+        for t in range(1, n + 1):
+            b0, b1, b2 = -1, -1, -1
+            for v in range(1, n + 1):
+                if used[v]:
+                    continue
+                cv = ce[last, v]
+                if b0 < 0 or cv < ce[last, b0]:
+                    b0, b1, b2 = v, b0, b1
+                elif b1 < 0 or cv < ce[last, b1]:
+                    b1, b2 = v, b1
+                elif b2 < 0 or cv < ce[last, b2]:
+                    b2 = v
+            nxt = b0
+            if r > 0:
+                u = np.random.randint(3)  # noqa: NPY002
+                if u == 1 and b1 >= 0:
+                    nxt = b1
+                elif u == 2 and b2 >= 0:
+                    nxt = b2
+            cur[t] = nxt
+            used[nxt] = True
+            last = nxt
         _descend(ce, cur, fwd, bwd, tmp)
         cur_cost = _path_cost(ce, cur)
         for _ in range(iterations):
