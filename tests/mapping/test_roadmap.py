@@ -1,0 +1,317 @@
+"""Sparse roadmap, explored raster, per-segment areas (C_r inputs), unexplored regions."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import hydra
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from get_jax.mapping import roadmap as rm
+from get_jax.mapping.grid2d import FREE, OCCUPIED, UNKNOWN, Grid2D
+from get_jax.perception.panorama import PanoramaSpec
+from get_jax.testing import TraceCounter
+
+ROOT = Path(__file__).resolve().parents[2]
+PANO = PanoramaSpec(width_px=352, height_px=176, n_segments=11)
+SPEC = rm.RoadmapSpec(
+    max_nodes=128,
+    max_edges=512,
+    explored_size_cells=(200, 50),
+    explored_resolution_m=0.2,
+    explored_radius_m=2.0,
+    area_window_cells=200,
+)
+PARAMS = rm.RoadmapParams()
+
+
+def corridor_grid() -> Grid2D:
+    """40 m x 10 m at 0.1 m; free corridor 3 m < y < 7 m, walls elsewhere."""
+    values = np.full((400, 100), OCCUPIED, np.int8)
+    values[:, 30:70] = FREE
+    return Grid2D(values=jnp.asarray(values), origin_xy_m=jnp.zeros(2), resolution_m=0.1)
+
+
+def drive(spec, params, grid, xs, y, state=None, cands=None):
+    state = rm.init_roadmap(spec, jnp.zeros(2)) if state is None else state
+    if cands is None:
+        cands = (jnp.zeros((0, 2)), jnp.zeros(0, bool))
+    for x in xs:
+        state = rm.update_roadmap(spec, params, state, grid, jnp.array([x, y]), *cands)
+    return state
+
+
+def corridor_scan(robot_xy: np.ndarray, half_width: float = 2.0) -> np.ndarray:
+    """One return per azimuth bin on the corridor walls, at band height."""
+    b = np.arange(SPEC.azimuth_bins)
+    az = -np.pi + (b + 0.5) * 2 * np.pi / SPEC.azimuth_bins
+    s = np.abs(np.sin(az))
+    r = np.where(s > 1e-6, half_width / np.maximum(s, 1e-6), 1e3)
+    r = np.minimum(r, 30.0)
+    pts = np.stack([robot_xy[0] + r * np.cos(az), robot_xy[1] + r * np.sin(az), 0.5 + 0 * r], -1)
+    return pts.astype(np.float32)
+
+
+def check_graph(state: rm.RoadmapState, grid_values: np.ndarray, spacing: float) -> None:
+    n = int(state.n_nodes)
+    nodes = np.asarray(state.nodes_xy_m)[:n]
+    assert np.all(np.asarray(state.node_valid)[:n]) and not np.any(np.asarray(state.node_valid)[n:])
+    d = np.linalg.norm(nodes[:, None] - nodes[None], axis=-1) + np.eye(n) * 1e9
+    assert d.min() >= spacing - 1e-5
+    m = int(state.n_edges)
+    edges = np.asarray(state.edges)[:m]
+    assert np.all(np.asarray(state.edge_valid)[:m])
+    assert np.all((edges >= 0) & (edges < n)) and np.all(edges[:, 0] < edges[:, 1])
+    assert len({tuple(e) for e in edges}) == m  # no duplicates
+    for i, j in edges:  # dense check that no edge crosses an occupied cell
+        t = np.linspace(0, 1, 400)[:, None]
+        p = nodes[i] * (1 - t) + nodes[j] * t
+        c = np.floor(p / 0.1).astype(int)
+        assert not np.any(grid_values[c[:, 0], c[:, 1]] == OCCUPIED)
+
+
+def test_corridor_west_explored_east_not() -> None:
+    grid = corridor_grid()
+    state = drive(SPEC, PARAMS, grid, np.arange(2.0, 22.01, 0.5), 5.0)
+    check_graph(state, np.asarray(grid.values), 1.0)
+    assert int(state.n_nodes) == 21 and int(state.n_edges) >= 20
+    robot = np.array([22.0, 5.0], np.float32)
+    ranges = rm.scan_free_ranges_jit(
+        SPEC, PARAMS, jnp.array([22.0, 5.0, 0.0]), jnp.asarray(corridor_scan(robot))
+    )
+    cover, overlap = rm.segment_areas(SPEC, PANO, state, ranges, jnp.asarray(robot), 0.0)
+    ratio = np.asarray(rm.repeat_ratio(overlap, cover))
+    cover = np.asarray(cover)
+    assert cover.sum() == pytest.approx(
+        2 * 4.0 * 20.0, rel=0.05
+    )  # corridor 4 m wide, 20 m each way
+    west = [0, 10]  # D_0, D_(N-1) point behind (west); the heading (east) is D_5
+    assert np.all(ratio[west] > 0.95)
+    assert ratio[5] < 0.25
+    # explored fraction of the corridor's free cells: the band along x in [2, 22] plus two
+    # half-discs of radius 2 m at the ends, over the 40 m x 4 m corridor
+    known = np.asarray(rm.grid_on_explored_lattice(SPEC, state, grid)) == FREE
+    frac = float(rm.explored_fraction(state, jnp.asarray(known)))
+    assert frac == pytest.approx((80.0 + 4 * np.pi) / 160.0, abs=0.01)
+
+
+def test_segment_areas_analytic_disc_and_half_plane() -> None:
+    spec = rm.RoadmapSpec(
+        max_nodes=8,
+        max_edges=8,
+        explored_size_cells=(200, 200),
+        explored_resolution_m=0.1,
+        area_window_cells=160,
+    )
+    state = rm.init_roadmap(spec, jnp.zeros(2))
+    robot = jnp.array([10.0, 10.0])
+    radius = 5.0
+    ranges = jnp.full(spec.azimuth_bins, radius)
+    cover, overlap = rm.segment_areas(spec, PANO, state, ranges, robot, 0.3)
+    seg_area = np.pi * radius**2 / 11
+    np.testing.assert_allclose(np.asarray(cover), seg_area, rtol=0.03)
+    assert np.all(np.asarray(overlap) == 0.0)
+    # explored = west half-plane x < 10 m: overlap per segment = the segment's share of |az| > 90°
+    explored = np.zeros((200, 200), bool)
+    explored[:100] = True
+    state = rm.RoadmapState(**{**state.__dict__, "explored": jnp.asarray(explored)})
+    yaw = 0.3
+    cover, overlap = rm.segment_areas(spec, PANO, state, ranges, robot, yaw)
+    az = np.linspace(-np.pi, np.pi, 200001)[:-1]
+    rel = (az - yaw + np.pi) % (2 * np.pi) - np.pi
+    seg = np.floor(((np.pi - rel) % (2 * np.pi)) * 11 / (2 * np.pi)).astype(int) % 11
+    west = np.abs(az) > np.pi / 2
+    share = np.array([west[seg == i].mean() for i in range(11)])
+    np.testing.assert_allclose(np.asarray(overlap), share * seg_area, atol=0.04 * seg_area)
+
+
+def test_free_candidates_need_a_collision_free_link() -> None:
+    values = np.full((200, 200), FREE, np.int8)
+    values[50, :] = OCCUPIED  # wall at x = 5.0 .. 5.1 m
+    grid = Grid2D(values=jnp.asarray(values), origin_xy_m=jnp.zeros(2), resolution_m=0.1)
+    spec = rm.RoadmapSpec(max_nodes=64, max_edges=256, explored_size_cells=(100, 100))
+    state = drive(spec, PARAMS, grid, [4.0], 10.0)
+    cands = jnp.array(
+        [[6.0, 10.0], [6.5, 11.0], [3.0, 10.0], [4.0, 12.0], [np.nan, 10.0], [3.0, np.inf]]
+    )
+    state = rm.update_roadmap(
+        spec, PARAMS, state, grid, jnp.array([4.0, 10.0]), cands, jnp.ones(6, bool)
+    )
+    nodes = np.asarray(state.nodes_xy_m)[: int(state.n_nodes)]
+    assert np.all(nodes[:, 0] < 5.0)  # nothing behind the wall
+    assert int(state.n_nodes) == 3  # the pose, (3, 10) and (4, 12)
+    check_graph(state, values, 1.0)
+
+
+def test_capacity_overflow_is_flagged_not_corrupting() -> None:
+    grid = corridor_grid()
+    spec = rm.RoadmapSpec(max_nodes=4, max_edges=3, explored_size_cells=(200, 50))
+    state = drive(spec, PARAMS, grid, np.arange(2.0, 12.0, 1.0), 5.0)
+    assert int(state.n_nodes) == 4 and int(state.n_edges) == 3 and bool(state.overflow)
+    check_graph(state, np.asarray(grid.values), 1.0)
+
+
+def test_revisit_reuses_nodes_and_links_once() -> None:
+    grid = corridor_grid()
+    out = drive(SPEC, PARAMS, grid, np.arange(2.0, 8.01, 1.0), 5.0)
+    # a line of 7 nodes 1 m apart, each linked to the nodes within max_edge_length_m = 3 m
+    assert int(out.n_nodes) == 7 and int(out.n_edges) == 6 + 5 + 4
+    back = drive(SPEC, PARAMS, grid, np.arange(7.6, 1.99, -0.7), 5.0, state=out)
+    assert int(back.n_nodes) == 7 and int(back.n_edges) == 15
+    check_graph(back, np.asarray(grid.values), 1.0)
+    assert int(back.current_node) == 0
+
+
+def test_bad_poses_and_points_are_masked() -> None:
+    grid = corridor_grid()
+    state = drive(SPEC, PARAMS, grid, [2.0, 3.0], 5.0)
+    before = jax.tree.map(np.asarray, state)
+    for bad in ([np.nan, 5.0], [np.inf, 5.0]):
+        after = rm.update_roadmap(
+            SPEC,
+            PARAMS,
+            jax.tree.map(jnp.asarray, before),
+            grid,
+            jnp.array(bad),
+            jnp.zeros((0, 2)),
+            jnp.zeros(0, bool),
+        )
+        for a, b in zip(jax.tree.leaves(after), jax.tree.leaves(before), strict=True):
+            np.testing.assert_array_equal(np.asarray(a), b)
+    robot = jnp.array([10.0, 5.0, 0.0])
+    pts = jnp.asarray(corridor_scan(np.array([10.0, 5.0])))
+    clean = rm.scan_free_ranges_jit(SPEC, PARAMS, robot, pts)
+    junk = jnp.array([[np.nan, 1, 1], [np.inf, 5, 0.5], [11, 5, np.nan], [10.5, 5.0, 0.5]])
+    dirty = rm.scan_free_ranges_jit(
+        SPEC,
+        PARAMS,
+        robot,
+        jnp.concatenate([pts, junk]),
+        jnp.concatenate([jnp.ones(len(pts), bool), jnp.array([True, True, True, False])]),
+    )
+    np.testing.assert_array_equal(np.asarray(dirty), np.asarray(clean))
+    # empty scan: nothing covered, C_r defined as 0
+    empty = rm.scan_free_ranges_jit(SPEC, PARAMS, robot, jnp.zeros((0, 3)))
+    assert np.all(np.asarray(empty) == 0.0)
+    cover, overlap = rm.segment_areas(SPEC, PANO, state, empty, robot[:2], 0.0)
+    assert np.all(np.asarray(cover) == 0) and np.all(
+        np.asarray(rm.repeat_ratio(overlap, cover)) == 0
+    )
+    # non-finite pose in the area kernel: zeros
+    cover, _ = rm.segment_areas(SPEC, PANO, state, clean, jnp.array([np.nan, 5.0]), 0.0)
+    assert np.all(np.asarray(cover) == 0)
+    cover, _ = rm.segment_areas(SPEC, PANO, state, clean, robot[:2], np.inf)
+    assert np.all(np.asarray(cover) == 0)
+    with pytest.raises(ValueError, match="points_world"):
+        rm.scan_free_ranges(SPEC, PARAMS, robot, jnp.zeros((5, 2)))
+    with pytest.raises(ValueError, match="free_range_m"):
+        rm.segment_areas_kernel(SPEC, PANO, state, jnp.zeros(7), robot[:2], 0.0)
+    with pytest.raises(ValueError, match="candidates"):
+        rm.update_roadmap_kernel(
+            SPEC, PARAMS, state, grid, robot[:2], jnp.zeros((3, 3)), jnp.ones(3, bool)
+        )
+
+
+def test_shell_validates_and_runs() -> None:
+    grid = corridor_grid()
+    shell = rm.Roadmap(SPEC, PARAMS, [0.0, 0.0], n_candidates=16)
+    for x in np.arange(2.0, 6.0, 0.5):
+        shell.update(grid, [x, 5.0])
+    check_graph(shell.state, np.asarray(grid.values), 1.0)
+    assert int(shell.state.n_nodes) >= 4
+    cover, overlap = shell.segment_areas(
+        PANO, [6.0, 5.0, 0.0], 0.0, corridor_scan(np.array([6.0, 5.0]))
+    )
+    assert np.asarray(cover).sum() > 0
+    assert np.all(np.asarray(overlap) <= np.asarray(cover) + 1e-6)
+    with pytest.raises(ValueError, match="finite"):
+        shell.update(grid, [np.nan, 5.0])
+    with pytest.raises(ValueError, match="shape"):
+        shell.update(grid, [1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match="finite"):
+        shell.segment_areas(PANO, [np.inf, 5.0, 0.0], 0.0, np.zeros((0, 3)))
+
+
+def test_unexplored_regions_and_fraction() -> None:
+    spec = rm.RoadmapSpec(
+        max_nodes=8, max_edges=8, explored_size_cells=(50, 40), explored_resolution_m=0.5
+    )
+    state = rm.init_roadmap(spec, jnp.array([-5.0, 0.0]))
+    free = np.zeros((50, 40), bool)
+    free[0:10, 0:10] = True  # 5 m x 5 m: explored part below, remainder 10 x 6 cells
+    free[30:50, 20:40] = True  # 10 m x 10 m, unexplored
+    free[25, 5] = True  # a one-cell region (below min area)
+    explored = np.zeros((50, 40), bool)
+    explored[0:10, 0:4] = True
+    state = rm.RoadmapState(**{**state.__dict__, "explored": jnp.asarray(explored)})
+    out = rm.unexplored_regions(spec, state, free, min_area_m2=1.0)
+    np.testing.assert_allclose(out["area_m2"], [100.0, 15.0])
+    np.testing.assert_allclose(out["centroid_xy_m"][0], [-5.0 + 40 * 0.5 / 1, 15.0], atol=1e-9)
+    np.testing.assert_allclose(out["centroid_xy_m"][1], [-5.0 + 2.5, 3.5], atol=1e-9)
+    assert out["labels"][25, 5] == -1 and out["labels"][0, 0] == 0 and out["labels"][40, 30] == 1
+    frac = float(rm.explored_fraction(state, jnp.asarray(free)))
+    assert frac == pytest.approx(40 / (100 + 400 + 1))
+    assert float(rm.explored_fraction(state, jnp.zeros((50, 40), bool))) == 0.0
+    none = rm.unexplored_regions(spec, state, np.zeros((50, 40), bool))
+    assert none["area_m2"].shape == (0,)
+    with pytest.raises(ValueError, match="known_free"):
+        rm.unexplored_regions(spec, state, np.zeros((5, 5), bool))
+
+
+def test_unknown_mode_blocks_edges() -> None:
+    values = np.full((100, 100), FREE, np.int8)
+    values[52, :] = UNKNOWN  # a line of unknown cells at x = 5.2 m
+    grid = Grid2D(values=jnp.asarray(values), origin_xy_m=jnp.zeros(2), resolution_m=0.1)
+    for unknown_is_obstacle, expect_edges in ((False, 1), (True, 0)):
+        spec = rm.RoadmapSpec(
+            max_nodes=8,
+            max_edges=8,
+            explored_size_cells=(50, 50),
+            unknown_is_obstacle=unknown_is_obstacle,
+        )
+        state = drive(spec, PARAMS, grid, [4.5], 5.0)
+        state = rm.update_roadmap(
+            spec,
+            PARAMS,
+            state,
+            grid,
+            jnp.array([4.5, 5.0]),
+            jnp.array([[6.5, 5.0]]),
+            jnp.ones(1, bool),
+        )
+        assert int(state.n_edges) == expect_edges
+
+
+def test_no_recompile_across_scans_and_params() -> None:
+    grid = corridor_grid()
+    counter = TraceCounter(rm.update_roadmap_kernel)
+    f = jax.jit(counter, static_argnums=0)
+    state = rm.init_roadmap(SPEC, jnp.zeros(2))
+    for i, x in enumerate([2.0, 3.0, 4.5]):
+        params = rm.RoadmapParams(node_spacing_m=1.0 + 0.1 * i)
+        state = f(
+            SPEC, params, state, grid, jnp.array([x, 5.0]), jnp.zeros((4, 2)), jnp.zeros(4, bool)
+        )
+    assert counter.count == 1
+
+
+def test_bad_spec() -> None:
+    with pytest.raises(ValueError, match="explored_size_cells"):
+        rm.RoadmapSpec(explored_size_cells=(10,))
+    with pytest.raises(ValueError, match="max_edge_length_m"):
+        rm.RoadmapSpec(max_edge_length_m=0.0)
+    with pytest.raises(ValueError, match="explored_origin"):
+        rm.init_roadmap(SPEC, [np.nan, 0.0])
+
+
+def test_config_group_instantiates() -> None:
+    with hydra.initialize_config_dir(str(ROOT / "configs"), version_base=None):
+        if (ROOT / "configs" / "config.yaml").exists():
+            node = hydra.compose(config_name="config", overrides=["+roadmap=default"]).roadmap
+        else:  # the primary config is not there yet: compose the group on its own
+            node = hydra.compose(config_name="roadmap/default").roadmap
+    spec, params = rm.config_to_spec_params(node)
+    assert spec.max_nodes > 0 and params.node_spacing_m > 0
