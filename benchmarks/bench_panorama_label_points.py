@@ -62,6 +62,14 @@ def main() -> None:
     ours_host_in = time_ms(lambda: pn.label_points(spec, T, pts, valid, mask_d, params), runs=21)
     ref = time_ms(lambda: numpy_label_points(T, pts, mask, params), runs=21, block=False)
 
+    # the other per-segment kernels on the same data, for the record (no bar)
+    pos, z_band = jnp.asarray([120.0, 80.0]), jnp.asarray([0.1, 1.5])
+    obstacle = time_ms(
+        lambda: pn.segment_obstacle_distance(spec, params, pos, 0.7, pts_d, valid_d, z_band),
+        runs=21,
+    )
+    hist = time_ms(lambda: pn.segment_class_histogram(spec, mask_d, 20), runs=11)
+
     a = np.asarray(pn.label_points(spec, T_d, pts_d, valid_d, mask_d, params))
     b = numpy_label_points(T, pts, mask, params)
     agree = float(np.mean(a == b))
@@ -80,6 +88,8 @@ def main() -> None:
         ratio_to_paper=ours_med / PAPER_MS,
         ours_points_from_host_median_ms=median(ours_host_in),
         label_agreement_with_numpy=agree,
+        segment_obstacle_distance_20k_median_ms=median(obstacle),
+        segment_class_histogram_2048x1024_k20_median_ms=median(hist),
         jax_devices=[str(x) for x in jax.devices()],
         dtype=str(jnp.float32.dtype),
     )

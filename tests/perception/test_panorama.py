@@ -358,6 +358,24 @@ def test_label_points_bad_input():
         pn.label_points(spec, T, pts, np.ones(3, bool), mask)
 
 
+@settings(deadline=None, max_examples=25)
+@given(st.integers(0, 2**31 - 1), st.floats(0.0, 0.5))
+def test_label_points_property_bad_values_never_leak(seed, bad_frac):
+    spec = pn.PanoramaSpec(width_px=64, height_px=32, n_segments=11)
+    rng = np.random.default_rng(seed)
+    mask = rng.integers(0, 7, size=(32, 64)).astype(np.int32)
+    pts = rng.normal(scale=20, size=(128, 3)).astype(np.float32)
+    bad = rng.random(pts.shape) < bad_frac / 3
+    pts[bad] = rng.choice([np.nan, np.inf, -np.inf], size=int(bad.sum()))
+    valid = rng.random(128) > 0.1
+    T = jnp.asarray(pose_to_transform(jnp.asarray(rng.normal(size=3)), rng.uniform(-4, 4)))
+    labels = np.asarray(pn.label_points(spec, T, pts, valid, mask))
+    assert labels.dtype == np.int32 and labels.shape == (128,)
+    assert np.all(labels[~valid] == -1)
+    assert np.all(labels[bad.any(axis=1)] == -1)
+    assert np.all((labels >= -1) & (labels < 7))
+
+
 def test_label_points_does_not_recompile_across_values():
     spec = pn.PanoramaSpec(width_px=64, height_px=32, n_segments=11)
     counter = TraceCounter(pn.label_points_kernel)
