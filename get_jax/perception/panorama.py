@@ -21,6 +21,7 @@ decreases; elevation runs from +90 deg at the top row to -90 deg at the bottom r
 Continuous image coordinates. ``(u, v)`` are floats; pixel (column c, row r) covers
 ``[c, c+1) x [r, r+1)`` and its centre is ``(c + 0.5, r + 0.5)``; the integer pixel of a
 coordinate is ``floor``. So ``u = (pi - az) * W / (2 pi)`` and ``v = (pi/2 - el) * H / pi``.
+For even W the heading (u = W/2) is the border between columns W/2 - 1 and W/2.
 The seam (az = +-pi, directly behind) is the left and right image edge; ``u`` is wrapped into
 ``[0, W)``. At the poles (el = +-90 deg) the azimuth is undefined; a pole ray maps to
 ``u = W/2``, and labelling excludes elevations outside the configured limits.
