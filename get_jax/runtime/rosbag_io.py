@@ -21,7 +21,8 @@ each with log time = header stamp.
 log time are processed auxiliary-first, cloud last, so ties never depend on storage order. Each
 accepted point cloud with header stamp ``t`` becomes one observation, paired with the *latest*
 accepted odometry, RGB panorama and mask whose header stamps lie in ``[t - tolerance, t]``
-(default tolerance 0.1 s), looked up among the messages already read. Detections pair by the
+(default tolerance 0.1 s), looked up among the messages already read (the last 256 odometry
+and 16 images per topic are kept). Detections pair by the
 same rule and are optional: none in the window gives ``detections=()``. A cloud with no
 odometry, panorama or mask in its window is skipped with the reason recorded. One auxiliary
 message may serve several clouds.
@@ -72,7 +73,16 @@ __all__ = [
     "BagWriter",
     "MalformedMessage",
     "SkippedMessage",
+    "cloud_msg",
+    "detections_msg",
+    "image_msg",
     "iter_observations",
+    "odometry_msg",
+    "parse_cloud",
+    "parse_detections",
+    "parse_mask",
+    "parse_odometry",
+    "parse_rgb",
     "read_observations",
     "write_observations",
 ]
@@ -97,7 +107,10 @@ get_jax_msgs/Detection[] detections
 _FLOAT32 = 7  # sensor_msgs/PointField.FLOAT32
 _FLOAT64 = 8  # sensor_msgs/PointField.FLOAT64
 _NS_PER_S = 1_000_000_000
-_HISTORY = 32  # auxiliary messages kept per topic for pairing
+# Accepted auxiliary messages kept per topic for pairing: enough for odometry at 200 Hz and
+# images at 10 Hz to cover a cloud logged up to ~1 s after its stamp, without holding many
+# panoramas in memory.
+_HISTORY = {"odom": 256, "rgb": 16, "mask": 16, "det": 64}
 
 
 class BagError(RuntimeError):
@@ -514,9 +527,9 @@ def write_observations(
 class _History:
     """Accepted messages of one auxiliary topic, stamps strictly increasing."""
 
-    def __init__(self) -> None:
-        self.stamps: collections.deque[int] = collections.deque(maxlen=_HISTORY)
-        self.values: collections.deque[Any] = collections.deque(maxlen=_HISTORY)
+    def __init__(self, maxlen: int) -> None:
+        self.stamps: collections.deque[int] = collections.deque(maxlen=maxlen)
+        self.values: collections.deque[Any] = collections.deque(maxlen=maxlen)
 
     def add(self, stamp_ns: int, value: Any) -> None:
         self.stamps.append(stamp_ns)
@@ -539,7 +552,7 @@ def iter_observations(
     """Yield the bag's observations in time order (see the module docstring for the rules).
 
     ``report``, when given, is filled while iterating (skips, counts, missing topics).
-    Raises :class:`BagError` only when the bag cannot be opened.
+    Raises :class:`BagError` (on the first ``next``) only when the bag cannot be opened.
     """
     tp = topics or BagTopics()
     rep = report if report is not None else BagReadReport()
@@ -579,7 +592,7 @@ def _read(reader: Reader, tp: BagTopics, tol_ns: int, rep: BagReadReport) -> Ite
     if rep.missing_topics:
         return
     store = _typestore()
-    hist = {k: _History() for k in ("odom", "rgb", "mask", "det")}
+    hist = {k: _History(n) for k, n in _HISTORY.items()}
     last_ns: dict[str, int] = {}
 
     def accept(topic: str, kind: str, msgtype: str, log_ns: int, raw: bytes) -> Any:

@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import tempfile
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 from rosbags.rosbag2 import Writer
 
 from get_jax.runtime import rosbag_io as rb
@@ -348,3 +352,22 @@ def test_bgr8_and_row_padded_images_are_read(tmp_path: Path) -> None:
     assert report.skipped == [] and len(back) == 1
     np.testing.assert_array_equal(back[0].panorama_rgb, rgb)
     np.testing.assert_array_equal(back[0].panorama_mask, mask)
+
+
+@settings(deadline=None, max_examples=15, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    hnp.arrays(
+        np.float32,
+        st.tuples(st.integers(0, 30), st.just(3)),
+        elements=st.floats(width=32, allow_nan=True, allow_infinity=True),
+    )
+)
+def test_any_cloud_reads_back_as_its_finite_points(points: np.ndarray) -> None:
+    (o0, t0), _ = _episode(2)
+    with tempfile.TemporaryDirectory() as d:
+        back, report = rb.read_observations(
+            _bag(Path(d) / "b", [*_aux(o0, t0), _cloud(points, t0)])
+        )
+    keep = np.isfinite(points).all(axis=1)
+    assert report.nonfinite_points_dropped == int((~keep).sum())
+    assert len(back) == 1 and back[0].points_world.tobytes() == points[keep].tobytes()
