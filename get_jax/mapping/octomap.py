@@ -156,6 +156,7 @@ class OctoMapState:
     n_free: jax.Array  # () int32, free slots left
     error: jax.Array  # () int32, ERR_* bit flags of the last insert (0: applied)
     n_scans: jax.Array  # () int32, scans applied
+    pruned_log_odds: jax.Array  # () float32, log-odds every voxel of a pruned block holds (L_min)
 
 
 @pytree_dataclass
@@ -174,9 +175,10 @@ class PreparedRays:
     label: jax.Array  # (P,) int32, class of the hit (-1: none)
 
 
-def init_state(spec: OctoMapSpec) -> OctoMapState:
+def init_state(spec: OctoMapSpec, params: OctoMapParams | None = None) -> OctoMapState:
     """An empty map (every block unknown, every slot free)."""
     c, k = spec.capacity_blocks, spec.n_classes
+    params = params if params is not None else OctoMapParams()
     return OctoMapState(
         index=jnp.full(spec.n_blocks, UNKNOWN_BLOCK, jnp.int32),
         log_odds=jnp.full((c, BLOCK_VOXELS), jnp.nan, jnp.float32),
@@ -186,6 +188,7 @@ def init_state(spec: OctoMapSpec) -> OctoMapState:
         n_free=jnp.asarray(c, jnp.int32),
         error=jnp.asarray(0, jnp.int32),
         n_scans=jnp.asarray(0, jnp.int32),
+        pruned_log_odds=jnp.asarray(logodds_f32(params.clamp_min), jnp.float32),
     )
 
 
@@ -536,6 +539,7 @@ def insert_rays_kernel(
         n_free=jnp.where(ok, free_base + n_pruned, state.n_free).astype(jnp.int32),
         error=error.astype(jnp.int32),
         n_scans=state.n_scans + ok.astype(jnp.int32),
+        pruned_log_odds=jnp.where(ok, lo["min"], state.pruned_log_odds),
     )
     aux = {
         "n_touched_blocks": n_touched,
@@ -630,7 +634,7 @@ class SemanticOctoMap:
     def __init__(self, spec: OctoMapSpec, params: OctoMapParams | None = None, state=None):
         self.spec = spec
         self.params = params if params is not None else OctoMapParams()
-        self.state = state if state is not None else init_state(spec)
+        self.state = state if state is not None else init_state(spec, self.params)
 
     def insert(self, points_world, origin_world, labels=None, valid=None) -> ScanInfo:
         try:
