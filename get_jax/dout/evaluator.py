@@ -38,6 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from get_jax.mapping.roadmap import repeat_ratio
 from get_jax.pytree import pytree_dataclass, spec_dataclass
 
 
@@ -147,7 +148,7 @@ def _criteria(params: EvaluatorParams, inputs: AdvisoryInputs) -> AdvisoryTerms:
     c_s = gap * gap
     cover = inputs.cover_area_m2
     overlap = inputs.overlap_area_m2
-    c_r = jnp.where(cover > 0, overlap / jnp.where(cover > 0, cover, 1.0), 0.0)
+    c_r = repeat_ratio(overlap, cover)  # the roadmap's own definition (0 where S_cover = 0)
     c_d = 1.0 - jnp.cos(inputs.segment_yaw_rad - inputs.prev_heading_rad)
     order = inputs.order.astype(jnp.float32)
     score = (

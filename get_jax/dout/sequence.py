@@ -38,6 +38,7 @@ import numpy as np
 from get_jax.dout.loop import SegmentInputs
 from get_jax.dout.protocol import ProposerObservation, Task
 from get_jax.io import atomic_write_bytes
+from get_jax.perception.panorama import PanoramaSpec, segment_directions_world
 
 FORMAT_VERSION = 1
 ARRAY_KEYS = (
@@ -172,9 +173,9 @@ def synthetic_sequence(
     Per decision: a class histogram per segment (a few dominant classes, target-relevant ones
     in some segments), obstacle distances (log-normal about 3 m, about 1 in 5 segments closer
     than 1 m, some with no obstacle: +inf), covered areas 5-40 m^2 with high explored overlap
-    behind the robot (where it came from) and random overlap elsewhere, segment directions
-    ``theta_i = yaw - 2 pi (i - c) / N`` (D_0 behind via the left) and ``theta_(t-1)`` near the
-    current yaw.
+    behind the robot (where it came from) and random overlap elsewhere, segment directions from
+    ``perception.panorama.segment_directions_world`` (D_0 behind via the left) and
+    ``theta_(t-1)`` near the current yaw.
     """
     if scene == "campus":
         classes = CAMPUS_CLASSES
@@ -198,8 +199,7 @@ def synthetic_sequence(
     frac = np.where(behind, rng.uniform(0.5, 1.0, (t_total, n)), rng.beta(1.0, 3.0, (t_total, n)))
     overlap = (cover * frac).astype(np.float32)
     yaw = np.cumsum(rng.normal(0.0, 0.5, size=t_total))
-    theta = yaw[:, None] - 2 * np.pi * (np.arange(n)[None, :] - c) / n
-    theta = np.angle(np.exp(1j * theta)).astype(np.float32)
+    theta = np.asarray(segment_directions_world(PanoramaSpec(4 * n, 2 * n, n), yaw), np.float32)
     prev = np.angle(np.exp(1j * (yaw + rng.normal(0.0, 0.3, size=t_total)))).astype(np.float32)
     task_index = np.zeros(t_total, np.int32)
     return DecisionSequence(
