@@ -53,6 +53,7 @@ def _multirun(tmp_path: Path, *overrides: str, timeout_s: float = 120) -> Path:
     for var in ("WANDB_API_KEY", "WANDB_MODE", "WANDB_DIR", "WANDB_RUN_ID"):
         env.pop(var, None)
     env["WANDB_BASE_URL"] = "http://127.0.0.1:9"  # a closed port: any traffic would fail
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
     for var in ("WANDB_CONFIG_DIR", "WANDB_CACHE_DIR", "WANDB_DATA_DIR"):
         env[var] = str(tmp_path / "wandb_home" / var.lower())
     cmd = [sys.executable, str(TINY_JOB), "--multirun", "x=3,4", f"hydra.sweep.dir={sweep}"]
