@@ -273,7 +273,7 @@ def searched_components(gmm: GMM, points_m: jax.Array, radius_m: jax.Array) -> j
     return gmm.valid & jnp.any(d2 <= radius_m**2, axis=-1)
 
 
-def log_density(gmm: GMM, points_m: jax.Array, chunk: int = 8192) -> jax.Array:
+def log_density(gmm: GMM, points_m: jax.Array, chunk: int = 32768) -> jax.Array:
     """``log p(x) = log Σ_i π_i N(x | μ_i, Σ_i)`` (paper Eq. probability) -> (N,).
 
     The result has the points' dtype (at least float32).
