@@ -1,0 +1,192 @@
+"""The simulated base: a unicycle with speed, turn-rate and acceleration limits, a trajectory
+tracking controller, and collision checks against static and moving geometry.
+
+Limits (paper, Implementation Details): ``|v| <= 1 m/s``, ``|omega| <= 1 rad/s``,
+``|dv/dt| <= 1 m/s^2``. The tracker is Kanayama's controller on a time-parameterised reference
+``p_ref(t)`` (``Command.trajectory_xy_m`` sampled every ``dt_s`` from ``t0_s``):
+``v = v_r cos(e_yaw) + k_x e_x``, ``omega = omega_r + v_r (k_y e_y + k_yaw sin(e_yaw))``, with the
+error ``(e_x, e_y)`` in the robot frame. Without a trajectory ``(v_mps, omega_radps)`` are used
+directly; ``stop`` brakes at the acceleration limit.
+
+Collisions: the robot is a disc of ``radius_m``; a step that would overlap a static obstacle
+(an interval in the robot's height band) or a moving agent is not taken, the robot stops, and
+one collision is counted per contact episode (not per control tick).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from get_jax.pytree import spec_dataclass
+from get_jax.types import Command
+
+
+@spec_dataclass
+class RobotSpec:
+    """Base model (``configs/sensor/robot.yaml``)."""
+
+    radius_m: float = 0.35  # footprint disc
+    height_m: float = 1.2  # obstacles below this height block the robot
+    max_speed_mps: float = 1.0
+    max_reverse_mps: float = 0.3
+    max_omega_radps: float = 1.0
+    max_accel_mps2: float = 1.0
+    max_alpha_radps2: float = 3.0  # turn-rate change limit
+    control_dt_s: float = 0.05  # integration / control tick
+    k_x: float = 1.0  # tracker gains (Kanayama)
+    k_y: float = 2.0
+    k_yaw: float = 2.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if not v > 0:
+                raise ValueError(f"RobotSpec.{f.name} must be positive, got {v!r}")
+
+    @classmethod
+    def from_config(cls, cfg: Mapping[str, Any]) -> RobotSpec:
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(cfg) - names
+        if unknown:
+            raise ValueError(f"unknown robot config keys {sorted(unknown)}")
+        return cls(**dict(cfg))
+
+
+@dataclasses.dataclass
+class RobotState:
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    v_mps: float = 0.0
+    omega_radps: float = 0.0
+    in_contact: bool = False  # touching something in the last tick
+
+    def pose(self) -> np.ndarray:
+        return np.array([self.x_m, self.y_m, self.yaw_rad])
+
+
+def _wrap(a: float) -> float:
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def reference(cmd: Command, t: float) -> tuple[np.ndarray, np.ndarray, float, bool]:
+    """Reference position (2,), velocity (2,), turn rate and whether ``t`` is past the end."""
+    traj = np.asarray(cmd.trajectory_xy_m, np.float64)
+    k = traj.shape[0]
+    if k == 1:
+        return traj[0], np.zeros(2), 0.0, True
+    s = (t - cmd.t0_s) / cmd.dt_s
+    end = s >= k - 1
+    s = float(np.clip(s, 0.0, k - 1 - 1e-9))
+    i = int(s)
+    f = s - i
+    p = traj[i] * (1 - f) + traj[i + 1] * f
+    vel = (traj[i + 1] - traj[i]) / cmd.dt_s
+    j = min(i + 1, k - 2)
+    vel2 = (traj[j + 1] - traj[j]) / cmd.dt_s
+    h1, h2 = np.arctan2(vel[1], vel[0]), np.arctan2(vel2[1], vel2[0])
+    omega = _wrap(h2 - h1) / cmd.dt_s if np.hypot(*vel2) > 1e-6 and np.hypot(*vel) > 1e-6 else 0.0
+    if end:
+        vel = np.zeros(2)
+        omega = 0.0
+    return p, vel, omega, end
+
+
+def control(
+    spec: RobotSpec, state: RobotState, cmd: Command | None, t: float
+) -> tuple[float, float]:
+    """Desired ``(v, omega)`` before limits."""
+    if cmd is None or cmd.stop:
+        return 0.0, 0.0
+    if cmd.trajectory_xy_m is None or len(cmd.trajectory_xy_m) == 0:
+        return float(cmd.v_mps), float(cmd.omega_radps)
+    p_ref, v_ref_xy, omega_ref, end = reference(cmd, t)
+    dx, dy = p_ref[0] - state.x_m, p_ref[1] - state.y_m
+    c, s = np.cos(state.yaw_rad), np.sin(state.yaw_rad)
+    ex, ey = c * dx + s * dy, -s * dx + c * dy
+    v_r = float(np.hypot(*v_ref_xy))
+    if v_r < 1e-6:
+        dist = float(np.hypot(dx, dy))
+        if dist < 0.05:
+            return 0.0, 0.0
+        heading_err = _wrap(np.arctan2(dy, dx) - state.yaw_rad)
+        v = spec.k_x * ex if abs(heading_err) < np.pi / 3 else 0.0
+        return v, spec.k_yaw * heading_err
+    yaw_r = np.arctan2(v_ref_xy[1], v_ref_xy[0])
+    eyaw = _wrap(yaw_r - state.yaw_rad)
+    v = v_r * np.cos(eyaw) + spec.k_x * ex
+    omega = omega_ref + v_r * (spec.k_y * ey + spec.k_yaw * np.sin(eyaw))
+    return float(v), float(omega)
+
+
+def limit(spec: RobotSpec, state: RobotState, v: float, omega: float, dt: float):
+    """Apply speed, turn-rate and acceleration limits."""
+    v = float(np.clip(v, -spec.max_reverse_mps, spec.max_speed_mps))
+    omega = float(np.clip(omega, -spec.max_omega_radps, spec.max_omega_radps))
+    dv = spec.max_accel_mps2 * dt
+    dw = spec.max_alpha_radps2 * dt
+    v = float(np.clip(v, state.v_mps - dv, state.v_mps + dv))
+    omega = float(np.clip(omega, state.omega_radps - dw, state.omega_radps + dw))
+    return v, omega
+
+
+class Robot:
+    """Integrates the base through a scene, checking collisions every control tick."""
+
+    def __init__(self, spec: RobotSpec, scene):
+        self.spec = spec
+        self.scene = scene
+        self.clearance_m = scene.clearance_map(spec.height_m)
+
+    def static_free(self, xy: np.ndarray) -> bool:
+        w = self.scene.world
+        c = w.world_to_cell(xy)
+        nx, ny = w.shape
+        if not (0 <= c[0] < nx and 0 <= c[1] < ny):
+            return False
+        return bool(self.clearance_m[c[0], c[1]] >= self.spec.radius_m)
+
+    def dynamic_free(self, xy: np.ndarray, t: float) -> bool:
+        ag = self.scene.agents
+        return ag.n == 0 or bool(np.min(ag.distance_to(t, xy)) >= self.spec.radius_m)
+
+    def advance(
+        self, state: RobotState, cmd: Command | None, t0: float, duration_s: float
+    ) -> tuple[RobotState, float, int, list[np.ndarray]]:
+        """Run ``cmd`` for ``duration_s`` from time ``t0``.
+
+        Returns the new state, the path length driven, the new collisions, and the poses at each
+        tick (for the explored-area bookkeeping and the picture).
+        """
+        sp = self.spec
+        n = max(1, int(round(duration_s / sp.control_dt_s)))
+        dt = duration_s / n
+        length = 0.0
+        collisions = 0
+        trace = []
+        st = dataclasses.replace(state)
+        for k in range(n):
+            t = t0 + k * dt
+            v, w = control(sp, st, cmd, t)
+            v, w = limit(sp, st, v, w, dt)
+            yaw_mid = st.yaw_rad + 0.5 * w * dt
+            nxt = np.array([st.x_m + v * dt * np.cos(yaw_mid), st.y_m + v * dt * np.sin(yaw_mid)])
+            ok = self.static_free(nxt) and self.dynamic_free(nxt, t + dt)
+            if ok:
+                length += abs(v) * dt
+                st.x_m, st.y_m = float(nxt[0]), float(nxt[1])
+                st.yaw_rad = _wrap(st.yaw_rad + w * dt)
+                st.v_mps, st.omega_radps = v, w
+                st.in_contact = False
+            else:
+                if not st.in_contact:
+                    collisions += 1
+                st.in_contact = True
+                st.yaw_rad = _wrap(st.yaw_rad + w * dt)  # turning in place is always safe
+                st.v_mps, st.omega_radps = 0.0, w
+            trace.append(st.pose())
+        return st, length, collisions, trace
