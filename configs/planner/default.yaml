@@ -18,3 +18,25 @@ local_target:
     max_distance_m: 8.0
     angle_tolerance_rad: 0.2856  # pi/11: half of one of the 11 segments
     angle_weight: 1.0  # weight of the angular offset against the range shortfall
+trajectory:
+  knot_spacing_m: 0.3  # control-point spacing along the path (horizon (n_control - 3) * 0.3 m)
+  v_nominal_mps: 0.8  # speed of the initial fit: dt = knot_spacing_m / v_nominal_mps
+  spec:
+    n_control: 30
+    n_samples: 4  # cost samples per segment
+    n_check: 10  # validation samples per segment
+    n_iterations: 40  # fixed L-BFGS iterations (no gradient-norm stop)
+    memory_size: 10
+    max_linesearch_steps: 12
+  params:
+    w_smooth: 1.0
+    w_collision: 200.0
+    w_feasible: 50.0
+    w_endpoint: 20.0
+    safety_distance_m: 1.0
+    collision_distance_m: 0.4  # robot radius
+    v_max_mps: 1.0
+    a_max_mps2: 1.0
+    yaw_rate_max_radps: 1.0
+    v_eps_mps: 0.1  # yaw rate is regularised / not checked below this speed
+    max_time_scale: 4.0
