@@ -76,6 +76,7 @@ class OctoMapSpec:
     buckets: tuple[int, ...] = (4096, 16384, 65536, 131072)  # scan sizes padded to (ascending)
     chunk_rays: int = 512  # rays stepped together (divides every bucket)
     group_blocks: int = 1024  # touched blocks updated together
+    prune: bool = True  # prune blocks that are uniformly clamped free (lossless)
 
     def __post_init__(self) -> None:
         if self.resolution_m <= 0:
@@ -500,11 +501,14 @@ def insert_rays_kernel(
         )
         l_new, c_new = _update_blocks(spec, params, lo, l_old, c_old, marks)
         prune = on & jnp.all(l_new == lo["min"], axis=1)
-        prune &= jnp.all(c_new == c_min, axis=(1, 2))
+        prune &= jnp.all(c_new == c_min, axis=(1, 2)) & spec.prune
         keep = on & ~prune
-        w = jnp.where(keep, s, cap)
-        log_odds = log_odds.at[w].set(l_new, mode="drop")
-        class_lo = class_lo.at[w].set(c_new, mode="drop")
+        # A freed slot is cleared (NaN / 0), so the state stays canonical (save/load exact).
+        w = jnp.where(on, s, cap)
+        log_odds = log_odds.at[w].set(
+            jnp.where(keep[:, None], l_new, jnp.float32(jnp.nan)), mode="drop"
+        )
+        class_lo = class_lo.at[w].set(jnp.where(keep[:, None, None], c_new, 0), mode="drop")
         block_key = block_key.at[jnp.where(on, s, cap)].set(
             jnp.where(keep[:, None], bk, -1), mode="drop"
         )
