@@ -71,6 +71,23 @@ def measure(runs: int, ref_runs: int) -> dict:
     ref_ms = time_ms(lambda: sk.score_samples(x), runs=ref_runs, warmup=1, block=False)
     ref = sk.score_samples(x)
     near = ref > -50.0
+    # exact float64 reference on a subsample (differences per component, as in our kernel):
+    # scikit-learn's own expanded form x·P − μ·P loses digits far from the components.
+    from scipy.special import logsumexp
+
+    sub = x[:: N_POINTS // 20000].astype(np.float64)
+    comp = []
+    for i in range(N_COMP):
+        li = np.linalg.cholesky(cov[i].astype(np.float64))
+        z = np.linalg.solve(li, (sub - mu[i].astype(np.float64)).T)
+        comp.append(
+            np.log(float(w[i]))
+            - 0.5 * (z * z).sum(0)
+            - np.log(np.diag(li)).sum()
+            - 0.5 * DIM * np.log(2 * np.pi)
+        )
+    exact = logsumexp(np.stack(comp, 1), axis=1)
+    idx = slice(None, None, N_POINTS // 20000)
     return {
         "ours_ms": ours_ms,
         "ref_ms": ref_ms,
@@ -78,6 +95,8 @@ def measure(runs: int, ref_runs: int) -> dict:
         "f32_max_abs_err_where_logp_gt_-50": float(np.abs(ours - ref)[near].max()),
         "f32_max_rel_err": float((np.abs(ours - ref) / np.abs(ref)).max()),
         "f64_max_abs_err": float(np.abs(ours64 - ref).max()),
+        "subsample_f64_vs_exact_max_abs_err": float(np.abs(ours64[idx] - exact).max()),
+        "subsample_sklearn_vs_exact_max_abs_err": float(np.abs(ref[idx] - exact).max()),
         "fraction_points_logp_gt_-50": float(near.mean()),
         "all_finite": bool(np.isfinite(ours).all()),
     }

@@ -411,6 +411,19 @@ def local_search(costs: np.ndarray, restarts: int = 2, iterations: int = 40, see
     return Tour(order=order, cost=tour_cost(c, order), exact=False)
 
 
+def experienced_tour(
+    dist_m: np.ndarray, weight: np.ndarray, config: TSPConfig | None = None
+) -> Tour:
+    """Eq. tsp1 tour over task-map targets: ``solve_open_tour(experienced_costs(d, π, β))``."""
+    cfg = config or TSPConfig()
+    return solve_open_tour(experienced_costs(dist_m, weight, cfg.beta), cfg)
+
+
+def plain_tour(dist_m: np.ndarray, config: TSPConfig | None = None) -> Tour:
+    """Eq. tsp2 tour over semantic-map targets: ``solve_open_tour(d)``."""
+    return solve_open_tour(plain_costs(dist_m), config)
+
+
 def solve_open_tour(costs: np.ndarray, config: TSPConfig | None = None) -> Tour:
     """Best open tour from node 0: Held–Karp for n <= ``exact_max_n``, else local search."""
     cfg = config or TSPConfig()

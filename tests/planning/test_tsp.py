@@ -117,6 +117,9 @@ def test_paper_cost_matrices():
     d = np.array([[0, 5, 5], [5, 0, 1], [5, 1, 0]], float)
     assert T.solve_open_tour(T.experienced_costs(d, np.array([0.1, 0.9]), 1.0)).order[1] == 2
     assert T.solve_open_tour(T.experienced_costs(d, np.array([0.9, 0.1]), 1.0)).order[1] == 1
+    cfg = T.TSPConfig(beta=1.0)
+    assert T.experienced_tour(d, np.array([0.1, 0.9]), cfg).order[1] == 2
+    assert T.plain_tour(d).cost == 6.0
 
 
 def test_impossible_legs_are_avoided_or_reported():
