@@ -64,7 +64,7 @@ def encode_map(spec: OctoMapSpec, params: OctoMapParams, state: OctoMapState) ->
     }
     table, blobs, offset = [], [], 0
     for name, a in arrays.items():
-        a = np.ascontiguousarray(a)
+        a = np.array(a, order="C")  # (ascontiguousarray would turn 0-d into 1-d)
         table.append({"name": name, "dtype": a.dtype.str, "shape": list(a.shape), "offset": offset})
         blobs.append(a.tobytes())
         offset += a.nbytes
