@@ -26,8 +26,10 @@ Algorithm (DESIGN §7)
 Separable exact EDT in int32 squared cell units: a sequential scan along the longest axis gives the
 1-D distance to the nearest target cell; then, along each remaining axis, a windowed min-plus
 ``D²(y) = min_k g²(y ± k) + k²`` over offsets ``k = 1, 2, ...`` with the exact early stop
-``k² ≥ max D²`` (no later offset can improve any cell). Nearly empty windows are the worst case
-(the loop runs to the window size); ``params.max_distance_m`` truncates it.
+``k² ≥ max D²`` (no later offset can improve any cell). Nearly empty windows would be that
+loop's worst case (it runs to the window size), so when at most 16 slices along the axis hold a
+target the min-plus is done by brute force over those slices instead (also exact; chosen at run
+time with ``lax.cond``). ``params.max_distance_m`` also bounds the loop.
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ from get_jax.mapping.grid2d import OCCUPIED, UNKNOWN, Grid2D
 from get_jax.pytree import pytree_dataclass, spec_dataclass
 
 _UNROLL = 8  # min-plus offsets per while-loop iteration (measured: 4-8 are best on the CPU)
+_SPARSE_SITES = 16  # at most this many target slices along an axis: brute-force min-plus
 
 
 @spec_dataclass
@@ -130,6 +133,26 @@ def _scan_1d(target: jax.Array, cap: int) -> jax.Array:
     return jnp.minimum(out[:, 0], out[::-1, 1])
 
 
+def _min_plus_sparse(sq: jax.Array, axis: int, cap_sq: int, pad_value: int) -> jax.Array:
+    """``D²(i) = min_j sq(j) + (i - j)²`` over the at most ``_SPARSE_SITES`` slices ``j`` along
+    ``axis`` holding a finite (< cap²) value; exact when there are no more such slices."""
+    n = sq.shape[axis]
+    others = tuple(a for a in range(sq.ndim) if a != axis)
+    has_site = jnp.any(sq < cap_sq, axis=others)
+    k = min(_SPARSE_SITES, n)
+    (sites,) = jnp.nonzero(has_site, size=k, fill_value=0)
+    site_ok = jnp.arange(k) < jnp.sum(has_site)
+    shape = [1] * sq.ndim
+    shape[axis] = n
+    i = jnp.arange(n, dtype=jnp.int32).reshape(shape)
+    best = jnp.full(sq.shape, pad_value, jnp.int32)
+    for j in range(k):
+        col = jnp.where(site_ok[j], jnp.take(sq, sites[j], axis=axis), pad_value)
+        off = i - sites[j].astype(jnp.int32)
+        best = jnp.minimum(best, jnp.expand_dims(col, axis) + off * off)
+    return best
+
+
 def _min_plus(sq: jax.Array, axis: int, pad_value: int, stop_sq: jax.Array) -> jax.Array:
     """``D²(i) = min_k sq(i+k) + k²`` along ``axis``, exact early stop at ``k² >= max D²``."""
     n = sq.shape[axis]
@@ -171,7 +194,15 @@ def squared_edt_cells(target: jax.Array, stop_cells: jax.Array | float = jnp.inf
     sq = g * g
     stop_sq = jnp.asarray(stop_cells, jnp.float32) ** 2
     for axis in range(1, len(shape)):
-        sq = _min_plus(sq, axis, pad_value, stop_sq)
+        # few slices holding a target (nearly empty windows, the loop's worst case): brute force
+        others = tuple(a for a in range(len(shape)) if a != axis)
+        n_sites = jnp.sum(jnp.any(sq < cap * cap, axis=others))
+        sq = jax.lax.cond(
+            n_sites <= _SPARSE_SITES,
+            lambda x, a=axis: _min_plus_sparse(x, a, cap * cap, pad_value),
+            lambda x, a=axis: _min_plus(x, a, pad_value, stop_sq),
+            sq,
+        )
     return jnp.moveaxis(sq, 0, scan_axis)
 
 

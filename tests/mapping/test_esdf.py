@@ -56,10 +56,13 @@ def test_matches_scipy_2d(kind: str, shape: tuple[int, int]) -> None:
 def test_matches_scipy_3d() -> None:
     rng = np.random.default_rng(3)
     shape = (24, 20, 8)
-    obstacle = blocky(shape, 0.1, rng)
     spec = esdf.EsdfSpec(size_cells=shape, resolution_m=0.2)
-    w = build_mask(spec, obstacle)
-    np.testing.assert_allclose(np.asarray(w.distance_m), scipy_signed(obstacle, 0.2), atol=1e-4)
+    sparse = np.zeros(shape, bool)
+    sparse[3, 17, 2] = sparse[20, 1, 7] = True
+    for obstacle in (blocky(shape, 0.1, rng), sparse):
+        w = build_mask(spec, obstacle)
+        ref = scipy_signed(obstacle, 0.2)
+        np.testing.assert_allclose(np.asarray(w.distance_m), ref, atol=1e-4)
 
 
 @settings(deadline=None, max_examples=15)
@@ -78,10 +81,15 @@ def test_matches_scipy_property(seed: int, frac: float) -> None:
     np.testing.assert_allclose(np.asarray(w.distance_m), scipy_signed(obstacle, RES), atol=1e-4)
 
 
-def test_nearly_empty_single_obstacle() -> None:
+@pytest.mark.parametrize("n_columns", [1, 16, 17])
+def test_nearly_empty_windows(n_columns: int) -> None:
+    """Few obstacle columns take the brute-force branch (<= 16), more the early-stop loop."""
     shape = (50, 70)
+    rng = np.random.default_rng(n_columns)
     obstacle = np.zeros(shape, bool)
-    obstacle[49, 0] = True
+    cols = rng.choice(shape[1], n_columns, replace=False)
+    rows = rng.choice(shape[0], n_columns, replace=False)
+    obstacle[rows, cols] = True  # n distinct rows and columns: n sites along either axis
     spec = esdf.EsdfSpec(size_cells=shape, resolution_m=RES)
     w = build_mask(spec, obstacle)
     np.testing.assert_allclose(np.asarray(w.distance_m), scipy_signed(obstacle, RES), atol=1e-4)
