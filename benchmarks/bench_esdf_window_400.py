@@ -1,9 +1,9 @@
 """ESDF window: exact signed EDT vs scipy.ndimage.distance_transform_edt (signed), same run.
 
 Bar (issue 3): a 400x400 window at 0.1 m with blocky obstacles (about 10 % occupied), median
-ratio ours/scipy <= 0.5. Also reported (no bar): a nearly empty 400x400 window (the worst case:
-early-stop loop's worst case, served by the sparse branch), the same with ``max_distance_m = 5``, a
-1600x1050 blocky window and a 3-D 200x200x20 blocky window.
+ratio ours/scipy <= 0.5. Also reported (no bar): a nearly empty 400x400 window (one obstacle:
+the early-stop loop's worst case, served by the brute-force sparse branch), the same with
+``max_distance_m = 5`` (truncated), a 1600x1050 blocky window and a 3-D 200x200x20 blocky window.
 
 ``python -m benchmarks.bench_esdf_window_400``
 """
