@@ -2,7 +2,8 @@
 
 Bar (issue 3): a 400x400 window at 0.1 m with blocky obstacles (about 10 % occupied), median
 ratio ours/scipy <= 0.5. Also reported (no bar): a nearly empty 400x400 window (one obstacle:
-the early-stop loop's worst case, served by the brute-force sparse branch), the same with
+the early-stop loop's worst case, served by the brute-force sparse branch), 20 scattered
+cells (more than the sparse branch takes: the loop), the nearly empty one with
 ``max_distance_m = 5`` (truncated), a 1600x1050 blocky window and a 3-D 200x200x20 blocky window.
 
 ``python -m benchmarks.bench_esdf_window_400``
@@ -72,9 +73,12 @@ def main() -> None:
     main_obstacle = blocky((400, 400), 0.10, rng)
     nearly_empty = np.zeros((400, 400), bool)
     nearly_empty[3, 5] = True
+    scattered = np.zeros((400, 400), bool)  # 20 single-cell obstacles: more than 16 sites
+    scattered[rng.choice(400, 20, replace=False), rng.choice(400, 20, replace=False)] = True
     details = {
         "blocky_400": case("blocky 400x400", main_obstacle, exact, runs=21),
         "nearly_empty_400": case("nearly empty 400x400", nearly_empty, exact, runs=11),
+        "scattered_20_400": case("20 scattered cells 400x400", scattered, exact, runs=11),
         "nearly_empty_400_truncated_5m": case(
             "nearly empty 400x400, max_distance_m=5",
             nearly_empty,
