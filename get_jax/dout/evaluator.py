@@ -189,13 +189,50 @@ def rank_kernel(spec: EvaluatorSpec, params: EvaluatorParams, inputs: AdvisoryIn
     return Ranking(ranking=ranking, sorted_scores=terms.score[ranking], terms=terms)
 
 
+def _precedes(score: jax.Array, order: jax.Array, i: int, j: int) -> jax.Array:
+    """Segment j comes before segment i in D* (score, then Proposer order)."""
+    return (score[j] < score[i]) | ((score[j] == score[i]) & (order[j] < order[i]))
+
+
 def top1_kernel(spec: EvaluatorSpec, params: EvaluatorParams, inputs: AdvisoryInputs) -> jax.Array:
-    """D*_0 only (the direction the robot takes), same tie rule as :func:`rank_kernel`. () int32."""
+    """D*_0 only (the direction the robot takes), same tie rule as :func:`rank_kernel`. () int32.
+
+    An unrolled pass over the N segments (elementwise under vmap; XLA's CPU reductions over
+    11 candidates are slow, DESIGN section 7).
+    """
     terms = score_kernel(spec, params, inputs)
-    best = jnp.min(terms.score)
-    big = jnp.int32(spec.num_segments)
-    key = jnp.where(terms.score == best, inputs.order.astype(jnp.int32), big)
-    return jnp.argmin(key).astype(jnp.int32)
+    score, order = terms.score, inputs.order
+    best_s, best_o, best_i = score[0], order[0], jnp.int32(0)
+    for i in range(1, spec.num_segments):
+        better = (score[i] < best_s) | ((score[i] == best_s) & (order[i] < best_o))
+        best_s = jnp.where(better, score[i], best_s)
+        best_o = jnp.where(better, order[i], best_o)
+        best_i = jnp.where(better, jnp.int32(i), best_i)
+    return best_i
+
+
+def rank_by_counting_kernel(
+    spec: EvaluatorSpec, params: EvaluatorParams, inputs: AdvisoryInputs
+) -> jax.Array:
+    """D* (N,) int32 like :func:`rank_kernel`, by counting predecessors (N^2 elementwise
+    comparisons, no sort): fast when vmapped over many decisions and weights."""
+    terms = score_kernel(spec, params, inputs)
+    n = spec.num_segments
+    score, order = terms.score, inputs.order
+    pos = []
+    for i in range(n):
+        c = jnp.int32(0)
+        for j in range(n):
+            if j != i:
+                c = c + _precedes(score, order, i, j).astype(jnp.int32)
+        pos.append(c)
+    ranking = []
+    for k in range(n):
+        r = jnp.int32(0)
+        for i in range(n):
+            r = r + jnp.where(pos[i] == k, jnp.int32(i), jnp.int32(0))
+        ranking.append(r)
+    return jnp.stack(ranking)
 
 
 _DECISIONS = AdvisoryInputs(0, 0, 0, 0, 0, 0)
@@ -220,9 +257,7 @@ def rank_batch_kernel(
     spec: EvaluatorSpec, params: EvaluatorParams, inputs: AdvisoryInputs
 ) -> jax.Array:
     """D* (W, T, N) int32 for W weight vectors x T decisions."""
-    return _over_weights_and_decisions(lambda s, p, x: rank_kernel(s, p, x).ranking)(
-        spec, params, inputs
-    )
+    return _over_weights_and_decisions(rank_by_counting_kernel)(spec, params, inputs)
 
 
 def top1_batch_kernel(

@@ -208,8 +208,13 @@ def test_batched_over_weights_and_decisions_matches_single():
     rng = np.random.default_rng(2)
     t, w = 7, 5
     order, d, cover, overlap, yaw, prev = random_inputs(rng, t=t)
+    d[1, 3] = np.nan  # an invalid segment ranks last in the batched kernels too
+    d[2, :4] = 0.5  # equal scores when w_order = 0 below: ties by Proposer order
+    yaw[2, :4] = yaw[2, 0]
+    cover[2, :4], overlap[2, :4] = cover[2, 0], overlap[2, 0]
     inputs = to_inputs(order, d, cover, overlap, yaw, prev)
     weights = rng.uniform(0, 10, (w, 4))
+    weights[0, 0] = 0.0
     params = EvaluatorParams.stack(weights, rng.uniform(0.5, 2.0, w))
     scores = np.asarray(score_batch(SPEC, params, inputs))
     ranks = np.asarray(rank_batch(SPEC, params, inputs))
@@ -234,6 +239,7 @@ def test_batched_over_weights_and_decisions_matches_single():
         prev,
     )
     np.testing.assert_allclose(scores, ref, rtol=1e-4, atol=1e-3)
+    assert np.all(ranks[:, 1, -1] == 3) and np.all(np.isinf(scores[:, 1, 3]))
 
 
 def test_bad_shapes_and_params_are_refused():
