@@ -556,6 +556,7 @@ def unexplored_regions(
 # ---------------------------------------------------------------------------------------------
 # Thin shell
 
+# ``update_roadmap`` donates its ``state`` argument (the raster is not copied): do not reuse it.
 update_roadmap = jax.jit(update_roadmap_kernel, static_argnums=0, donate_argnums=2)
 sample_free_candidates_jit = jax.jit(sample_free_candidates, static_argnums=(0, 5))
 scan_free_ranges_jit = jax.jit(scan_free_ranges, static_argnums=0)

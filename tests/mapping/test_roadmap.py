@@ -9,6 +9,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from get_jax.mapping import roadmap as rm
 from get_jax.mapping.grid2d import FREE, OCCUPIED, UNKNOWN, Grid2D
@@ -315,3 +317,40 @@ def test_config_group_instantiates() -> None:
             node = hydra.compose(config_name="roadmap/default").roadmap
     spec, params = rm.config_to_spec_params(node)
     assert spec.max_nodes > 0 and params.node_spacing_m > 0
+
+
+@settings(deadline=None, max_examples=10)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    bad=st.sampled_from([np.nan, np.inf, -np.inf]),
+)
+def test_invariants_under_random_motion_and_bad_values(seed: int, bad: float) -> None:
+    rng = np.random.default_rng(seed)
+    values = np.where(rng.random((100, 100)) < 0.05, OCCUPIED, FREE).astype(np.int8)
+    grid = Grid2D(values=jnp.asarray(values), origin_xy_m=jnp.zeros(2), resolution_m=0.1)
+    spec = rm.RoadmapSpec(max_nodes=16, max_edges=24, explored_size_cells=(50, 50))
+    state = rm.init_roadmap(spec, jnp.zeros(2))
+    pos = np.array([5.0, 5.0])
+    for _ in range(8):
+        pos = np.clip(pos + rng.normal(0, 0.8, 2), 0.5, 9.5)
+        robot = np.where(rng.random(2) < 0.15, bad, pos)
+        cands = rng.uniform(0, 10, (6, 2))
+        cands[rng.random((6, 2)) < 0.2] = bad
+        state = rm.update_roadmap(
+            spec,
+            PARAMS,
+            state,
+            grid,
+            jnp.asarray(robot, jnp.float32),
+            jnp.asarray(cands, jnp.float32),
+            jnp.asarray(rng.random(6) < 0.8),
+        )
+    n = int(state.n_nodes)
+    assert np.all(np.isfinite(np.asarray(state.nodes_xy_m)[:n]))
+    assert int(state.n_edges) <= spec.max_edges and n <= spec.max_nodes
+    m = int(state.n_edges)
+    edges = np.asarray(state.edges)[:m]
+    assert np.all((edges >= 0) & (edges < n))
+    nodes = np.asarray(state.nodes_xy_m)[:n]
+    d = np.linalg.norm(nodes[:, None] - nodes[None], axis=-1) + np.eye(n) * 1e9
+    assert n < 2 or d.min() >= 1.0 - 1e-5
