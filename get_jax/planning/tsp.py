@@ -375,19 +375,12 @@ def _local_search_nb(c: np.ndarray, restarts: int, iterations: int, seed: int):
             last = nxt
         _descend(ce, cur, fwd, bwd, tmp)
         cur_cost = _path_cost(ce, cur)
-        for _ in range(iterations):
+        for it in range(iterations):
             trial[:] = cur
-            if n >= 3:  # random segment exchange (double bridge) on the interior 1..n
-                cuts = np.sort(np.random.choice(n, 3, replace=False))  # noqa: NPY002
-                i = cuts[0] + 1
-                j = cuts[1]
-                k = cuts[2]
-                if j < i:
-                    j = i
-                if k <= j:
-                    k = j + 1
-                if k <= n:
-                    _exchange(trial, i, j, k, tmp)
+            # kick: one random segment exchange (double bridge), two on odd iterations
+            for _k in range(1 + (it & 1) if n >= 2 else 0):
+                cuts = np.sort(np.random.choice(n + 1, 3, replace=False))  # noqa: NPY002
+                _exchange(trial, cuts[0] + 1, cuts[1], cuts[2], tmp)  # 1 <= i <= j < k <= n
             _descend(ce, trial, fwd, bwd, tmp)
             t_cost = _path_cost(ce, trial)
             if t_cost <= cur_cost:
