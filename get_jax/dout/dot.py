@@ -400,11 +400,13 @@ def tasks_to_convergence(
     calls_per_decision: np.ndarray,
     task_of_decision: np.ndarray,
     floor: float,
-    tol: float = 0.25,
+    tol: float | None = None,
     window: int = 3,
 ) -> int:
     """First task (1-based) from which the mean calls per decision over every later window of
-    ``window`` tasks stays within ``floor + tol``; ``num_tasks + 1`` if it never settles."""
+    ``window`` tasks stays within ``floor + tol`` (default ``tol = max(0.25, 0.15 * floor)``);
+    ``num_tasks + 1`` if it never settles."""
+    tol = max(0.25, 0.15 * floor) if tol is None else tol
     calls = np.asarray(calls_per_decision, np.float64)
     tasks = np.asarray(task_of_decision)
     ids = np.unique(tasks)

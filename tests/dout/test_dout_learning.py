@@ -1,0 +1,61 @@
+import csv
+import json
+from pathlib import Path
+
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from experiments.dout_learning import run_learning
+from get_jax.dout.sequence import synthetic_sequence
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+
+
+def config(tmp_path, *overrides):
+    with initialize_config_dir(str(CONFIGS), version_base=None):
+        cfg = compose(
+            config_name="dout_learning",
+            overrides=[
+                f"out_dir={tmp_path}",
+                "sequence.num_tasks=4",
+                "sequence.decisions_per_task=4",
+                *overrides,
+            ],
+        )
+    return OmegaConf.to_container(cfg, resolve=True)
+
+
+def test_writes_learning_curve_png_csv_and_records(tmp_path):
+    summary = run_learning(config(tmp_path))
+    for name in ("learning_curve.png", "calls_per_task.png"):
+        assert (tmp_path / name).read_bytes()[:4] == b"\x89PNG"
+    rows = list(csv.DictReader((tmp_path / "learning_curve.csv").open()))
+    assert len(rows) == 2 * 16 and {r["variant"] for r in rows} == {"learning_on", "learning_off"}
+    assert set(rows[0]) >= {"decision", "task", "cosine_similarity", "kendall_tau", "calls"}
+    recs = [
+        json.loads(x) for x in (tmp_path / "records_learning_on.jsonl").read_text().splitlines()
+    ]
+    assert len(recs) == 16 and recs[0]["prompt_version"] == "dout-v1" and "evaluation" in recs[0]
+    assert (tmp_path / "records_dot.jsonl").exists() and (tmp_path / "sequence.npz").exists()
+    assert summary["sequence"]["synthetic"] and set(summary["tasks_to_convergence"]) == {
+        "dout_learning_on",
+        "dout_learning_off",
+        "dot",
+    }
+    assert json.loads((tmp_path / "summary.json").read_text()) == summary
+
+
+def test_runs_on_a_recorded_sequence(tmp_path):
+    path = synthetic_sequence(2, 2, 3, scene="buildings").save(tmp_path / "rec.npz")
+    out = tmp_path / "out"
+    summary = run_learning(
+        config(
+            out,
+            f"sequence.path={path}",
+            "sequence.decisions_per_task=3",
+            "dot=false",
+            "variants=[learning_on]",
+        )
+    )
+    assert summary["sequence"]["decisions"] == 6 and summary["sequence"]["tasks"] == 2
+    assert not (out / "sequence.npz").exists()
