@@ -193,6 +193,16 @@ def init_state(spec: OctoMapSpec, params: OctoMapParams | None = None) -> OctoMa
     )
 
 
+def config_to_spec_params(cfg: Any) -> tuple[OctoMapSpec, OctoMapParams]:
+    """``(OctoMapSpec, OctoMapParams)`` from a mapping with ``spec`` and ``params`` entries
+    (``configs/octomap/*.yaml``); lists become tuples; unknown keys raise TypeError."""
+    spec = dict(cfg["spec"])
+    for k in ("origin_m", "extent_m", "window_blocks", "buckets"):
+        if k in spec:
+            spec[k] = tuple(spec[k])
+    return OctoMapSpec(**spec), OctoMapParams(**dict(cfg.get("params", {}) or {}))
+
+
 # --------------------------------------------------------------------------- host set-up
 
 
