@@ -4,8 +4,10 @@ ranking -> feedback (paper Sec. "Diagram of Unified Thought", appendix "Criteria
 :func:`dout_decide` never stalls or crashes on a Proposer fault: a transport fault the Proposer
 could not retry away, an exhausted time budget, or ``max_mandatory_retries`` violated replies all
 end in the documented fallback: the Evaluator ranks :func:`criteria.default_order` (heading
-first, then outward), and the record says why (``fallback_reason``). Bad *sensor* inputs (NaN) are
-the Evaluator's business (its ``nan_policy``).
+first, then outward), and the record says why (``fallback_reason``). An exception raised by the
+proposer is such a fault too (``proposer_error:proposer_exception``), except
+:class:`protocol.ProposerFatal` (e.g. a replay that diverged from its cassette), which
+propagates. Bad *sensor* inputs (NaN) are the Evaluator's business (its ``nan_policy``).
 
 Records are plain dicts (``DecisionRecord.to_dict()``), JSON-serialisable; the shell writes them
 as JSONL, the kernels never do.
@@ -25,10 +27,12 @@ from get_jax.dout.evaluator import Evaluation, Evaluator
 from get_jax.dout.metrics import cosine_similarity, kendall_tau
 from get_jax.dout.protocol import (
     BUDGET_EXHAUSTED,
+    PROPOSER_EXCEPTION,
     TEXT_FAULTS,
     EvaluatorFeedback,
     FeedbackMemory,
     Proposer,
+    ProposerFatal,
     ProposerObservation,
     ProposerReply,
     Task,
@@ -42,6 +46,7 @@ class LoopConfig:
     max_mandatory_retries: int = 3  # re-asks after a mandatory violation (so at most 1+this calls)
     decision_budget_s: float | None = None  # wall-time budget of all proposer calls; None: none
     max_reply_chars: int = 8000  # longer replies are an anomaly
+    catch_proposer_exceptions: bool = True  # a proposer exception -> fallback (ProposerFatal: no)
 
     @staticmethod
     def from_config(cfg: Mapping[str, Any]) -> LoopConfig:
@@ -133,7 +138,19 @@ def dout_decide(
         if deadline is not None and time.monotonic() >= deadline:
             fallback = BUDGET_EXHAUSTED
             break
-        reply = proposer.propose(task, observation, memory, deadline=deadline)
+        try:
+            reply = proposer.propose(task, observation, memory, deadline=deadline)
+        except ProposerFatal:
+            raise
+        except Exception as e:  # a broken proposer must not stop the robot
+            if not config.catch_proposer_exceptions:
+                raise
+            reply = ProposerReply(
+                text=None,
+                calls=0,
+                error=PROPOSER_EXCEPTION,
+                error_detail=f"{type(e).__name__}: {str(e)[:200]}",
+            )
         if reply.error is not None and reply.error not in TEXT_FAULTS:
             attempts.append(reply)
             fallback = f"proposer_error:{reply.error}"

@@ -26,6 +26,7 @@ refusal / content_filter    refusal        give up
 ``finish_reason="length"``  truncated      text returned, judged by the mandatory criteria
 reply over max_reply_chars  too_long       text returned, judged by the mandatory criteria
 budget spent                budget_exhausted give up
+any other client exception  client_error   give up
 =========================== ============== ===================================================
 
 "Give up" returns a :class:`ProposerReply` with ``error`` set; the loop then falls back to the
@@ -53,6 +54,7 @@ from get_jax.dout.protocol import (
     AUTH,
     BAD_REQUEST,
     BUDGET_EXHAUSTED,
+    CLIENT_ERROR,
     CONNECTION,
     EMPTY_CHOICES,
     INVALID_BODY,
@@ -298,6 +300,8 @@ class OpenAIProposer:
             return fail(CONNECTION, f"{type(e).__name__}: {e}")
         except (ValueError, oa.APIResponseValidationError) as e:  # JSONDecodeError is a ValueError
             return fail(INVALID_BODY, f"the body is not a chat completion ({type(e).__name__})")
+        except Exception as e:  # any other client failure is a defined, non-retried outcome
+            return fail(CLIENT_ERROR, f"{type(e).__name__}: {str(e)[:200]}")
 
         if not hasattr(resp, "choices"):
             return fail(INVALID_BODY, f"the body is not a chat completion: {str(resp)[:80]!r}")

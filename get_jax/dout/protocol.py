@@ -30,6 +30,8 @@ TRUNCATED = "truncated"
 REFUSAL = "refusal"
 TOO_LONG = "too_long"
 BUDGET_EXHAUSTED = "budget_exhausted"
+CLIENT_ERROR = "client_error"
+PROPOSER_EXCEPTION = "proposer_exception"
 # Faults where the reply still has text the mandatory check should judge (with feedback).
 TEXT_FAULTS = (TRUNCATED, TOO_LONG)
 
@@ -97,6 +99,11 @@ class ProposerReply:
         d["usage"] = Usage(**d.get("usage", {}))
         fields = {f.name for f in dataclasses.fields(ProposerReply)}
         return ProposerReply(**{k: v for k, v in d.items() if k in fields})
+
+
+class ProposerFatal(Exception):
+    """Raised by a proposer for errors the decision loop must not swallow (e.g. a replayed run
+    that diverged from its cassette)."""
 
 
 @runtime_checkable

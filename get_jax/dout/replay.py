@@ -25,13 +25,20 @@ from typing import Any
 import numpy as np
 
 from get_jax.dout.prompts import PromptTemplate, build_prompt, request_key
-from get_jax.dout.protocol import FeedbackMemory, Proposer, ProposerObservation, ProposerReply, Task
+from get_jax.dout.protocol import (
+    FeedbackMemory,
+    Proposer,
+    ProposerFatal,
+    ProposerObservation,
+    ProposerReply,
+    Task,
+)
 from get_jax.io import atomic_write_text
 
 CASSETTE_MISS = "cassette_miss"
 
 
-class CassetteMiss(KeyError):
+class CassetteMiss(ProposerFatal, KeyError):
     """The replayed run asked something the cassette does not hold."""
 
 

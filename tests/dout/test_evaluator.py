@@ -57,8 +57,8 @@ def test_paper_config_loads_with_readable_names():
     from hydra import compose, initialize_config_dir
 
     with initialize_config_dir(str(CONFIGS), version_base=None):
-        cfg = compose(config_name="evaluator/paper")
-    ev = Evaluator.from_config(cfg.evaluator if "evaluator" in cfg else cfg)
+        cfg = compose(config_name=None, overrides=["+evaluator=paper"])
+    ev = Evaluator.from_config(cfg.evaluator)
     p = ev.params
     got = (float(p.w_order), float(p.w_safety), float(p.w_revisit), float(p.w_turn))
     assert got == PAPER

@@ -11,6 +11,7 @@ from get_jax.dout.protocol import (
     TRUNCATED,
     FeedbackMemory,
     Proposer,
+    ProposerFatal,
     ProposerObservation,
     ProposerReply,
     Task,
@@ -134,3 +135,27 @@ def test_nan_inputs_raise_clearly():
     d[2] = np.nan
     with pytest.raises(ValueError, match="obstacle_distance_m"):
         decide(Scripted([GOOD]), d=d)
+
+
+class Broken:
+    name = "broken"
+
+    def propose(self, task, observation, memory, deadline=None):
+        raise RuntimeError("bug in the proposer")
+
+
+def test_proposer_exception_falls_back_unless_fatal():
+    res, _ = decide(Broken())
+    assert res.record.fallback_reason == "proposer_error:proposer_exception"
+    assert "bug in the proposer" in res.record.attempts[0]["error_detail"]
+    with pytest.raises(RuntimeError):
+        decide(Broken(), cfg=LoopConfig(catch_proposer_exceptions=False))
+
+    class Fatal:
+        name = "fatal"
+
+        def propose(self, task, observation, memory, deadline=None):
+            raise ProposerFatal("diverged")
+
+    with pytest.raises(ProposerFatal):
+        decide(Fatal())

@@ -241,8 +241,8 @@ def test_every_profile_instantiates(name, monkeypatch):
     for env in ("OPENAI_API_KEY", "MOONSHOT_API_KEY", "GEMINI_API_KEY"):
         monkeypatch.setenv(env, "sk-test")
     with initialize_config_dir(str(CONFIGS), version_base=None):
-        cfg = compose(config_name=f"proposer/{name}")
-    cfg = OmegaConf.to_container(cfg.proposer if "proposer" in cfg else cfg, resolve=True)
+        cfg = compose(config_name=None, overrides=[f"+proposer={name}"])
+    cfg = OmegaConf.to_container(cfg.proposer, resolve=True)
     p = make_proposer(cfg)
     assert p.name == cfg["name"]
     if cfg["kind"] == "openai":

@@ -63,3 +63,24 @@ def test_bad_cassettes(tmp_path):
         ReplayProposer(bad)
     with pytest.raises(ValueError):
         ReplayProposer(bad, mode="record")
+
+
+def test_replay_profile_instantiates(tmp_path):
+    from pathlib import Path
+
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from get_jax.dout.factory import make_proposer
+
+    seq = synthetic_sequence(5, 1, 2)
+    cassette = tmp_path / "c.jsonl"
+    run(ReplayProposer(cassette, mode="record", inner=SimulatedProposer()), seq)
+    configs = Path(__file__).resolve().parents[2] / "configs"
+    with initialize_config_dir(str(configs), version_base=None):
+        cfg = compose(
+            config_name=None, overrides=["+proposer=replay", f"proposer.cassette={cassette}"]
+        )
+    p = make_proposer(OmegaConf.to_container(cfg.proposer, resolve=True))
+    assert isinstance(p, ReplayProposer) and p.mode == "replay"
+    assert len(run(p, seq)) == 2
