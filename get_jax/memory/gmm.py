@@ -289,15 +289,16 @@ def log_density(gmm: GMM, points_m: jax.Array, chunk: int = 32768) -> jax.Array:
     x = jnp.asarray(points_m)
     dtype = jnp.promote_types(x.dtype, jnp.float32)
     x = x.astype(dtype)
-    chol = jnp.linalg.cholesky(gmm.cov_m2.astype(dtype))  # (M, k, k) lower
-    eye = jnp.broadcast_to(jnp.eye(k, dtype=dtype), chol.shape)
+    eye = jnp.broadcast_to(jnp.eye(k, dtype=dtype), gmm.cov_m2.shape)
+    valid3 = gmm.valid[:, None, None]
+    chol = jnp.linalg.cholesky(jnp.where(valid3, gmm.cov_m2.astype(dtype), eye))  # (M, k, k)
     inv_l = jax.lax.linalg.triangular_solve(chol, eye, left_side=True, lower=True)
     log_det_half = jnp.sum(jnp.log(jnp.diagonal(chol, axis1=-2, axis2=-1)), axis=-1)
     w = gmm.weight.astype(dtype)
     log_w = jnp.where(gmm.valid, jnp.log(jnp.where(gmm.valid, w, 1.0)), -jnp.inf)
     const = log_w - log_det_half - 0.5 * k * math.log(2.0 * math.pi)  # (M,)
     const = jnp.where(gmm.valid, const, -jnp.inf)
-    mu = gmm.mean_m.astype(dtype)
+    mu = jnp.where(gmm.valid[:, None], gmm.mean_m.astype(dtype), 0.0)  # invalid slots: inert
 
     def block(xb: jax.Array) -> jax.Array:
         d = [xb[:, j : j + 1] - mu[None, :, j] for j in range(k)]  # k × (B, M)

@@ -66,11 +66,13 @@ def encode(maps: TaskMaps) -> bytes:
     classes = {}
     for i, name in enumerate(maps.class_names):
         layer = jax.tree.map(lambda a, i=i: np.asarray(a[i]), maps.layers)
-        classes[name] = {
-            "weight": layer.weight.astype(np.float32).tolist(),
-            "mean_m": layer.mean_m.astype(np.float32).tolist(),
-            "cov_m2": layer.cov_m2.astype(np.float32).tolist(),
-            "valid": layer.valid.astype(bool).tolist(),
+        valid = layer.valid.astype(bool)
+        eye = np.broadcast_to(np.eye(maps.spec.dim, dtype=np.float32), layer.cov_m2.shape)
+        classes[name] = {  # invalid slots are written as (0, 0, I): stale values never persist
+            "weight": np.where(valid, layer.weight, 0).astype(np.float32).tolist(),
+            "mean_m": np.where(valid[:, None], layer.mean_m, 0).astype(np.float32).tolist(),
+            "cov_m2": np.where(valid[:, None, None], layer.cov_m2, eye).astype(np.float32).tolist(),
+            "valid": valid.tolist(),
             "n_updates": int(layer.n_updates),
             "n_overflow": int(layer.n_overflow),
         }

@@ -272,6 +272,16 @@ def test_log_density_empty_layer_is_minus_inf_not_nan():
     spec = G.GMMSpec(capacity=4, dim=3)
     out = np.asarray(G.log_density_jit(G.empty(spec), jnp.zeros((5, 3))))
     assert np.all(out == -np.inf)
+    # garbage in invalid slots (zero / NaN covariance and mean) must not leak into the density
+    g = G.add_observation_jit(spec, G.GMMParams(), G.empty(spec), np.ones(3), 1.0)
+    j = int(np.argmin(np.asarray(g.valid)))
+    junk = dataclasses.replace(
+        g, cov_m2=g.cov_m2.at[j].set(0.0), mean_m=g.mean_m.at[j].set(jnp.nan)
+    )
+    pts = jnp.asarray(np.random.default_rng(0).uniform(0, 2, (6, 3)), jnp.float32)
+    np.testing.assert_array_equal(
+        np.asarray(G.log_density_jit(junk, pts)), np.asarray(G.log_density_jit(g, pts))
+    )
 
 
 def test_stacked_layers_vmap_and_no_recompile():
