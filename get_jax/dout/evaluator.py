@@ -314,8 +314,10 @@ class Evaluation:
 class Evaluator:
     """Shell around :data:`evaluate`: validates inputs, applies the NaN policy, returns NumPy.
 
-    ``nan_policy="raise"`` (default): a NaN input raises ``ValueError`` naming the field and the
-    segments. ``"last"``: those segments are ranked last and reported in ``Evaluation.invalid``.
+    ``nan_policy="raise"`` (default): a non-finite input (NaN anywhere; +-inf anywhere except a
+    +inf obstacle distance, which means "no obstacle") raises ``ValueError`` naming the field and
+    the segments. ``"last"``: those segments are ranked last and reported in
+    ``Evaluation.invalid``.
     """
 
     def __init__(
@@ -363,19 +365,17 @@ class Evaluator:
         order = order_from_propositions(propositions)
         if order.shape != (n,):
             raise ValueError(f"propositions must name {n} segments, got {order.shape[0]}")
-        bad = {
-            k: np.flatnonzero(np.isnan(np.asarray(v))).tolist()
-            for k, v in arrays.items()
-            if np.isnan(np.asarray(v, np.float64)).any()
-        }
-        if np.any(np.asarray(obstacle_distance_m, np.float64) == -np.inf):
-            bad["obstacle_distance_m(-inf)"] = np.flatnonzero(
-                np.asarray(obstacle_distance_m, np.float64) == -np.inf
-            ).tolist()
+        bad: dict[str, list[int]] = {}
+        for k, v in arrays.items():
+            a = np.asarray(v, np.float64)
+            # +inf distance means "no obstacle in the sector" and is valid; nothing else is.
+            ok = ~np.isnan(a) & (a != -np.inf) if k == "obstacle_distance_m" else np.isfinite(a)
+            if not ok.all():
+                bad[k] = np.flatnonzero(~ok).tolist()
         if not np.isfinite(prev_heading_rad):
             bad["prev_heading_rad"] = list(range(n))
         if bad and self.nan_policy == "raise":
-            raise ValueError(f"non-finite evaluator inputs (field: segments): {bad}")
+            raise ValueError(f"non-finite evaluator inputs (field: segment indices): {bad}")
         return AdvisoryInputs(
             order=jnp.asarray(order),
             prev_heading_rad=jnp.asarray(prev_heading_rad, jnp.float32),

@@ -244,6 +244,20 @@ def test_batched_over_weights_and_decisions_matches_single():
 
 def test_bad_shapes_and_params_are_refused():
     ev = Evaluator()
+    ok = dict(
+        obstacle_distance_m=np.full(N, np.inf),
+        cover_area_m2=np.ones(N),
+        overlap_area_m2=np.ones(N),
+        segment_yaw_rad=np.zeros(N),
+    )
+    ev.make_inputs(list(range(N)), prev_heading_rad=0.0, **ok)  # +inf distance is fine
+    for k in ("cover_area_m2", "overlap_area_m2", "segment_yaw_rad"):
+        bad = dict(ok)
+        bad[k] = np.where(np.arange(N) == 2, np.inf, ok[k])
+        with pytest.raises(ValueError, match=k):
+            ev.make_inputs(list(range(N)), prev_heading_rad=0.0, **bad)
+    with pytest.raises(ValueError, match="prev_heading_rad"):
+        ev.make_inputs(list(range(N)), prev_heading_rad=float("nan"), **ok)
     with pytest.raises(ValueError, match="obstacle_distance_m"):
         ev.make_inputs(list(range(N)), np.zeros(3), np.ones(N), np.ones(N), np.zeros(N), 0.0)
     with pytest.raises(ValueError, match="permutation"):
