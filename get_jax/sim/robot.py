@@ -9,8 +9,9 @@ error ``(e_x, e_y)`` in the robot frame. Without a trajectory ``(v_mps, omega_ra
 directly; ``stop`` brakes at the acceleration limit.
 
 Collisions: the robot is a disc of ``radius_m``; a step that would overlap a static obstacle
-(an interval in the robot's height band) or a moving agent is not taken, the robot stops, and
-one collision is counted per contact episode (not per control tick).
+(an interval in the robot's height band; conservative at the grid resolution) or a moving agent
+is not taken, the robot stops (it may still turn in place), and one collision is counted per
+contact episode, which ends once the robot is ``CONTACT_RELEASE_M`` clear again.
 """
 
 from __future__ import annotations
@@ -111,15 +112,20 @@ def control(
     v_r = float(np.hypot(*v_ref_xy))
     if v_r < 1e-6:
         dist = float(np.hypot(dx, dy))
-        if dist < 0.05:
+        if dist < 0.1:
             return 0.0, 0.0
         heading_err = _wrap(np.arctan2(dy, dx) - state.yaw_rad)
         v = spec.k_x * ex if abs(heading_err) < np.pi / 3 else 0.0
+        v = min(v, float(np.sqrt(2.0 * spec.max_accel_mps2 * dist)))
         return v, spec.k_yaw * heading_err
     yaw_r = np.arctan2(v_ref_xy[1], v_ref_xy[0])
     eyaw = _wrap(yaw_r - state.yaw_rad)
     v = v_r * np.cos(eyaw) + spec.k_x * ex
     omega = omega_ref + v_r * (spec.k_y * ey + spec.k_yaw * np.sin(eyaw))
+    # brake in time for the end of the reference (no overshoot at the acceleration limit)
+    end_xy = np.asarray(cmd.trajectory_xy_m[-1], np.float64)
+    d_end = float(np.hypot(end_xy[0] - state.x_m, end_xy[1] - state.y_m))
+    v = min(v, float(np.sqrt(2.0 * spec.max_accel_mps2 * d_end)))
     return float(v), float(omega)
 
 
@@ -134,6 +140,9 @@ def limit(spec: RobotSpec, state: RobotState, v: float, omega: float, dt: float)
     return v, omega
 
 
+CONTACT_RELEASE_M = 0.1  # a contact ends once the robot is this much farther than its radius
+
+
 class Robot:
     """Integrates the base through a scene, checking collisions every control tick."""
 
@@ -142,17 +151,20 @@ class Robot:
         self.scene = scene
         self.clearance_m = scene.clearance_map(spec.height_m)
 
-    def static_free(self, xy: np.ndarray) -> bool:
+    def static_clearance(self, xy: np.ndarray) -> float:
+        """A lower bound of the distance from ``xy`` to static obstacles (the cell centre's
+        clearance minus the offset from the centre: distances are 1-Lipschitz)."""
         w = self.scene.world
         c = w.world_to_cell(xy)
         nx, ny = w.shape
         if not (0 <= c[0] < nx and 0 <= c[1] < ny):
-            return False
-        return bool(self.clearance_m[c[0], c[1]] >= self.spec.radius_m)
+            return 0.0
+        centre = w.origin_xy_m + (c + 0.5) * w.resolution_m
+        return float(self.clearance_m[c[0], c[1]]) - float(np.hypot(*(xy - centre)))
 
-    def dynamic_free(self, xy: np.ndarray, t: float) -> bool:
+    def dynamic_clearance(self, xy: np.ndarray, t: float) -> float:
         ag = self.scene.agents
-        return ag.n == 0 or bool(np.min(ag.distance_to(t, xy)) >= self.spec.radius_m)
+        return float(np.min(ag.distance_to(t, xy))) if ag.n else np.inf
 
     def advance(
         self, state: RobotState, cmd: Command | None, t0: float, duration_s: float
@@ -175,13 +187,14 @@ class Robot:
             v, w = limit(sp, st, v, w, dt)
             yaw_mid = st.yaw_rad + 0.5 * w * dt
             nxt = np.array([st.x_m + v * dt * np.cos(yaw_mid), st.y_m + v * dt * np.sin(yaw_mid)])
-            ok = self.static_free(nxt) and self.dynamic_free(nxt, t + dt)
-            if ok:
+            clear = min(self.static_clearance(nxt), self.dynamic_clearance(nxt, t + dt))
+            if clear >= sp.radius_m:
                 length += abs(v) * dt
                 st.x_m, st.y_m = float(nxt[0]), float(nxt[1])
                 st.yaw_rad = _wrap(st.yaw_rad + w * dt)
                 st.v_mps, st.omega_radps = v, w
-                st.in_contact = False
+                if clear >= sp.radius_m + CONTACT_RELEASE_M:
+                    st.in_contact = False
             else:
                 if not st.in_contact:
                     collisions += 1
