@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from get_jax.dout.criteria import expected_format, format_propositions
-from get_jax.dout.protocol import FeedbackMemory, Task
+from get_jax.dout.protocol import FeedbackMemory, ProposerObservation, Task
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs" / "proposer" / "prompt"
 
@@ -168,4 +168,42 @@ def encode_panorama(rgb: Any, panorama_spec: Any, image: ImageConfig) -> bytes:
 
     return render_for_vlm(
         rgb, panorama_spec, image.width, image.height, image.format, image.quality
+    )
+
+
+def observation_from_panorama(
+    panorama_spec: Any,
+    rgb: Any,
+    mask: Any,
+    class_names: tuple[str, ...],
+    obstacle_distance_m: Any,
+    image: ImageConfig | None = None,
+    decision_id: int = 0,
+    elevation_band_rad: tuple[float, float] | None = None,
+) -> ProposerObservation:
+    """Build a :class:`ProposerObservation` from one panorama with the perception module's
+    kernels (never recomputed here): the class histogram per segment
+    (``panorama.segment_class_histogram``, (N, K)) and, when ``image`` is given, the labelled
+    image (``render.render_for_vlm``). ``obstacle_distance_m`` (N,) is
+    ``panorama.segment_obstacle_distance`` of the current scan.
+    """
+    import numpy as np
+
+    from get_jax.perception.panorama import segment_class_histogram
+
+    hist = np.asarray(
+        segment_class_histogram(
+            panorama_spec, mask, n_classes=len(class_names), elevation_band_rad=elevation_band_rad
+        ),
+        np.float32,
+    )
+    data = encode_panorama(rgb, panorama_spec, image) if image is not None else None
+    return ProposerObservation(
+        num_segments=int(panorama_spec.n_segments),
+        image=data,
+        image_mime=image.mime if image is not None else "image/jpeg",
+        class_histogram=hist,
+        class_names=tuple(class_names),
+        obstacle_distance_m=np.asarray(obstacle_distance_m, np.float32),
+        decision_id=decision_id,
     )

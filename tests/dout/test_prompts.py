@@ -52,3 +52,24 @@ def test_image_goes_through_the_perception_renderer():
     png = encode_panorama(rgb, spec, ImageConfig(width=110, height=55, format="png"))
     assert jpg[:2] == b"\xff\xd8" and png[:4] == b"\x89PNG"
     assert ImageConfig(format="png").mime == "image/png"
+
+
+def test_observation_from_panorama():
+    from get_jax.dout.prompts import observation_from_panorama
+    from get_jax.perception.panorama import PanoramaSpec
+
+    spec = PanoramaSpec(width_px=220, height_px=110, n_segments=11)
+    mask = np.full((110, 220), -1, np.int32)
+    mask[:, :20] = 1
+    obs = observation_from_panorama(
+        spec,
+        np.zeros((110, 220, 3), np.uint8),
+        mask,
+        ("road", "vehicle"),
+        np.full(11, 3.0),
+        ImageConfig(width=110, height=55),
+        decision_id=4,
+    )
+    assert obs.class_histogram.shape == (11, 2) and obs.class_histogram[0, 1] == 1.0
+    assert obs.class_histogram[5].sum() == 0.0 and obs.image[:2] == b"\xff\xd8"
+    assert obs.decision_id == 4 and obs.num_segments == 11
