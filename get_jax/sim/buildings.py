@@ -206,8 +206,9 @@ def generate_buildings(spec: SceneSpec, seed: int):
     # trees on the lawns
     n_tree = 0
     pts: list[tuple[float, float]] = []
-    lawn_rects = [(3, 3, sx - 3, y_s0 - 6), (3, y_s0 + 2 * depth + gap + 6, sx - 3, sy - 3)]
-    lawn_rects = [r for r in lawn_rects if r[2] - r[0] > 6 and r[3] - r[1] > 6]
+    # tree centres: on the lawns, canopies (2 m) clear of the paved ring around the buildings
+    lawn_rects = [(3, 2.5, sx - 3, y_s0 - 5.5), (3, y_s0 + 2 * depth + gap + 5.5, sx - 3, sy - 2.5)]
+    lawn_rects = [r for r in lawn_rects if r[2] > r[0] and r[3] > r[1]]
     for _ in range(spec.n_trees * 20):
         if n_tree >= spec.n_trees or not lawn_rects:
             break

@@ -40,6 +40,16 @@ PALETTE = {  # class name -> RGB
 }
 
 
+SHOW_THROUGH = (
+    "door",
+    "sign_building_A",
+    "sign_building_B",
+    "sign_building_C",
+    "sign_building_D",
+    "door_sign",
+)  # drawn over what is above them, last wins
+
+
 def class_colors(class_names: tuple[str, ...]) -> np.ndarray:
     """(K, 3) uint8 RGB per class (the palette above; a stable hash colour otherwise)."""
     out = np.zeros((len(class_names), 3), np.uint8)
@@ -73,6 +83,13 @@ def top_down(
         below = _top_below_roof(w, roof_id)
         cls = np.where(below[0] >= 0, below[0], cls)
         top = np.where(below[0] >= 0, below[1], top)
+    # small but telling parts show through whatever lies above them
+    cell = np.repeat(np.arange(cls.size), np.diff(w.cell_start))
+    flat = cls.ravel().copy()
+    for name in SHOW_THROUGH:
+        if name in w.class_names:
+            flat[cell[w.iv_class == w.class_names.index(name)]] = w.class_names.index(name)
+    cls = flat.reshape(cls.shape)
     colors = class_colors(w.class_names).astype(np.float32)
     img = colors[cls]
     shade = 0.75 + 0.25 * np.clip(top / max(w.top_m, 1.0), 0, 1)
