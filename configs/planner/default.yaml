@@ -27,7 +27,7 @@ trajectory:
     n_check: 10  # validation samples per segment
     n_iterations: 40  # fixed L-BFGS iterations (no gradient-norm stop)
     memory_size: 10
-    max_linesearch_steps: 12
+    linesearch_steps: 6  # step sizes 1, 1/2, ..., 1/32 tried at once per iteration
   params:
     w_smooth: 1.0
     w_collision: 200.0

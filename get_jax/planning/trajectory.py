@@ -27,9 +27,16 @@ heading follows its velocity (regularised near standstill, where a unicycle turn
 The first three control points are fixed: they encode the start position, velocity and zero
 acceleration (``p(0) = Q_1``, ``v(0) = (Q_2 - Q_0) / (2 dt)``).
 
-Optimiser. optax L-BFGS with its zoom line search, a fixed ``spec.n_iterations`` inside one jit
-(a gradient-norm stop never fires on these hinge costs; DESIGN §7). Non-finite iterates are
-rejected (the previous iterate is kept).
+Optimiser. L-BFGS directions from optax (``optax.scale_by_lbfgs``, the preconditioner inside
+``optax.lbfgs``) with a small hand-rolled backtracking line search: steps 1, 1/2, 1/4, ... (at
+most ``linesearch_steps`` evaluations) until Armijo decrease, else the step is dropped; a
+direction that is not a descent direction (the hinge costs are not convex) restarts the memory
+from steepest descent. A fixed ``spec.n_iterations`` run inside one jit (a gradient-norm stop
+never fires on these hinge costs; DESIGN §7). Why not ``optax.lbfgs``'s zoom line search: on
+the benchmark scenes (``benchmarks/bench_trajectory_refine.py``) it reached the same final
+costs (within a few percent either way) but took about 1.3× as long for its optimisation alone
+as this whole kernel (optimisation, re-allocation and validation). Non-finite trial points are
+rejected.
 
 Time re-allocation. Scaling time by ``k`` (``dt -> k dt``) scales v by 1/k, a by 1/k² and ω by
 1/k; ``k = max(1, v/v_max, sqrt(a/a_max), ω/ω_max)`` over dense samples (at most
@@ -90,7 +97,7 @@ class TrajectorySpec:
     n_check: int = 10  # validation samples per segment
     n_iterations: int = 40  # L-BFGS iterations (fixed; no early stop)
     memory_size: int = 10  # L-BFGS history
-    max_linesearch_steps: int = 12  # zoom line-search steps per iteration
+    linesearch_steps: int = 6  # most backtracking evaluations per iteration (1, 1/2, 1/4, ...)
 
     def __post_init__(self) -> None:
         if self.n_control < N_FIXED + 2:
@@ -137,35 +144,31 @@ class TrajectoryResult:
 # B-spline basis
 
 
-def _basis(n_control: int, per_segment: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(M, n) matrices giving position, d/du and d²/du² at M = (n-3)·S + 1 sample points."""
-    n_seg = n_control - 3
-    u = np.arange(per_segment, dtype=np.float64) / per_segment
-    seg = np.repeat(np.arange(n_seg), per_segment)
-    uu = np.tile(u, n_seg)
-    seg = np.append(seg, n_seg - 1)
-    uu = np.append(uu, 1.0)
-    p = np.stack([(1 - uu) ** 3, 3 * uu**3 - 6 * uu**2 + 4, -3 * uu**3 + 3 * uu**2 + 3 * uu + 1,
-                  uu**3], -1) / 6.0  # fmt: skip
-    d1 = np.stack([-((1 - uu) ** 2), 3 * uu**2 - 4 * uu, -3 * uu**2 + 2 * uu + 1, uu**2], -1) / 2
-    d2 = np.stack([1 - uu, 3 * uu - 2, 1 - 3 * uu, uu], -1)
-    mats = []
-    for w in (p, d1, d2):
-        m = np.zeros((seg.size, n_control))
-        for k in range(4):
-            np.add.at(m, (np.arange(seg.size), seg + k), w[:, k])
-        mats.append(m.astype(np.float32))
-    return mats[0], mats[1], mats[2]
+def _tap_weights(per_segment: int) -> np.ndarray:
+    """(3, 4, S + 1) weights of Q_i..Q_i+3 for p, dp/du, d²p/du² at u = k / S, k = 0..S."""
+    u = np.arange(per_segment + 1, dtype=np.float64) / per_segment
+    p = np.stack([(1 - u) ** 3, 3 * u**3 - 6 * u**2 + 4, -3 * u**3 + 3 * u**2 + 3 * u + 1, u**3])
+    d1 = np.stack([-((1 - u) ** 2), 3 * u**2 - 4 * u, -3 * u**2 + 2 * u + 1, u**2])
+    d2 = np.stack([1 - u, 3 * u - 2, 1 - 3 * u, u])
+    return np.stack([p / 6.0, d1 / 2.0, d2]).astype(np.float32)
 
 
 def evaluate(control_points: jax.Array, dt_s: jax.Array, per_segment: int):
     """Sample the curve: ((M, 2) position m, (M, 2) velocity m/s, (M, 2) accel m/s²), M=(n-3)S+1.
 
     Samples are at ``t = (i + k/S) dt`` for segment i and k = 0..S-1, plus the end ``t = T``.
+    Written as four broadcast taps (no matmul) so XLA fuses it into one loop on the CPU.
     """
-    bp, bv, ba = _basis(control_points.shape[0], per_segment)
     q = control_points
-    return bp @ q, (bv @ q) / dt_s, (ba @ q) / dt_s**2
+    n_seg = q.shape[0] - 3
+    w = jnp.asarray(_tap_weights(per_segment))  # (3, 4, S + 1)
+    taps = jnp.stack([q[k : k + n_seg] for k in range(4)])  # (4, n_seg, 2)
+    out = sum(
+        w[:, k, None, :, None] * taps[k][None, :, None, :] for k in range(4)
+    )  # (3, n_seg, S + 1, 2)
+    body = out[:, :, :per_segment].reshape(3, n_seg * per_segment, 2)
+    samples = jnp.concatenate([body, out[:, -1:, per_segment]], 1)  # (3, M, 2)
+    return samples[0], samples[1] / dt_s, samples[2] / dt_s**2
 
 
 def _yaw_rate(v: jax.Array, a: jax.Array, v_eps: jax.Array) -> jax.Array:
@@ -254,36 +257,53 @@ def refine_kernel(
         q = jnp.concatenate([fixed, free], 0)
         return trajectory_cost(spec, params, esdf_spec, window, q, dt, goal)
 
-    opt = optax.lbfgs(
-        memory_size=spec.memory_size,
-        linesearch=optax.scale_by_zoom_linesearch(
-            max_linesearch_steps=spec.max_linesearch_steps, initial_guess_strategy="one"
-        ),
-    )
-    value_and_grad = optax.value_and_grad_from_state(fun)
+    value_and_grad = jax.value_and_grad(fun)
+    lbfgs = optax.scale_by_lbfgs(memory_size=spec.memory_size)
     x0 = q0[N_FIXED:]
-    cost0 = fun(x0)
     inputs_finite = jnp.all(jnp.isfinite(q0)) & jnp.isfinite(dt) & jnp.all(jnp.isfinite(goal))
+    f0, g0 = value_and_grad(x0)
 
     def step(_, carry):
-        x, state = carry
-        value, grad = value_and_grad(x, state=state)
-        grad = jnp.where(jnp.isfinite(grad), grad, 0.0)
-        updates, new_state = opt.update(grad, state, x, value=value, grad=grad, value_fn=fun)
-        new_x = optax.apply_updates(x, updates)
-        ok = jnp.all(jnp.isfinite(new_x))
-        x = jnp.where(ok, new_x, x)
-        state = jax.tree.map(lambda a, b: jnp.where(ok, a, b), new_state, state)
-        return x, state
+        x, f, g, state = carry
+        g = jnp.where(jnp.isfinite(g), g, 0.0)
+        p, new_state = lbfgs.update(g, state, x)
+        p = -p
+        slope = jnp.sum(g * p)
+        descent = slope < 0.0
+        # not a descent direction (the hinge costs are not convex): restart from steepest descent
+        g_norm = jnp.sqrt(jnp.sum(g * g))
+        p = jnp.where(descent, p, -g / jnp.maximum(g_norm, 1.0))
+        slope = jnp.where(descent, slope, -jnp.sum(g * g) / jnp.maximum(g_norm, 1.0))
+        new_state = jax.tree.map(lambda a, b: jnp.where(descent, a, b), new_state, lbfgs.init(x))
 
-    x, _ = jax.lax.fori_loop(0, spec.n_iterations, step, (x0, opt.init(x0)))
+        # backtracking (Armijo), step 1, 1/2, 1/4, ... at most linesearch_steps evaluations
+        def cond(c):
+            i, alpha, fa, _ = c
+            return (i < spec.linesearch_steps) & ~(fa <= f + 1e-4 * alpha * slope)
+
+        def body(c):
+            i, alpha, _, _ = c
+            alpha = jnp.where(i == 0, 1.0, 0.5 * alpha)
+            fa, ga = value_and_grad(x + alpha * p)
+            return i + 1, alpha, jnp.where(jnp.isfinite(fa), fa, jnp.inf), ga
+
+        init = (jnp.int32(0), jnp.float32(1.0), jnp.float32(jnp.inf), g)
+        _, alpha, fa, ga = jax.lax.while_loop(cond, body, init)
+        take = fa < f
+        x = jnp.where(take, x + alpha * p, x)
+        g = jnp.where(take, ga, g)
+        f = jnp.where(take, fa, f)
+        return x, f, g, new_state
+
+    x, cost, _, _ = jax.lax.fori_loop(0, spec.n_iterations, step, (x0, f0, g0, lbfgs.init(x0)))
+    cost0 = f0
     q = jnp.concatenate([fixed, x], 0)
-    cost = fun(x)
     finite = inputs_finite & jnp.all(jnp.isfinite(q)) & jnp.isfinite(cost)
     q = jnp.where(finite, q, jnp.where(jnp.isfinite(q0), q0, 0.0))
     dt = jnp.where(inputs_finite & (dt > 0), dt, 1.0)
 
-    _, vmax, amax, ommax, _, _ = _limits(spec, params, esdf_spec, window, q, dt)
+    # time re-allocation by k is exact: v / k, a / k², ω / k on the same geometry
+    d, vmax, amax, ommax, inside, pos = _limits(spec, params, esdf_spec, window, q, dt)
     need = jnp.maximum(
         jnp.maximum(vmax / params.v_max_mps, jnp.sqrt(amax / params.a_max_mps2)),
         ommax / params.yaw_rate_max_radps,
@@ -291,7 +311,7 @@ def refine_kernel(
     k = jnp.clip(need * 1.0001, 1.0, params.max_time_scale)
     k = jnp.where(jnp.isfinite(k), k, 1.0)
     dt_new = dt * k
-    d, vmax, amax, ommax, inside, pos = _limits(spec, params, esdf_spec, window, q, dt_new)
+    vmax, amax, ommax = vmax / k, amax / (k * k), ommax / k
     d_start = esdf_distance(esdf_spec, window, q[1][None])[0]
     min_d = jnp.min(d)
     tol = 1e-4

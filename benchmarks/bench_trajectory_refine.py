@@ -1,0 +1,132 @@
+"""B-spline trajectory refinement: 30 control points on a 400×400 ESDF, warm jit.
+
+Scenes: 5 random 40 m × 40 m windows (0.1 m) with blocky obstacles; the initial path is an A*
+path on the map inflated by 0.4 m from the window centre to a local target ~8 m away (the
+horizon is 27 × 0.3 m). Ours: ``get_jax.planning.trajectory.refine`` (40 L-BFGS iterations
+with a backtracking line search, time re-allocation and validation, in one jit). Same-run
+reference: ``optax.lbfgs`` with its zoom line search, 40 iterations of the same cost in one jit
+(optimisation only). Also reported: the final cost of scipy's L-BFGS-B (40 iterations) on the
+same cost, as a check of optimisation quality. Bar: ≤ 2 ms median (the paper reports 8.64 ms
+per refinement on a Jetson Orin NX).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from scipy import optimize
+
+from benchmarks.common import median, setup, time_ms, write_result
+from get_jax.mapping import esdf as E
+from get_jax.planning import trajectory as T
+from get_jax.planning.astar import astar, inflate_obstacles
+
+RES = 0.1
+SIZE = (400, 400)
+PAPER_MS = 8.64
+
+
+def scene(seed: int):
+    rng = np.random.default_rng(seed)
+    obs = np.zeros(SIZE, bool)
+    while obs.mean() < 0.12:
+        x, y = rng.integers(0, SIZE[0], size=2)
+        w, h = rng.integers(5, 40, size=2)
+        obs[x : x + w, y : y + h] = True
+    c = SIZE[0] // 2
+    obs[c - 10 : c + 10, c - 10 : c + 10] = False
+    ang = rng.uniform(-np.pi, np.pi)
+    goal = np.array([c + 80 * np.cos(ang), c + 80 * np.sin(ang)]).astype(int)
+    obs[goal[0] - 6 : goal[0] + 6, goal[1] - 6 : goal[1] + 6] = False
+    return obs, np.array([c, c]), goal
+
+
+def main() -> None:
+    setup()
+    es = E.EsdfSpec(size_cells=SIZE, resolution_m=RES)
+    spec, params = T.TrajectorySpec(), T.TrajectoryParams()
+    refiner = T.TrajectoryRefiner(spec, params, es)
+    ours, ref, cases = [], [], []
+    seed = 0
+    while len(cases) < 5:
+        obs, s, g = scene(seed)
+        seed += 1
+        a = astar(inflate_obstacles(obs, 4.0), s, g)
+        if not a.found:
+            continue
+        win = E.build_esdf_from_mask_jit(
+            es, E.EsdfParams(), jnp.asarray(obs), jnp.zeros(2), jnp.asarray(s * RES, jnp.float32)
+        )
+        path = (a.path_cells + 0.5) * RES
+        q0, dt, goal = T.initial_control_points(path, spec.n_control, 0.3, 0.8)
+        args = (spec, params, es, win, jnp.asarray(q0, jnp.float32), jnp.float32(dt),
+                jnp.asarray(goal, jnp.float32))  # fmt: skip
+        t_ours = time_ms(lambda args=args: T.refine(*args), runs=15, warmup=2)
+        r = jax.device_get(T.refine(*args))
+        t_shell = time_ms(lambda path=path, win=win: refiner.refine(path, win), runs=7, block=False)
+
+        fixed = jnp.asarray(q0[: T.N_FIXED], jnp.float32)
+        x0 = jnp.asarray(q0[T.N_FIXED :], jnp.float32)
+
+        def cost(x, win=win, fixed=fixed, dt=dt, goal=goal):
+            q = jnp.concatenate([fixed, x.reshape(-1, 2)], 0)
+            return T.trajectory_cost(spec, params, es, win, q, dt, goal)
+
+        @jax.jit
+        def zoom(x, cost=cost):
+            opt = optax.lbfgs(memory_size=spec.memory_size)
+            vg = optax.value_and_grad_from_state(cost)
+
+            def body(_, c):
+                x, st = c
+                v, g = vg(x, state=st)
+                u, st = opt.update(g, st, x, value=v, grad=g, value_fn=cost)
+                return optax.apply_updates(x, u), st
+
+            x, _ = jax.lax.fori_loop(0, spec.n_iterations, body, (x, opt.init(x)))
+            return x, cost(x)
+
+        t_ref = time_ms(lambda zoom=zoom, x0=x0: zoom(x0), runs=15, warmup=2)
+        zoom_cost = float(zoom(x0)[1])
+        vg = jax.jit(jax.value_and_grad(lambda x, cost=cost: cost(x)))
+
+        def fun64(x, vg=vg):
+            return tuple(np.asarray(v, np.float64) for v in vg(jnp.asarray(x, jnp.float32)))
+
+        sr = optimize.minimize(
+            fun64,
+            np.asarray(x0, np.float64).reshape(-1), jac=True, method="L-BFGS-B",
+            options=dict(maxiter=spec.n_iterations),
+        )  # fmt: skip
+        ours += t_ours
+        ref += t_ref
+        cases.append(
+            dict(seed=seed - 1, ours_ms=median(t_ours), shell_ms=median(t_shell),
+                 ref_ms=median(t_ref), valid=bool(r.valid),
+                 collision_free=not bool(int(r.status) & (T.COLLISION | T.START_IN_OBSTACLE)),
+                 problems=T.status_text(int(r.status)),
+                 cost_initial=float(r.cost_initial), cost_final=float(r.cost_final),
+                 optax_zoom_cost_final=zoom_cost, scipy_lbfgsb_cost_final=float(sr.fun),
+                 min_distance_m=float(r.min_distance_m), time_scale=float(r.time_scale))
+        )  # fmt: skip
+    ours_med = median(ours)
+    write_result(
+        "trajectory_refine",
+        ours,
+        "optax.lbfgs (zoom line search), 40 iterations of the same cost in one jit",
+        ref,
+        bar="<= 2 ms median (paper: 8.64 ms on a Jetson Orin NX)",
+        passed=bool(ours_med <= 2.0),
+        paper_ms=PAPER_MS,
+        ratio_to_paper=ours_med / PAPER_MS,
+        n_control=spec.n_control,
+        n_iterations=spec.n_iterations,
+        esdf_cells=list(SIZE),
+        cases=cases,
+    )
+
+
+if __name__ == "__main__":
+    main()
