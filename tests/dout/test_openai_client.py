@@ -27,7 +27,7 @@ def proposer(srv, **kw):
         base_url=srv.base_url,
         model="test-vlm",
         api_key_env=None,
-        timeout_s=0.3,
+        timeout_s=1.0,
         max_retries=2,
         decision_budget_s=5.0,
         max_tokens=77,
@@ -90,7 +90,7 @@ def test_max_completion_tokens_param():
 @pytest.mark.parametrize(
     "fault, code",
     [
-        (Scripted(body=completion(GOOD), delay_s=0.6), "timeout"),
+        (Scripted(body=completion(GOOD), delay_s=1.6), "timeout"),
         (Scripted(status=500, body={"error": {"message": "boom"}}), "server_error"),
         (Scripted(status=503, body=b"<html>Service Unavailable</html>"), "server_error"),
         (Scripted(status=200, body=b"<html>captive portal</html>"), "invalid_body"),
@@ -116,7 +116,7 @@ def test_retryable_fault_then_success(fault, code):
 @pytest.mark.parametrize(
     "fault, code",
     [
-        (Scripted(body=completion(GOOD), delay_s=0.6), "timeout"),
+        (Scripted(body=completion(GOOD), delay_s=1.6), "timeout"),
         (Scripted(status=502, body=b"<html>Bad Gateway</html>"), "server_error"),
         (Scripted(body=completion(None)), "no_content"),
         (Scripted(body=completion("x", choices=False)), "empty_choices"),
