@@ -28,3 +28,4 @@ identify_class: door_sign
 time_budget_s: 900.0
 success_radius_m: 2.5
 min_start_distance_m: 40.0
+identify_range_m: 4.0  # door signs are read only near the door

@@ -127,6 +127,23 @@ class EpisodeInfo:
         }
 
 
+def _check_command(cmd: Command) -> None:
+    if not isinstance(cmd, Command):
+        raise TypeError(f"step() needs a get_jax.types.Command, got {type(cmd).__name__}")
+    if not (np.isfinite(cmd.v_mps) and np.isfinite(cmd.omega_radps)):
+        raise ValueError(f"command velocities must be finite, got {cmd.v_mps}, {cmd.omega_radps}")
+    if cmd.trajectory_xy_m is not None:
+        traj = np.asarray(cmd.trajectory_xy_m)
+        if traj.ndim != 2 or traj.shape[1] != 2 or traj.shape[0] < 1:
+            raise ValueError(f"trajectory_xy_m must be (K, 2) with K >= 1, got {traj.shape}")
+        if not np.all(np.isfinite(traj)):
+            raise ValueError("trajectory_xy_m holds non-finite values")
+        if not (np.isfinite(cmd.t0_s) and cmd.dt_s > 0):
+            raise ValueError(
+                f"trajectory needs a finite t0_s and dt_s > 0, got {cmd.t0_s}, {cmd.dt_s}"
+            )
+
+
 class Episode:
     """One robot in one scene. Not thread-safe; deterministic from the reset seed."""
 
@@ -145,6 +162,10 @@ class Episode:
         self.lidar = lidar or LidarSpec()
         self.camera_spec = camera or CameraSpec()
         self.detector = detector or DetectorSpec()
+        if scene.spec.identify_range_m > 0:  # the scene's own reading distance (door signs)
+            self.detector = dataclasses.replace(
+                self.detector, identify_range_m=scene.spec.identify_range_m
+            )
         self.robot_spec = robot or RobotSpec()
         self.latency = latency or LatencySpec()
         self.max_collisions = int(max_collisions)
@@ -255,6 +276,7 @@ class Episode:
             raise RuntimeError("call reset() before step()")
         if self.info.done:
             raise RuntimeError("the episode is over; call reset()")
+        _check_command(command)
         lat = self.latency.cycle_ms(llm, self.rng) if latency_ms is None else float(latency_ms)
         if not (np.isfinite(lat) and lat > 0):
             raise ValueError(f"latency_ms must be positive and finite, got {latency_ms}")
@@ -308,32 +330,62 @@ class Episode:
         )
 
 
-def make_episode(
-    scene: Scene | str = "campus",
-    seed: int = 0,
-    lidar: str = "lidar",
-    camera: str = "camera",
-    detector: str = "detector",
-    robot: str = "robot",
-    latency: str = "latency",
-    **scene_overrides: Any,
-) -> Episode:
-    """An Episode from ``configs/scene/<scene>.yaml`` and ``configs/sensor/<name>.yaml``."""
-    from get_jax.sim.scene import generate
-    from get_jax.sim.scene_spec import load_scene_spec
+def _plain(cfg: Any) -> dict[str, Any]:
+    try:
+        from omegaconf import DictConfig, OmegaConf
 
-    if isinstance(scene, str):
-        scene = generate(load_scene_spec(scene, **scene_overrides), seed)
-    rob_cfg = load_yaml_config("sensor", robot)
+        if isinstance(cfg, DictConfig):
+            return OmegaConf.to_container(cfg, resolve=True)  # type: ignore[return-value]
+    except ImportError:  # pragma: no cover
+        pass
+    return dict(cfg)
+
+
+def episode_from_config(
+    scene_cfg: Mapping[str, Any] | Scene, sensor_cfg: Mapping[str, Any], seed: int = 0
+) -> Episode:
+    """An Episode from a scene node (``configs/scene/*``, or a generated Scene) and a sensor
+    node with ``lidar``, ``camera``, ``detector``, ``latency``, ``robot`` children
+    (``configs/sensor/sim.yaml``). ``seed`` is the world seed."""
+    from get_jax.sim.scene import generate
+    from get_jax.sim.scene_spec import SceneSpec
+
+    sensor = _plain(sensor_cfg)
+    missing = {"lidar", "camera", "detector", "latency", "robot"} - set(sensor)
+    if missing:
+        raise ValueError(f"sensor config lacks {sorted(missing)} (use configs/sensor/sim.yaml)")
+    scene = (
+        scene_cfg
+        if isinstance(scene_cfg, Scene)
+        else generate(SceneSpec.from_config(_plain(scene_cfg)), seed)
+    )
+    rob_cfg = dict(sensor["robot"])
     max_coll = int(rob_cfg.pop("max_collisions", 0))
     explore_r = float(rob_cfg.pop("explore_radius_m", 15.0))
     return Episode(
         scene,
-        lidar=LidarSpec.from_config(load_yaml_config("sensor", lidar)),
-        camera=CameraSpec.from_config(load_yaml_config("sensor", camera)),
-        detector=DetectorSpec.from_config(load_yaml_config("sensor", detector)),
+        lidar=LidarSpec.from_config(sensor["lidar"]),
+        camera=CameraSpec.from_config(sensor["camera"]),
+        detector=DetectorSpec.from_config(sensor["detector"]),
         robot=RobotSpec.from_config(rob_cfg),
-        latency=LatencySpec.from_config(load_yaml_config("sensor", latency)),
+        latency=LatencySpec.from_config(sensor["latency"]),
         max_collisions=max_coll,
         explore_radius_m=explore_r,
     )
+
+
+def make_episode(scene: Scene | str = "campus", seed: int = 0, **scene_overrides: Any) -> Episode:
+    """An Episode from ``configs/scene/<scene>.yaml`` and the ``configs/sensor`` files (no Hydra
+    needed); ``seed`` is the world seed."""
+    from get_jax.sim.scene_spec import load_scene_spec
+
+    sensor = {
+        k: load_yaml_config("sensor", k)
+        for k in ("lidar", "camera", "detector", "latency", "robot")
+    }
+    if isinstance(scene, str):
+        scene_node: Any = load_scene_spec(scene, **scene_overrides)
+        from get_jax.sim.scene import generate
+
+        scene = generate(scene_node, seed)
+    return episode_from_config(scene, sensor, seed)

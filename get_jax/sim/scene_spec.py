@@ -97,6 +97,7 @@ class SceneSpec:
     target_prior: tuple[tuple[str, float], ...] = (("parking", 0.85), ("roadside", 0.15))
     n_trees: int = 80  # trees placed on lawns
     identify_class: str = ""  # class whose pixels identify the target ("" = target_class)
+    identify_range_m: float = 0.0  # > 0: overrides the detector's identification range
     # episode
     time_budget_s: float = 1500.0  # an episode ends (failure) after this much simulated time
     success_radius_m: float = 3.0  # success: within this distance of the identified target
@@ -157,6 +158,8 @@ class SceneSpec:
         for name in ("time_budget_s", "success_radius_m"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"scene {self.scene!r}: {name} must be positive")
+        if self.identify_range_m < 0:
+            raise ValueError("identify_range_m must be >= 0 (0 = the detector's default)")
         if self.min_start_distance_m < 0:
             raise ValueError("min_start_distance_m must be >= 0")
         if any(w < 0 for _, w in self.target_prior) or sum(w for _, w in self.target_prior) <= 0:

@@ -152,6 +152,13 @@ def test_bad_starts_and_tasks(small_scene):
     ep.reset(0)
     with pytest.raises(ValueError, match="latency"):
         ep.step(Command(time_s=0.0), latency_ms=-1.0)
+    with pytest.raises(ValueError, match="non-finite"):
+        ep.step(Command(time_s=0.0, trajectory_xy_m=np.array([[1.0, np.nan]])))
+    with pytest.raises(ValueError, match="dt_s"):
+        ep.step(Command(time_s=0.0, trajectory_xy_m=np.zeros((3, 2)), dt_s=0.0))
+    with pytest.raises(TypeError):
+        ep.step((1.0, 0.0))
+    ep.step(Command(time_s=0.0, v_mps=0.5))  # a bad command left the episode intact
 
 
 def test_latency_model():

@@ -133,5 +133,11 @@ def test_every_config_composes_with_hydra(group):
             node = dict(cfg[group])
             if group == "scene":
                 assert SceneSpec.from_config(cfg[group]).scene == node["scene"]
+            elif opt == "sim":
+                from get_jax.sim.episode import episode_from_config
+                from get_jax.sim.scene import generate
+
+                ep = episode_from_config(generate(load_scene_spec("small"), 0), cfg[group])
+                assert ep.lidar.points_per_scan == cfg[group]["lidar"]["points_per_scan"]
             else:
                 builders[opt](node)
