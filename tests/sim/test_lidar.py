@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from get_jax.sim import analytic
 from get_jax.sim.agents import KIND_PEDESTRIAN, KIND_VEHICLE, AgentSet
@@ -174,3 +176,83 @@ def test_agents_seen_by_lidar(kind):
     spec = LidarSpec(range_noise_std_m=0.0)
     scan = lidar_scan(spec, scene, np.array([20.0, 20.0, 0.0]), 0.0)
     assert np.sum(scan.labels == agents.class_id[0]) > 5
+
+
+@settings(deadline=None, max_examples=25, derandomize=True)
+@given(
+    boxes=st.lists(
+        st.tuples(
+            st.integers(0, 190),
+            st.integers(0, 190),
+            st.integers(1, 30),
+            st.integers(1, 30),
+            st.sampled_from([0.0, 0.4, 2.8]),
+            st.floats(0.3, 8.0),
+        ),
+        min_size=1,
+        max_size=6,
+    ),
+    ox=st.sampled_from([20.0, 20.1, 19.93, 16.0, 8.0]),
+    oy=st.sampled_from([20.0, 20.1, 3.2, 12.8, 31.7]),
+    oz=st.sampled_from([0.3, 0.45, 1.6]),
+    phase=st.sampled_from([0.0, 0.25, 0.37]),
+)
+def test_random_boxes_match_analytic(boxes, ox, oy, oz, phase):
+    """Cell-aligned boxes (some floating, like roofs) from origins on cell and block borders,
+    azimuths along the axes included: exact agreement with the analytic caster."""
+    b = _builder()
+    ref_boxes = []
+    for ix, iy, w, h, lo, height in boxes:
+        x0, y0 = ix * 0.2, iy * 0.2
+        x1, y1 = min(x0 + w * 0.2, 40.0), min(y0 + h * 0.2, 40.0)
+        if b.count[b.rect_slices(x0, y0, x1, y1)].max() >= 3:
+            continue
+        b.solid_rect(x0, y0, x1, y1, lo, lo + height, "wall")
+        ref_boxes.append(((x0, y0, lo), (x1, y1, lo + height), 1))
+    o = np.array([ox, oy, oz])
+    ref = analytic.make_scene(boxes=ref_boxes, class_names=NAMES)
+    if np.isfinite(analytic.cast_rays(ref, o, np.array([[0.0, 0.0, 1.0]]))[0][0]):
+        o_inside = analytic.cast_rays(ref, o, np.array([[0.0, 0.0, 1.0]]))[0][0] == 0.0
+        if o_inside:
+            return  # origin inside a solid: not a sensor pose
+    w = b.build()
+    az = 2 * np.pi * (np.arange(64) + phase) / 64
+    slopes = np.tile(np.tan(np.deg2rad(np.linspace(-30.0, 60.0, 16))), (64, 1))
+    d, cls, _, _ = cast(w, o, az, slopes, 60.0)
+    rng = (d * np.sqrt(1 + slopes**2)).reshape(-1)
+    ref_rng, ref_lab = analytic.cast_rays(ref, o, _dirs(az, slopes), 60.0)
+    # the map ends at its border, the analytic ground does not
+    end = _dirs(az, slopes)
+    t_border = (
+        np.min(
+            np.where(
+                end[:, :2] > 0,
+                (40.0 - o[:2]) / np.where(end[:, :2] > 0, end[:, :2], 1),
+                np.where(end[:, :2] < 0, -o[:2] / np.where(end[:, :2] < 0, end[:, :2], 1), np.inf),
+            ),
+            axis=1,
+        )
+        / np.hypot(end[:, 0], end[:, 1])
+        * np.linalg.norm(end, axis=1)
+    )
+    inside = ref_rng < t_border - 1e-6
+    np.testing.assert_array_equal(np.isfinite(rng[inside]), np.isfinite(ref_rng[inside]))
+    hit = inside & np.isfinite(ref_rng)
+    np.testing.assert_allclose(rng[hit], ref_rng[hit], rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(cls.reshape(-1)[hit], ref_lab[hit])
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"points_per_scan": 0},
+        {"min_elevation_deg": 10.0, "max_elevation_deg": 5.0},
+        {"max_range_m": -1.0},
+        {"range_noise_std_m": -0.1},
+        {"lidar_xyz_m": (0.0, 0.0, -0.2)},
+        {"beams": 16},
+    ],
+)
+def test_bad_lidar_config(bad):
+    with pytest.raises(ValueError):
+        LidarSpec.from_config(bad)
