@@ -1,0 +1,15 @@
+# GET (paper): experienced search first when a task map or labelled regions exist, then
+# reasoning search (DoUT), with the coverage fallback. get_jax.search.agent.GetStrategy.
+name: get
+experienced: true  # Eq. (1) over task-map components, else Eq. (2) over labelled regions
+reasoning: true  # DoUT decisions (false: coverage only)
+coverage_fallback: true
+coverage_threshold: 0.85  # explored fraction that switches to the coverage tour
+stall_decisions: 3  # this many decisions in a row without a reachable local target = stall
+coverage_min_area_m2: 6.0  # unexplored regions smaller than this are not toured
+coverage_max_regions: 12
+coverage_visit_radius_m: 4.0  # a region counts as covered when the robot is this close
+experienced_visit_radius_m: 6.0  # a tour target counts as checked when the robot is this close
+experienced_min_region_cells: 4
+fade_radius_m: 6.0  # components within this of a checked, empty target fade
+update_task_map: true  # after a success, record the target in the task map and save it

@@ -1,0 +1,31 @@
+# Search-agent knobs (get_jax/search/): map stack, motion, mode switches. Paper settings where the
+# paper gives them; the rest chosen so an episode runs >= 10x real time on a 2-core CPU.
+map:  # get_jax.search.mapstack.MapStackConfig
+  band_m: [0.3, 1.3]  # robot height band of the obstacle projection (world z, base at 0)
+  octomap_resolution_m: 0.2  # overrides octomap.spec.resolution_m (0.1 m: 8x the blocks)
+  octomap_capacity_blocks: 65536  # block pool (512 * (4 + K) B each); capped at the extent
+  local_window_m: 40.0  # local obstacle window = ESDF window side
+  global_resolution_m: 0.2  # global 2-D grid = roadmap explored raster
+  scan_stride: 1  # integrate every k-th scan into the octomap
+  point_buckets: [4096, 8192, 16384, 32768, 65536]
+  margin_m: 2.0
+  z_range_m: [-1.6, 8.0]
+motion:  # get_jax.search.motion.MotionConfig
+  inflate_radius_m: 0.4  # obstacle inflation for A* (robot radius + margin)
+  sample_dt_s: 0.1  # reference sampling of Command.trajectory_xy_m
+  refine: true  # B-spline refinement on the ESDF (false: the A* path at v_nominal)
+  global_replan_s: 10.0  # the inflated global grid is recomputed at most this often (s)
+  waypoint_distance_m: 15.0  # far goals: plan locally to the global path's point this far
+  goal_tolerance_m: 0.6  # a goal this close counts as reached
+  stuck_window: 4  # cycles over which progress is measured
+  stuck_distance_m: 0.4  # less net motion than this over the window (with a goal) = stuck
+  backoff_s: 2.0  # recovery: reverse this long
+  backoff_mps: 0.3
+  block_cycles: 4  # recovery: the blocked direction is avoided for this many decisions
+agent:  # get_jax.search.agent.AgentConfig
+  approach_on_identified: true  # plan to the target once the detector identifies it
+  approach_candidates: true  # drive towards unidentified detections of the target class
+  candidate_max_range_m: 40.0  # candidates farther than this are ignored
+  candidate_visit_radius_m: 5.0  # a candidate within this of a visited point is done
+  success_radius_m: 3.0  # stop within this of an identified target (the scene's, if given)
+  max_decisions: 100000

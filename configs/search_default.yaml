@@ -1,0 +1,34 @@
+# Root config of the search runner (get_jax.search.runner.run_from_config): one reasoning-search
+# episode of GET in the campus scene with the simulated proposer and the paper's weights.
+# Examples: scene=small, method=get, proposer=gpt-4o, run.seeds=[0,1,2], run.episodes=3.
+defaults:
+  - scene: campus
+  - sensor@sensor.lidar: lidar
+  - sensor@sensor.camera: camera
+  - sensor@sensor.detector: detector
+  - sensor@sensor.robot: robot
+  - sensor@sensor.latency: latency
+  - method: get
+  - proposer: simulated
+  - evaluator: paper
+  - octomap: campus
+  - esdf: default
+  - roadmap: default
+  - perception: default
+  - planner: default
+  - memory: default
+  - tsp: default
+  - search: default
+  - _self_
+
+run:
+  seeds: [0]  # one world + task per seed
+  episodes: 1  # episodes per seed (same world, task and start: repeated search)
+  keep_map: true  # repeated episodes start from the previous episode's octomap
+  task: null  # instance name (e.g. vehicle-3); null: drawn from the scene prior with the seed
+  start: null  # [x, y, yaw]; null: a random free start drawn with the seed
+  time_budget_s: null  # null: the scene's time_budget_s
+  png: true  # top-down picture per episode
+  record_sequence: true  # the decisions' inputs as a dout.sequence .npz per episode
+  task_map_path: null  # null: <output_dir>/task_maps.json (memory.path is for the main job)
+  progress_every: 10  # progress line every this many decisions
