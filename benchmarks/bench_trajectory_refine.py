@@ -3,19 +3,20 @@
 Scenes: 5 random 40 m × 40 m windows (0.1 m) with blocky obstacles; the initial path is an A*
 path on the map inflated by 0.4 m from the window centre to a local target ~8 m away (the
 horizon is 27 × 0.3 m). Ours: ``get_jax.planning.trajectory.refine`` (40 L-BFGS iterations
-with a backtracking line search, time re-allocation and validation, in one jit). Same-run
-reference: ``optax.lbfgs`` with its zoom line search, 40 iterations of the same cost in one jit
-(optimisation only). Also reported: the final cost of scipy's L-BFGS-B (40 iterations) on the
+with the backtracking line search, time re-allocation and validation, in one jit). Same-run
+reference: the same kernel with ``linesearch="zoom"`` (``optax.lbfgs`` and its zoom line
+search). Also reported: the final cost of scipy's L-BFGS-B (40 iterations) on the
 same cost, as a check of optimisation quality. Bar: ≤ 2 ms median (the paper reports 8.64 ms
 per refinement on a Jetson Orin NX).
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 from scipy import optimize
 
 from benchmarks.common import median, setup, time_ms, write_result
@@ -67,6 +68,10 @@ def main() -> None:
         r = jax.device_get(T.refine(*args))
         t_shell = time_ms(lambda path=path, win=win: refiner.refine(path, win), runs=7, block=False)
 
+        zspec = dataclasses.replace(spec, linesearch="zoom")
+        zargs = (zspec, *args[1:])
+        t_ref = time_ms(lambda zargs=zargs: T.refine(*zargs), runs=15, warmup=2)
+        zoom_cost = float(T.refine(*zargs).cost_final)
         fixed = jnp.asarray(q0[: T.N_FIXED], jnp.float32)
         x0 = jnp.asarray(q0[T.N_FIXED :], jnp.float32)
 
@@ -74,22 +79,6 @@ def main() -> None:
             q = jnp.concatenate([fixed, x.reshape(-1, 2)], 0)
             return T.trajectory_cost(spec, params, es, win, q, dt, goal)
 
-        @jax.jit
-        def zoom(x, cost=cost):
-            opt = optax.lbfgs(memory_size=spec.memory_size)
-            vg = optax.value_and_grad_from_state(cost)
-
-            def body(_, c):
-                x, st = c
-                v, g = vg(x, state=st)
-                u, st = opt.update(g, st, x, value=v, grad=g, value_fn=cost)
-                return optax.apply_updates(x, u), st
-
-            x, _ = jax.lax.fori_loop(0, spec.n_iterations, body, (x, opt.init(x)))
-            return x, cost(x)
-
-        t_ref = time_ms(lambda zoom=zoom, x0=x0: zoom(x0), runs=15, warmup=2)
-        zoom_cost = float(zoom(x0)[1])
         vg = jax.jit(jax.value_and_grad(lambda x, cost=cost: cost(x)))
 
         def fun64(x, vg=vg):
@@ -115,7 +104,7 @@ def main() -> None:
     write_result(
         "trajectory_refine",
         ours,
-        "optax.lbfgs (zoom line search), 40 iterations of the same cost in one jit",
+        "the same refine kernel with optax.lbfgs's zoom line search (linesearch='zoom')",
         ref,
         bar="<= 2 ms median (paper: 8.64 ms on a Jetson Orin NX)",
         passed=bool(ours_med <= 2.0),

@@ -27,7 +27,8 @@ trajectory:
     n_check: 10  # validation samples per segment
     n_iterations: 40  # fixed L-BFGS iterations (no gradient-norm stop)
     memory_size: 10
-    linesearch_steps: 6  # step sizes 1, 1/2, ..., 1/32 tried at once per iteration
+    linesearch: backtracking  # or zoom (optax.lbfgs's zoom line search)
+    linesearch_steps: 6  # most line-search evaluations per iteration
   params:
     w_smooth: 1.0
     w_collision: 200.0

@@ -415,6 +415,8 @@ def _free_flat(obstacles: np.ndarray) -> np.ndarray:
         raise ValueError(f"obstacles must be a 2-D (X, Y) array, got shape {obstacles.shape}")
     if obstacles.dtype != np.bool_:
         raise ValueError(f"obstacles must be bool (True = blocked), got dtype {obstacles.dtype}")
+    if obstacles.size >= 2**31 - 1:
+        raise ValueError(f"grid {obstacles.shape} too large for int32 cell indices")
     return np.ascontiguousarray(~obstacles).ravel()
 
 

@@ -27,16 +27,17 @@ heading follows its velocity (regularised near standstill, where a unicycle turn
 The first three control points are fixed: they encode the start position, velocity and zero
 acceleration (``p(0) = Q_1``, ``v(0) = (Q_2 - Q_0) / (2 dt)``).
 
-Optimiser. L-BFGS directions from optax (``optax.scale_by_lbfgs``, the preconditioner inside
-``optax.lbfgs``) with a small hand-rolled backtracking line search: steps 1, 1/2, 1/4, ... (at
-most ``linesearch_steps`` evaluations) until Armijo decrease, else the step is dropped; a
-direction that is not a descent direction (the hinge costs are not convex) restarts the memory
-from steepest descent. A fixed ``spec.n_iterations`` run inside one jit (a gradient-norm stop
-never fires on these hinge costs; DESIGN §7). Why not ``optax.lbfgs``'s zoom line search: on
-the benchmark scenes (``benchmarks/bench_trajectory_refine.py``) it reached the same final
-costs (within a few percent either way) but took about 1.3× as long for its optimisation alone
-as this whole kernel (optimisation, re-allocation and validation). Non-finite trial points are
-rejected.
+Optimiser. optax L-BFGS for a fixed ``spec.n_iterations`` inside one jit (a gradient-norm stop
+never fires on these hinge costs; DESIGN §7), with one of two line searches
+(``spec.linesearch``): ``"backtracking"`` (default) takes L-BFGS directions from
+``optax.scale_by_lbfgs`` (the preconditioner inside ``optax.lbfgs``) and tries steps 1, 1/2,
+1/4, ... (at most ``linesearch_steps`` evaluations) until Armijo decrease, else drops the step;
+a direction that is not a descent direction (the costs are not convex) restarts the memory from
+steepest descent. ``"zoom"`` is ``optax.lbfgs`` with its zoom (strong Wolfe) line search. On
+the benchmark scenes (``benchmarks/bench_trajectory_refine.py``, both in the same run, the same
+cap of 6 evaluations per line search) the two took about the same time (ratio 0.7–1.0), and
+the zoom search ended at 3–40% higher costs, the backtracking one within 1–5% of scipy's
+L-BFGS-B; hence the default. Non-finite trial points are rejected.
 
 Time re-allocation. Scaling time by ``k`` (``dt -> k dt``) scales v by 1/k, a by 1/k² and ω by
 1/k; ``k = max(1, v/v_max, sqrt(a/a_max), ω/ω_max)`` over dense samples (at most
@@ -97,11 +98,16 @@ class TrajectorySpec:
     n_check: int = 10  # validation samples per segment
     n_iterations: int = 40  # L-BFGS iterations (fixed; no early stop)
     memory_size: int = 10  # L-BFGS history
-    linesearch_steps: int = 6  # most backtracking evaluations per iteration (1, 1/2, 1/4, ...)
+    linesearch: str = "backtracking"  # "backtracking" (hand-rolled) or "zoom" (optax.lbfgs)
+    linesearch_steps: int = 6  # most line-search evaluations per iteration
 
     def __post_init__(self) -> None:
         if self.n_control < N_FIXED + 2:
             raise ValueError(f"n_control must be >= {N_FIXED + 2}, got {self.n_control}")
+        if self.linesearch not in ("backtracking", "zoom"):
+            raise ValueError(
+                f"linesearch must be 'backtracking' or 'zoom', got {self.linesearch!r}"
+            )
         if min(self.n_samples, self.n_check, self.n_iterations, self.memory_size) < 1:
             raise ValueError(f"sample counts and iterations must be >= 1, got {self}")
 
@@ -230,6 +236,70 @@ def _limits(spec, params, esdf_spec, window, q, dt):
     return d, jnp.max(speed), jnp.max(accel), jnp.max(om), jnp.all(inside), pos
 
 
+def _optimise_backtracking(spec: TrajectorySpec, fun, x0: jax.Array):
+    """L-BFGS directions (optax) + backtracking Armijo search. Returns (x, f(x), f(x0))."""
+    value_and_grad = jax.value_and_grad(fun)
+    lbfgs = optax.scale_by_lbfgs(memory_size=spec.memory_size)
+    f0, g0 = value_and_grad(x0)
+
+    def step(_, carry):
+        x, f, g, state = carry
+        g = jnp.where(jnp.isfinite(g), g, 0.0)
+        p, new_state = lbfgs.update(g, state, x)
+        p = -p
+        slope = jnp.sum(g * p)
+        descent = slope < 0.0
+        # not a descent direction (the hinge costs are not convex): restart from steepest descent
+        g_norm = jnp.sqrt(jnp.sum(g * g))
+        p = jnp.where(descent, p, -g / jnp.maximum(g_norm, 1.0))
+        slope = jnp.where(descent, slope, -jnp.sum(g * g) / jnp.maximum(g_norm, 1.0))
+        new_state = jax.tree.map(lambda a, b: jnp.where(descent, a, b), new_state, lbfgs.init(x))
+
+        def cond(c):
+            i, alpha, fa, _ = c
+            return (i < spec.linesearch_steps) & ~(fa <= f + 1e-4 * alpha * slope)
+
+        def body(c):
+            i, alpha, _, _ = c
+            alpha = jnp.where(i == 0, 1.0, 0.5 * alpha)
+            fa, ga = value_and_grad(x + alpha * p)
+            return i + 1, alpha, jnp.where(jnp.isfinite(fa), fa, jnp.inf), ga
+
+        init = (jnp.int32(0), jnp.float32(1.0), jnp.float32(jnp.inf), g)
+        _, alpha, fa, ga = jax.lax.while_loop(cond, body, init)
+        take = fa < f
+        x = jnp.where(take, x + alpha * p, x)
+        g = jnp.where(take, ga, g)
+        f = jnp.where(take, fa, f)
+        return x, f, g, new_state
+
+    x, f, _, _ = jax.lax.fori_loop(0, spec.n_iterations, step, (x0, f0, g0, lbfgs.init(x0)))
+    return x, f, f0
+
+
+def _optimise_zoom(spec: TrajectorySpec, fun, x0: jax.Array):
+    """``optax.lbfgs`` with its zoom line search. Returns (x, f(x), f(x0))."""
+    opt = optax.lbfgs(
+        memory_size=spec.memory_size,
+        linesearch=optax.scale_by_zoom_linesearch(max_linesearch_steps=spec.linesearch_steps),
+    )
+    value_and_grad = optax.value_and_grad_from_state(fun)
+
+    def step(_, carry):
+        x, state = carry
+        value, grad = value_and_grad(x, state=state)
+        grad = jnp.where(jnp.isfinite(grad), grad, 0.0)
+        updates, new_state = opt.update(grad, state, x, value=value, grad=grad, value_fn=fun)
+        new_x = optax.apply_updates(x, updates)
+        ok = jnp.all(jnp.isfinite(new_x))
+        x = jnp.where(ok, new_x, x)
+        state = jax.tree.map(lambda a, b: jnp.where(ok, a, b), new_state, state)
+        return x, state
+
+    x, _ = jax.lax.fori_loop(0, spec.n_iterations, step, (x0, opt.init(x0)))
+    return x, fun(x), fun(x0)
+
+
 def refine_kernel(
     spec: TrajectorySpec,
     params: TrajectoryParams,
@@ -257,45 +327,10 @@ def refine_kernel(
         q = jnp.concatenate([fixed, free], 0)
         return trajectory_cost(spec, params, esdf_spec, window, q, dt, goal)
 
-    value_and_grad = jax.value_and_grad(fun)
-    lbfgs = optax.scale_by_lbfgs(memory_size=spec.memory_size)
     x0 = q0[N_FIXED:]
     inputs_finite = jnp.all(jnp.isfinite(q0)) & jnp.isfinite(dt) & jnp.all(jnp.isfinite(goal))
-    f0, g0 = value_and_grad(x0)
-
-    def step(_, carry):
-        x, f, g, state = carry
-        g = jnp.where(jnp.isfinite(g), g, 0.0)
-        p, new_state = lbfgs.update(g, state, x)
-        p = -p
-        slope = jnp.sum(g * p)
-        descent = slope < 0.0
-        # not a descent direction (the hinge costs are not convex): restart from steepest descent
-        g_norm = jnp.sqrt(jnp.sum(g * g))
-        p = jnp.where(descent, p, -g / jnp.maximum(g_norm, 1.0))
-        slope = jnp.where(descent, slope, -jnp.sum(g * g) / jnp.maximum(g_norm, 1.0))
-        new_state = jax.tree.map(lambda a, b: jnp.where(descent, a, b), new_state, lbfgs.init(x))
-
-        # backtracking (Armijo), step 1, 1/2, 1/4, ... at most linesearch_steps evaluations
-        def cond(c):
-            i, alpha, fa, _ = c
-            return (i < spec.linesearch_steps) & ~(fa <= f + 1e-4 * alpha * slope)
-
-        def body(c):
-            i, alpha, _, _ = c
-            alpha = jnp.where(i == 0, 1.0, 0.5 * alpha)
-            fa, ga = value_and_grad(x + alpha * p)
-            return i + 1, alpha, jnp.where(jnp.isfinite(fa), fa, jnp.inf), ga
-
-        init = (jnp.int32(0), jnp.float32(1.0), jnp.float32(jnp.inf), g)
-        _, alpha, fa, ga = jax.lax.while_loop(cond, body, init)
-        take = fa < f
-        x = jnp.where(take, x + alpha * p, x)
-        g = jnp.where(take, ga, g)
-        f = jnp.where(take, fa, f)
-        return x, f, g, new_state
-
-    x, cost, _, _ = jax.lax.fori_loop(0, spec.n_iterations, step, (x0, f0, g0, lbfgs.init(x0)))
+    optimise = _optimise_zoom if spec.linesearch == "zoom" else _optimise_backtracking
+    x, cost, f0 = optimise(spec, fun, x0)
     cost0 = f0
     q = jnp.concatenate([fixed, x], 0)
     finite = inputs_finite & jnp.all(jnp.isfinite(q)) & jnp.isfinite(cost)
