@@ -15,7 +15,9 @@ sequence:
   scene: campus           # campus | buildings
   num_tasks: 30
   decisions_per_task: 5
-variants: [learning_on, learning_off]   # in-context learning on / off
+  images: false           # synthetic: also render a labelled panorama per decision (VLM proposers)
+# in-context learning on / off (a real or replayed model: off = no Evaluator feedback in the prompt)
+variants: [learning_on, learning_off]
 loop:
   max_mandatory_retries: 3
   decision_budget_s: null
@@ -29,6 +31,8 @@ dot_config:
   format_learning: 0.85
   accept_tau: 0.85
   max_critic_rounds: 3
+probe_decision: 0         # Fig. 5 probe: this decision's panorama is re-ranked every probe_every
+probe_every: 5
 smooth: 10                # rolling-mean window (decisions) of the plotted curves
 
 hydra:

@@ -3,8 +3,10 @@
     python -m experiments.dout_learning                      # synthetic sequence, defaults
     python -m experiments.dout_learning sequence.path=run.npz out_dir=outputs/dout_run1
     python -m experiments.dout_learning proposer.score_noise=0.3 sequence.num_tasks=40
+    python -m experiments.dout_learning proposer=gpt-4o-mini sequence.images=true  # a real VLM
 
-For each variant (in-context learning on / off) it runs :func:`get_jax.dout.loop.dout_decide`
+For each variant (in-context learning on / off; for a real or replayed model "off" means no
+Evaluator feedback in its prompt) it runs :func:`get_jax.dout.loop.dout_decide`
 over every decision of the sequence (``get_jax/dout/sequence.py`` format; without
 ``sequence.path`` a procedural sequence is generated and saved beside the results, marked
 synthetic) and writes into ``out_dir``:
@@ -15,6 +17,8 @@ synthetic) and writes into ``out_dir``:
   (paper Fig. 6 shape);
 - ``calls_per_task.csv`` / ``calls_per_task.png``: model calls per decision per task, DoUT vs the
   DoT baseline (paper Fig. 4 shape), with tasks to convergence;
+- ``probe_propositions.csv`` (simulated proposer): one panorama (``probe_decision``) ranked by
+  the proposer every ``probe_every`` decisions, with the Evaluator's D* (paper Fig. 5);
 - ``records_<variant>.jsonl`` (DoUT) and ``records_dot.jsonl``: the full per-decision records;
 - ``summary.json``: early/late means, tasks to convergence, the sequence's provenance.
 """
@@ -31,7 +35,9 @@ from typing import Any
 
 import numpy as np
 
+from get_jax.dout.criteria import format_propositions
 from get_jax.dout.dot import (
+    ChatDoTRoles,
     DoTConfig,
     SimulatedDoTConfig,
     SimulatedDoTRoles,
@@ -39,7 +45,9 @@ from get_jax.dout.dot import (
     tasks_to_convergence,
 )
 from get_jax.dout.evaluator import Evaluator
+from get_jax.dout.factory import make_proposer
 from get_jax.dout.loop import LoopConfig, dout_decide
+from get_jax.dout.metrics import cosine_similarity, kendall_tau
 from get_jax.dout.protocol import FeedbackMemory
 from get_jax.dout.sequence import DecisionSequence, synthetic_sequence, task_boundaries
 from get_jax.dout.simulated import SimulatedProposer, SimulatedProposerConfig
@@ -60,7 +68,11 @@ def _load_sequence(cfg: Mapping[str, Any], out_dir: Path) -> tuple[DecisionSeque
             tasks = np.concatenate([[0], np.cumsum(np.diff(seq.task_index) != 0)])
         return seq, tasks
     seq = synthetic_sequence(
-        int(s["seed"]), int(s["num_tasks"]), int(s["decisions_per_task"]), str(s["scene"])
+        int(s["seed"]),
+        int(s["num_tasks"]),
+        int(s["decisions_per_task"]),
+        str(s["scene"]),
+        images=bool(s.get("images", False)),
     )
     seq.save(out_dir / "sequence.npz")
     return seq, task_boundaries(int(s["decisions_per_task"]), seq.num_decisions)
@@ -81,27 +93,111 @@ def _png(fig: Any) -> bytes:
     return buf.getvalue()
 
 
+def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(path, buf.getvalue())
+
+
+def _make_proposer(
+    cfg: Mapping[str, Any],
+    kind: str,
+    prop_cfg: SimulatedProposerConfig | None,
+    mem_cfg: dict[str, Any],
+    learning: bool,
+) -> tuple[Any, FeedbackMemory]:
+    """Simulated: its own learning switch. Any other profile (a real or replayed model):
+    "learning off" means no Evaluator feedback in the prompt (memory of 0 rankings)."""
+    if kind == "simulated":
+        assert prop_cfg is not None
+        return (
+            SimulatedProposer(dataclasses.replace(prop_cfg, learning=learning)),
+            FeedbackMemory(**mem_cfg),
+        )
+    mem = dict(mem_cfg)
+    if not learning:
+        mem["max_evaluations"] = 0
+    return make_proposer(cfg["proposer"]), FeedbackMemory(**mem)
+
+
+def _make_dot_roles(
+    cfg: Mapping[str, Any], kind: str, prop_cfg: SimulatedProposerConfig | None
+) -> Any:
+    dc = dict(cfg.get("dot_config", {}))
+    if kind == "simulated":
+        assert prop_cfg is not None
+        return SimulatedDoTRoles(
+            SimulatedDoTConfig(
+                proposer=dataclasses.replace(prop_cfg, learning=False),
+                critique_learning_rate=float(dc.get("critique_learning_rate", 0.3)),
+                format_learning=float(dc.get("format_learning", 0.85)),
+                accept_tau=float(dc.get("accept_tau", 0.85)),
+            )
+        )
+    if kind == "openai":
+        return ChatDoTRoles(make_proposer(cfg["proposer"]))
+    return None  # a replayed cassette holds DoUT replies only
+
+
+def _probe(
+    proposer: SimulatedProposer,
+    evaluator: Evaluator,
+    seq: DecisionSequence,
+    t_probe: int,
+    variant: str,
+    decision: int,
+) -> dict[str, Any]:
+    """The paper's Fig. 5: the same panorama ranked after ``decision`` iterations, with D*."""
+    d = proposer.ranking(seq.task(t_probe), seq.observation(t_probe))
+    s = seq.segments(t_probe)
+    inputs = evaluator.make_inputs(
+        d,
+        s.obstacle_distance_m,
+        s.cover_area_m2,
+        s.overlap_area_m2,
+        s.segment_yaw_rad,
+        s.prev_heading_rad,
+    )
+    d_star = [int(i) for i in evaluator.evaluate(inputs).ranking]
+    return {
+        "variant": variant,
+        "decision": decision,
+        "D": format_propositions(d),
+        "D_star": format_propositions(d_star),
+        "cosine_similarity": cosine_similarity(d, d_star),
+        "kendall_tau": kendall_tau(d, d_star),
+    }
+
+
 def run_learning(cfg: Mapping[str, Any]) -> dict[str, Any]:
     """Run the experiment described by ``cfg`` (the composed ``dout_learning`` config as a dict)."""
     out_dir = Path(cfg["out_dir"])
     out_dir.mkdir(parents=True, exist_ok=True)
     seq, tasks = _load_sequence(cfg, out_dir)
-    prop_cfg = SimulatedProposerConfig.from_config(cfg["proposer"])
+    simulated = cfg["proposer"].get("kind", "simulated") == "simulated"
+    prop_cfg = SimulatedProposerConfig.from_config(cfg["proposer"]) if simulated else None
     evaluator = Evaluator.from_config(cfg["evaluator"])
     loop_cfg = LoopConfig.from_config(cfg.get("loop", {}))
     mem_cfg = dict(cfg.get("memory", {}))
     n_dec = seq.num_decisions
 
+    kind = str(cfg["proposer"].get("kind", "simulated"))
+    probe_every = int(cfg.get("probe_every", 5))
+    probe_t = int(cfg.get("probe_decision", 0))
     rows: list[dict[str, Any]] = []
+    probe_rows: list[dict[str, Any]] = []
     curves: dict[str, dict[str, np.ndarray]] = {}
     calls_by: dict[str, np.ndarray] = {}
     for variant in cfg.get("variants", list(VARIANTS)):
         if variant not in VARIANTS:
             raise ValueError(f"unknown variant {variant!r}; expected one of {list(VARIANTS)}")
-        proposer = SimulatedProposer(dataclasses.replace(prop_cfg, learning=VARIANTS[variant]))
-        memory = FeedbackMemory(**mem_cfg)
+        proposer, memory = _make_proposer(cfg, kind, prop_cfg, mem_cfg, VARIANTS[variant])
         recs = []
         for t in range(n_dec):
+            if isinstance(proposer, SimulatedProposer) and t % probe_every == 0:
+                probe_rows.append(_probe(proposer, evaluator, seq, probe_t, variant, t))
             res = dout_decide(
                 proposer,
                 evaluator,
@@ -136,22 +232,13 @@ def run_learning(cfg: Mapping[str, Any]) -> dict[str, Any]:
                 }
             )
 
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=list(rows[0]))
-    writer.writeheader()
-    writer.writerows(rows)
-    atomic_write_text(out_dir / "learning_curve.csv", buf.getvalue())
+    _write_csv(out_dir / "learning_curve.csv", rows)
 
-    if cfg.get("dot", True):
+    if probe_rows:
+        _write_csv(out_dir / "probe_propositions.csv", probe_rows)
+    roles = _make_dot_roles(cfg, kind, prop_cfg) if cfg.get("dot", True) else None
+    if roles is not None:
         dc = dict(cfg.get("dot_config", {}))
-        roles = SimulatedDoTRoles(
-            SimulatedDoTConfig(
-                proposer=dataclasses.replace(prop_cfg, learning=False),
-                critique_learning_rate=float(dc.get("critique_learning_rate", 0.3)),
-                format_learning=float(dc.get("format_learning", 0.85)),
-                accept_tau=float(dc.get("accept_tau", 0.85)),
-            )
-        )
         dot_cfg = DoTConfig(
             max_critic_rounds=int(dc.get("max_critic_rounds", 3)),
             max_mandatory_retries=loop_cfg.max_mandatory_retries,
@@ -198,7 +285,17 @@ def run_learning(cfg: Mapping[str, Any]) -> dict[str, Any]:
         },
         "calls_per_decision_last_fifth": {k: float(v[-q:].mean()) for k, v in calls_by.items()},
         "tasks_to_convergence": convergence,
+        "proposer": {"kind": kind, "name": str(cfg["proposer"].get("name", kind))},
     }
+    if probe_rows:
+        summary["probe"] = {
+            v: {k: r[k] for k in ("decision", "D", "D_star", "cosine_similarity")}
+            for v in {r["variant"] for r in probe_rows}
+            for r in [[x for x in probe_rows if x["variant"] == v][-1]]
+        }
+        summary["probe_first"] = {
+            k: probe_rows[0][k] for k in ("decision", "D", "D_star", "cosine_similarity")
+        }
     atomic_write_text(out_dir / "summary.json", json.dumps(summary, indent=2))
 
     import matplotlib

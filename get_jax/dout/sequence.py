@@ -14,9 +14,12 @@ overlap_area_m2      (T,N) f32    S_overlap of sector i (``mapping.roadmap``)
 segment_yaw_rad      (T,N) f32    theta_i, world frame (``segment_directions_world``)
 prev_heading_rad     (T,) f32     theta_(t-1), world frame
 task_index           (T,) i32     index into ``meta.tasks``
+image_bytes          (B,) u8      optional: the T encoded panoramas for a VLM proposer
+                                  (``render.render_for_vlm``), concatenated
+image_offsets        (T+1,) i64   optional: image t is ``image_bytes[off[t]:off[t+1]]``
 meta                 ()  str      JSON: format_version, class_names, tasks
                                   [{target, description, instance}], synthetic (bool),
-                                  source (free text)
+                                  source (free text), image_mime
 ==================== ============ =========================================================
 
 Segment convention: D_0 at the image's left edge (behind, round the robot's left), D_(N-1)/2
@@ -80,6 +83,8 @@ class DecisionSequence:
     tasks: tuple[Task, ...]
     synthetic: bool = True
     source: str = ""
+    images: tuple[bytes, ...] | None = None  # T encoded panoramas (optional)
+    image_mime: str = "image/jpeg"
 
     def __post_init__(self) -> None:
         t, n, k = np.shape(self.class_histogram)
@@ -91,6 +96,8 @@ class DecisionSequence:
                 raise ValueError(f"{key} must be ({t},), got {np.shape(getattr(self, key))}")
         if len(self.class_names) != k:
             raise ValueError(f"{len(self.class_names)} class names for K={k} histogram columns")
+        if self.images is not None and len(self.images) != t:
+            raise ValueError(f"{len(self.images)} images for {t} decisions")
         ti = np.asarray(self.task_index)
         if t and (ti.min() < 0 or ti.max() >= len(self.tasks)):
             raise ValueError("task_index out of range of tasks")
@@ -106,10 +113,11 @@ class DecisionSequence:
     def task(self, t: int) -> Task:
         return self.tasks[int(self.task_index[t])]
 
-    def observation(self, t: int, image: bytes | None = None) -> ProposerObservation:
+    def observation(self, t: int) -> ProposerObservation:
         return ProposerObservation(
             num_segments=self.num_segments,
-            image=image,
+            image=self.images[t] if self.images is not None else None,
+            image_mime=self.image_mime,
             class_histogram=self.class_histogram[t],
             class_names=self.class_names,
             obstacle_distance_m=self.obstacle_distance_m[t],
@@ -132,10 +140,18 @@ class DecisionSequence:
             "tasks": [dataclasses.asdict(t) for t in self.tasks],
             "synthetic": bool(self.synthetic),
             "source": self.source,
+            "image_mime": self.image_mime,
         }
+        extra = {}
+        if self.images is not None:
+            extra["image_offsets"] = np.concatenate([[0], np.cumsum([len(b) for b in self.images])])
+            extra["image_bytes"] = np.frombuffer(b"".join(self.images), np.uint8)
         buf = io.BytesIO()
         np.savez(
-            buf, meta=np.asarray(json.dumps(meta)), **{k: getattr(self, k) for k in ARRAY_KEYS}
+            buf,
+            meta=np.asarray(json.dumps(meta)),
+            **{k: getattr(self, k) for k in ARRAY_KEYS},
+            **extra,
         )
         return atomic_write_bytes(path, buf.getvalue())
 
@@ -152,12 +168,18 @@ class DecisionSequence:
                     f"{FORMAT_VERSION}"
                 )
             arrays = {k: np.asarray(z[k]) for k in ARRAY_KEYS}
+            images = None
+            if "image_bytes" in z.files:
+                data, off = z["image_bytes"].tobytes(), np.asarray(z["image_offsets"], np.int64)
+                images = tuple(data[off[i] : off[i + 1]] for i in range(len(off) - 1))
         return DecisionSequence(
             **arrays,
             class_names=tuple(meta["class_names"]),
             tasks=tuple(Task(**t) for t in meta["tasks"]),
             synthetic=bool(meta["synthetic"]),
             source=str(meta.get("source", "")),
+            images=images,
+            image_mime=str(meta.get("image_mime", "image/jpeg")),
         )
 
 
@@ -167,6 +189,7 @@ def synthetic_sequence(
     decisions_per_task: int = 10,
     scene: str = "campus",
     num_segments: int = 11,
+    images: bool = False,
 ) -> DecisionSequence:
     """A procedural (synthetic) decision sequence; deterministic given ``seed``.
 
@@ -175,7 +198,9 @@ def synthetic_sequence(
     than 1 m, some with no obstacle: +inf), covered areas 5-40 m^2 with high explored overlap
     behind the robot (where it came from) and random overlap elsewhere, segment directions from
     ``perception.panorama.segment_directions_world`` (D_0 behind via the left) and
-    ``theta_(t-1)`` near the current yaw.
+    ``theta_(t-1)`` near the current yaw. With ``images`` each decision also gets a labelled
+    panorama for VLM proposers: every segment's columns painted in horizontal bands of class
+    colours in proportion to its histogram, drawn by ``render.render_for_vlm`` (JPEG 440x220).
     """
     if scene == "campus":
         classes = CAMPUS_CLASSES
@@ -202,6 +227,7 @@ def synthetic_sequence(
     theta = np.asarray(segment_directions_world(PanoramaSpec(4 * n, 2 * n, n), yaw), np.float32)
     prev = np.angle(np.exp(1j * (yaw + rng.normal(0.0, 0.3, size=t_total)))).astype(np.float32)
     task_index = np.zeros(t_total, np.int32)
+    pictures = _paint(hist, rng) if images else None
     return DecisionSequence(
         class_histogram=hist,
         obstacle_distance_m=dist,
@@ -213,9 +239,30 @@ def synthetic_sequence(
         class_names=classes,
         tasks=tasks,
         synthetic=True,
+        images=pictures,
         source=f"synthetic_sequence(seed={seed}, scene={scene!r}, tasks={num_tasks}x"
         f"{decisions_per_task})",
     )
+
+
+def _paint(hist: np.ndarray, rng: np.random.Generator) -> tuple[bytes, ...]:
+    from get_jax.perception.render import render_for_vlm
+
+    t_total, n, k = hist.shape
+    spec = PanoramaSpec(20 * n, 10 * n, n)
+    colours = rng.integers(0, 256, size=(k, 3), dtype=np.uint8)
+    cols = np.array_split(np.arange(spec.width_px), n)
+    out = []
+    for t in range(t_total):
+        rgb = np.zeros((spec.height_px, spec.width_px, 3), np.uint8)
+        for i in range(n):
+            rows = np.round(np.cumsum(hist[t, i]) * spec.height_px).astype(int)
+            start = 0
+            for c in range(k):
+                rgb[start : rows[c], cols[i][0] : cols[i][-1] + 1] = colours[c]
+                start = rows[c]
+        out.append(render_for_vlm(rgb, spec, 440, 220, "jpeg", 80))
+    return tuple(out)
 
 
 def task_boundaries(decisions_per_task: int, num_decisions: int) -> np.ndarray:

@@ -134,8 +134,9 @@ class SimulatedProposer:
             resolved[key.lower()] = max(float(val), resolved.get(key.lower(), 0.0))
         return np.array([resolved.get(c.lower(), 0.0) for c in class_names], np.float64)
 
-    def features(self, task: Task, obs: ProposerObservation) -> np.ndarray:
-        """(N, 3) standardised (rel, near, turn) as this proposer perceives them (draws noise)."""
+    def features(self, task: Task, obs: ProposerObservation, noise: bool = True) -> np.ndarray:
+        """(N, 3) standardised (rel, near, turn) as this proposer perceives them (draws distance
+        noise unless ``noise=False``)."""
         n = obs.num_segments
         if obs.class_histogram is not None and len(obs.class_names):
             hist = np.asarray(obs.class_histogram, np.float64)
@@ -149,15 +150,21 @@ class SimulatedProposer:
         if obs.obstacle_distance_m is not None:
             d = np.asarray(obs.obstacle_distance_m, np.float64)
             d = np.where(np.isfinite(d), d, 1e3)
-            d_seen = np.maximum(d, 0.0) * np.exp(
-                self.config.distance_noise * self.rng.normal(size=n)
-            )
+            eps = self.rng.normal(size=n) if noise else np.zeros(n)
+            d_seen = np.maximum(d, 0.0) * np.exp(self.config.distance_noise * eps)
             near = np.exp(-d_seen / 1.0)
         else:
             near = np.zeros(n)
         c = (n - 1) / 2
         turn = 1.0 - np.cos(2 * np.pi * (np.arange(n) - c) / n)
         return np.stack([_standardise(rel), _standardise(near), _standardise(turn)], axis=1)
+
+    def ranking(self, task: Task, obs: ProposerObservation) -> list[int]:
+        """The current rule's noise-free list D for ``obs`` (draws no random numbers; for probes
+        such as the paper's Fig. 5, the same panorama ranked after more and more iterations)."""
+        z = self.features(task, obs, noise=False)
+        n = z.shape[0]
+        return [int(i) for i in np.lexsort((np.arange(n), z @ self.weights))]
 
     # -- learning --------------------------------------------------------------------------
     def _learn(self, memory: FeedbackMemory) -> None:

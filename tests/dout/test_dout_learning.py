@@ -59,3 +59,40 @@ def test_runs_on_a_recorded_sequence(tmp_path):
     )
     assert summary["sequence"]["decisions"] == 6 and summary["sequence"]["tasks"] == 2
     assert not (out / "sequence.npz").exists()
+
+
+def test_probe_propositions_fig5(tmp_path):
+    run_learning(config(tmp_path, "probe_every=4", "dot=false"))
+    rows = list(csv.DictReader((tmp_path / "probe_propositions.csv").open()))
+    assert [int(r["decision"]) for r in rows if r["variant"] == "learning_on"] == [0, 4, 8, 12]
+    assert rows[0]["D"].startswith("{D") and rows[0]["D_star"].startswith("{D")
+
+
+def test_a_real_model_profile_over_a_recorded_sequence_with_images(tmp_path):
+    from get_jax.dout.loopback import ChatServer, Scripted, completion
+
+    path = synthetic_sequence(4, 2, 2, images=True).save(tmp_path / "rec.npz")
+    # one reply for every role: a valid list, and "VALID" for the Critic
+    reply = completion("VALID. D5 ahead. {D5; D4; D6; D3; D7; D2; D8; D1; D9; D0; D10}")
+    with ChatServer([Scripted(body=reply)]) as srv:
+        cfg = config(
+            tmp_path / "out",
+            "proposer=vllm",
+            f"proposer.base_url={srv.base_url}",
+            "proposer.timeout_s=5",
+            f"sequence.path={path}",
+            "sequence.decisions_per_task=2",
+        )
+        summary = run_learning(cfg)
+        reqs = srv.requests
+    # 4 decisions x 2 variants (DoUT, 1 call each) + 4 DoT cycles x 4 calls
+    assert len(reqs) == 8 + 16
+    assert all(r["json"]["messages"][-1]["content"][-1]["type"] == "image_url" for r in reqs)
+    off = [r for r in reqs[4:8]]
+    assert all(
+        "Feedback from the Evaluator" not in r["json"]["messages"][1]["content"][0]["text"]
+        for r in off
+    )
+    assert "Feedback from the Evaluator" in reqs[3]["json"]["messages"][1]["content"][0]["text"]
+    assert summary["proposer"]["kind"] == "openai"
+    assert summary["calls_per_decision_last_fifth"]["dot"] == 4.0

@@ -95,3 +95,13 @@ def test_sequence_roundtrip(tmp_path):
     with pytest.raises(ValueError):
         np.savez(tmp_path / "bad.npz", x=np.zeros(3))
         DecisionSequence.load(tmp_path / "bad.npz")
+
+
+def test_images_roundtrip_and_probe_ranking_draws_no_randomness(tmp_path):
+    seq = synthetic_sequence(1, 1, 3, images=True)
+    back = DecisionSequence.load(seq.save(tmp_path / "s.npz"))
+    assert back.images == seq.images and back.observation(2).image[:2] == b"\xff\xd8"
+    p = SimulatedProposer()
+    state = p.rng.bit_generator.state
+    assert p.ranking(seq.task(0), seq.observation(0)) == p.ranking(seq.task(0), seq.observation(0))
+    assert p.rng.bit_generator.state == state
