@@ -202,3 +202,22 @@ def test_config_composes():
     p = LT.LocalTargetPlanner.from_config(node.local_target)
     assert p.params.robot_radius_m == 0.4 and p.spec.n_radial == 64
     assert dataclasses.asdict(p.spec).keys() == node.local_target.spec.keys()
+
+
+def test_clearance_from_the_esdf_window():
+    """H3's ESDF window works as the clearance raster (same cell-centre distance convention)."""
+    from get_jax.mapping import esdf as E
+
+    values = np.full((200, 200), FREE, np.int8)
+    corridor = world_mask(lambda x, y: (x > 0.5) & (np.abs(y) >= 0.35) & (np.abs(y) < 3.5))
+    values[corridor] = OCCUPIED
+    known, clear = make_maps(values)
+    spec = E.EsdfSpec(size_cells=(200, 200), resolution_m=RES, unknown_is_obstacle=False)
+    win = E.build_esdf_jit(spec, E.EsdfParams(), known, np.array([0.0, 0.0], np.float32))
+    esdf_clear = Grid2D(values=win.distance_m, origin_xy_m=win.origin_xy_m, resolution_m=RES)
+    free = values == FREE  # the ESDF is signed: negative inside obstacles
+    np.testing.assert_allclose(np.asarray(win.distance_m)[free], clear.values[free], atol=1e-4)
+    th = thetas()
+    for radius, rank in ((0.4, 1), (0.2, 0)):
+        r = planner(robot_radius_m=radius).select(ranked(HEAD, LEFT), th, POSE, known, esdf_clear)
+        assert r.found and r.rank == rank
