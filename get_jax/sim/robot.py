@@ -5,8 +5,9 @@ Limits (paper, Implementation Details): ``|v| <= 1 m/s``, ``|omega| <= 1 rad/s``
 ``|dv/dt| <= 1 m/s^2``. The tracker is Kanayama's controller on a time-parameterised reference
 ``p_ref(t)`` (``Command.trajectory_xy_m`` sampled every ``dt_s`` from ``t0_s``):
 ``v = v_r cos(e_yaw) + k_x e_x``, ``omega = omega_r + v_r (k_y e_y + k_yaw sin(e_yaw))``, with the
-error ``(e_x, e_y)`` in the robot frame. Without a trajectory ``(v_mps, omega_radps)`` are used
-directly; ``stop`` brakes at the acceleration limit.
+error ``(e_x, e_y)`` in the robot frame; a reference more than ``REACQUIRE_M`` away and over
+60 deg off the heading is first turned toward in place. Without a trajectory
+``(v_mps, omega_radps)`` are used directly; ``stop`` brakes at the acceleration limit.
 
 Collisions: the robot is a disc of ``radius_m``; a step that would overlap a static obstacle
 (an interval in the robot's height band; conservative at the grid resolution) or a moving agent
@@ -70,6 +71,9 @@ class RobotState:
         return np.array([self.x_m, self.y_m, self.yaw_rad])
 
 
+REACQUIRE_M = 0.3  # reference farther than this and behind the robot: turn toward it first
+
+
 def _wrap(a: float) -> float:
     return (a + np.pi) % (2 * np.pi) - np.pi
 
@@ -118,6 +122,12 @@ def control(
         v = spec.k_x * ex if abs(heading_err) < np.pi / 3 else 0.0
         v = min(v, float(np.sqrt(2.0 * spec.max_accel_mps2 * dist)))
         return v, spec.k_yaw * heading_err
+    dist = float(np.hypot(dx, dy))
+    bearing_err = _wrap(np.arctan2(dy, dx) - state.yaw_rad)
+    if dist > REACQUIRE_M and abs(bearing_err) > np.pi / 3:
+        # far off and facing away (after a collision, or a reference that jumped): turn in
+        # place toward the reference first, as Kanayama's law would back into obstacles
+        return 0.0, spec.k_yaw * bearing_err
     yaw_r = np.arctan2(v_ref_xy[1], v_ref_xy[0])
     eyaw = _wrap(yaw_r - state.yaw_rad)
     v = v_r * np.cos(eyaw) + spec.k_x * ex

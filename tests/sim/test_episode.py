@@ -78,7 +78,7 @@ def _drive_to_target(ep, obs, max_steps=60):
         pts = np.stack([xs[res.path_cells[:, 0]], ys[res.path_cells[:, 1]]], -1)
         seg = np.hypot(*np.diff(pts, axis=0).T)
         s_arc = np.concatenate([[0], np.cumsum(seg)])
-        t0 = obs.time_s + 2.4365
+        t0 = obs.time_s  # the robot keeps moving during the latency: reference already running
         tq = np.arange(0.0, s_arc[-1] / 0.9 + 0.1, 0.1)
         traj = np.stack([np.interp(tq * 0.9, s_arc, pts[:, k]) for k in range(2)], -1)
         obs = ep.step(Command(time_s=obs.time_s, trajectory_xy_m=traj, t0_s=t0, dt_s=0.1))
