@@ -2,6 +2,7 @@
 
 ``python -m get_jax.sim.render --scene campus --seed 0 --out docs/img/campus.png`` writes the
 picture in the docs (one world per scene). Image rows run from +y (top) to -y; columns along +x.
+``--panorama`` writes the simulated camera's panorama from a random start instead.
 """
 
 from __future__ import annotations
@@ -174,6 +175,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--task-seed", type=int, default=0, help="draws the target from the prior")
     ap.add_argument("--time", type=float, default=0.0, help="agents' time, s")
     ap.add_argument("--pixel", type=float, default=0.4, help="metres per output pixel")
+    ap.add_argument(
+        "--panorama",
+        action="store_true",
+        help="render the camera's panorama from a random free start instead",
+    )
     ap.add_argument("--out", required=True)
     args = ap.parse_args(argv)
     from get_jax.sim.scene import generate
@@ -181,7 +187,14 @@ def main(argv: list[str] | None = None) -> int:
 
     scene = generate(load_scene_spec(args.scene), args.seed)
     task = scene.sample_task(args.task_seed)
-    img = top_down(scene, args.time, task=task, pixel_m=args.pixel)
+    if args.panorama:
+        from get_jax.sim.episode import make_episode
+
+        ep = make_episode(scene)
+        ep.reset(args.task_seed, task=task)
+        img = ep.last_frame.rgb
+    else:
+        img = top_down(scene, args.time, task=task, pixel_m=args.pixel)
     p = save_png(args.out, img)
     print(f"wrote {p} ({p.stat().st_size // 1024} KB), target {task.instance_name}")
     return 0
