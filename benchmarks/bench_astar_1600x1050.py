@@ -17,7 +17,7 @@ import numpy as np
 import pyastar2d
 
 from benchmarks.common import median, setup, time_ms, write_result
-from get_jax.planning.astar import astar, distances_from
+from get_jax.planning.astar import astar, distance_matrix, distances_from
 
 SHAPE = (1600, 1050)
 
@@ -87,6 +87,16 @@ def main() -> None:
     )
     hard = blocky_map(hard_seed, 0.25, 120)
     h_res, h_ours, h_ref, h_ref_cost = run_case(hard, runs=3)
+    # TSP matrix: 20 free cells of the seed-0 map, multi-goal A* vs one full Dijkstra per source
+    rng = np.random.default_rng(7)
+    free = np.argwhere(~obs0)
+    cells = free[rng.choice(len(free), 20, replace=False)]
+    dm_ms = time_ms(lambda: distance_matrix(obs0, cells), runs=3, warmup=1, block=False)
+    dm = distance_matrix(obs0, cells)
+    dj_ms = time_ms(
+        lambda: [distances_from(obs0, c) for c in cells[:5]], runs=1, warmup=0, block=False
+    )
+    dj = np.stack([distances_from(obs0, c)[cells[:, 0], cells[:, 1]] for c in cells[:5]])
     ratios = [o / r for o, r in zip(ours_all, ref_all, strict=True)]
     passed = bool(median(ratios) <= 1.0 and optimal and all(c["found"] for c in cases))
     write_result(
@@ -99,6 +109,11 @@ def main() -> None:
         per_map_ratio=ratios,
         cases=cases,
         optimal_vs_own_dijkstra_seed0=bool(optimal),
+        distance_matrix_20=dict(
+            ms=median(dm_ms),
+            full_dijkstra_per_source_ms=dj_ms[0] / 5 * 20,
+            equal_to_dijkstra=bool(np.allclose(dm[:5], dj, atol=1e-9)),
+        ),
         hard_map=dict(
             seed=hard_seed,
             fill=float(hard.mean()),

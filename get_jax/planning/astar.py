@@ -308,6 +308,114 @@ def _dijkstra_kernel(free, nx_, ny_, s, targets, stop_at_targets, rule, ws, gen,
 
 
 @numba.njit(cache=True)
+def _multi_goal_kernel(free, nx_, ny_, sx, sy, tx, ty, rule, ws, gen, out):
+    """Optimal distances from (sx, sy) to the targets (tx, ty) (m,), written into ``out`` (m,).
+
+    One search for all targets: A* towards each target in turn (nearest by octile first); before
+    each, the open list is re-keyed with the new target's heuristic and re-heapified. Closed
+    cells keep their g (optimal under any consistent heuristic), so no work is repeated and a
+    target closed on the way costs nothing. Unreached targets keep ``out``'s value.
+    """
+    stamp, pos, ga, gb, parent, hn, hf, hh, _ = ws
+    m = tx.shape[0]
+    order = np.argsort(np.maximum(np.abs(tx - sx), np.abs(ty - sy)))
+    s = sx * ny_ + sy
+    stamp[s] = gen
+    ga[s] = 0
+    gb[s] = 0
+    hn[0] = s
+    pos[s] = 0
+    size = 1
+    for oi in range(m):
+        j = order[oi]
+        gx = tx[j]
+        gy = ty[j]
+        goal = gx * ny_ + gy
+        if stamp[goal] == gen and pos[goal] == _CLOSED:
+            out[j] = ga[goal] + gb[goal] * SQRT2
+            continue
+        for k in range(size):  # re-key the open list for this target
+            node = hn[k]
+            x = node // ny_
+            y = node - x * ny_
+            ddx = abs(x - gx)
+            ddy = abs(y - gy)
+            mn = min(ddx, ddy)
+            ha = max(ddx, ddy) - mn
+            hf[k] = (ga[node] + ha) + (gb[node] + mn) * SQRT2
+            hh[k] = ha + mn * SQRT2
+        for k in range((size >> 1) - 1, -1, -1):
+            _sift_down(hn, hf, hh, pos, k, size)
+        found = False
+        while size > 0:
+            cur = hn[0]
+            pos[cur] = _CLOSED
+            size -= 1
+            if size > 0:
+                hn[0] = hn[size]
+                hf[0] = hf[size]
+                hh[0] = hh[size]
+                pos[hn[0]] = 0
+                _sift_down(hn, hf, hh, pos, 0, size)
+            x = cur // ny_
+            y = cur - x * ny_
+            ca = ga[cur]
+            cb = gb[cur]
+            for k in range(8):
+                dx = _DX[k]
+                dy = _DY[k]
+                if not _step_ok(free, nx_, ny_, x, y, dx, dy, rule):
+                    continue
+                x2 = x + dx
+                y2 = y + dy
+                nb = x2 * ny_ + y2
+                if stamp[nb] != gen:
+                    stamp[nb] = gen
+                    p = _UNSEEN
+                else:
+                    p = pos[nb]
+                    if p == _CLOSED:
+                        continue
+                if k < 4:
+                    na = ca + 1
+                    nbb = cb
+                else:
+                    na = ca
+                    nbb = cb + 1
+                if p >= 0 and na + nbb * SQRT2 >= ga[nb] + gb[nb] * SQRT2:
+                    continue
+                ddx = abs(x2 - gx)
+                ddy = abs(y2 - gy)
+                mn = min(ddx, ddy)
+                ha = max(ddx, ddy) - mn
+                ga[nb] = na
+                gb[nb] = nbb
+                if p >= 0:
+                    hf[p] = (na + ha) + (nbb + mn) * SQRT2
+                    hh[p] = ha + mn * SQRT2
+                    _sift_up(hn, hf, hh, pos, p)
+                else:
+                    hn[size] = nb
+                    hf[size] = (na + ha) + (nbb + mn) * SQRT2
+                    hh[size] = ha + mn * SQRT2
+                    _sift_up(hn, hf, hh, pos, size)
+                    size += 1
+            if cur == goal:
+                found = True
+                break
+        if found:
+            out[j] = ga[goal] + gb[goal] * SQRT2
+        elif size == 0:
+            # everything reachable is closed: remaining targets are known or unreachable
+            for oj in range(oi + 1, m):
+                jj = order[oj]
+                t = tx[jj] * ny_ + ty[jj]
+                if stamp[t] == gen and pos[t] == _CLOSED:
+                    out[jj] = ga[t] + gb[t] * SQRT2
+            break
+
+
+@numba.njit(cache=True)
 def _supercover_kernel(x0, y0, x1, y1):
     """Cells whose closed square the segment between cell centres (x0,y0)-(x1,y1) touches."""
     nx_ = abs(x1 - x0)
@@ -530,9 +638,12 @@ def distance_matrix(
 ) -> np.ndarray:
     """(n, n) float64 graph distances (cells) between ``cells`` (n, 2) int; +inf if unreachable.
 
-    One Dijkstra per source, each stopped once all n cells are closed (not n² searches). Rows
-    and columns of cells outside the grid or inside an obstacle are +inf (diagonal too).
-    Symmetric up to rounding (the graph is undirected).
+    One search per source (not n² searches), and only towards the cells after it in the list
+    (the graph is undirected and the costs exact, so ``d(i, j) = d(j, i)``). Each search is a
+    multi-goal A*: towards the nearest remaining target first, re-keying its open list for the
+    next, never re-expanding a closed cell (much less work than a full Dijkstra when the cells
+    are not spread over the whole map). Rows and columns of cells outside the grid or inside an
+    obstacle are +inf (diagonal too); the matrix is exactly symmetric.
     """
     free = _free_flat(obstacles)
     obstacles = np.asarray(obstacles)
@@ -542,20 +653,24 @@ def distance_matrix(
     nx_, ny_ = obstacles.shape
     n = cells.shape[0]
     ok = np.array(
-        [_blocked_reason(obstacles, (int(c[0]), int(c[1])), "cell") is None for c in cells]
+        [_blocked_reason(obstacles, (int(c[0]), int(c[1])), "cell") is None for c in cells],
+        dtype=bool,
     )
     out = np.full((n, n), np.inf)
-    if not ok.any():
-        return out
-    flat = cells[:, 0].astype(np.int64) * ny_ + cells[:, 1].astype(np.int64)
-    targets = np.unique(flat[ok])
     rule = _rule(corner_rule)
-    dist = np.full(nx_ * ny_, np.inf)
-    for i in np.flatnonzero(ok):
+    idx = np.flatnonzero(ok)
+    cx = cells[:, 0].astype(np.int64)
+    cy = cells[:, 1].astype(np.int64)
+    for a, i in enumerate(idx):
+        out[i, i] = 0.0
+        rest = idx[a + 1 :]
+        if rest.size == 0:
+            continue
+        row = np.full(rest.size, np.inf)
         ws, gen = _WS.get(nx_ * ny_)
-        _dijkstra_kernel(free, nx_, ny_, flat[i], targets, True, rule, ws, gen, dist)
-        out[i, ok] = dist[flat[ok]]
-        dist[targets] = np.inf
+        _multi_goal_kernel(free, nx_, ny_, cx[i], cy[i], cx[rest], cy[rest], rule, ws, gen, row)
+        out[i, rest] = row
+        out[rest, i] = row
     return out
 
 

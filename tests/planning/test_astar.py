@@ -127,6 +127,22 @@ def real_map_slice(path, z_lo_m: float = 0.2, z_hi_m: float = 1.2) -> np.ndarray
     return obs
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_multi_goal_distance_matrix_on_split_maps(seed):
+    rng = np.random.default_rng(100 + seed)
+    obs = blocky_map(rng, (45, 35), 0.25, 7)
+    obs[:, 17] = True  # a wall splits the map: pairs across it are unreachable
+    obs[int(rng.integers(0, 45)), 17] = seed % 2 == 0  # sometimes a one-cell gap
+    free_cells = np.argwhere(~obs)
+    cells = free_cells[rng.choice(len(free_cells), 14, replace=False)]
+    cells = np.concatenate([cells, cells[:2]])  # duplicates
+    m = A.distance_matrix(obs, cells)
+    g = reference_graph(obs)
+    ref = dijkstra(g, indices=cells[:, 0] * 35 + cells[:, 1])[:, cells[:, 0] * 35 + cells[:, 1]]
+    np.testing.assert_allclose(m, ref, atol=1e-9)
+    assert np.array_equal(m, m.T) and np.isinf(m).any() == np.isinf(ref).any()
+
+
 def test_real_map_slice(shared_data):
     obs = real_map_slice(shared_data / "octomap_geb079.bt")
     assert obs.shape[0] > 300 and obs.shape[1] > 100  # the whole 39 m x 15 m corridor floor
@@ -147,6 +163,11 @@ def test_real_map_slice(shared_data):
             assert r.cost_cells == pytest.approx(want, abs=1e-9)
             check_path_valid(obs, r.path_cells)
     assert n_found >= 3
+    cells = free_cells[rng.choice(len(free_cells), 6, replace=False)]
+    flat = cells[:, 0] * ny + cells[:, 1]
+    np.testing.assert_allclose(
+        A.distance_matrix(obs, cells), dijkstra(graph, indices=flat)[:, flat], atol=1e-9
+    )
 
 
 def test_edge_cases_have_reasons():
