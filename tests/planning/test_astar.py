@@ -302,3 +302,34 @@ def test_config_node_drives_astar_world():
     inflated = A.grid_obstacles(grid, inflate_radius_m=node.astar.inflate_radius_m)
     assert not inflated[p.path_cells[:, 0], p.path_cells[:, 1]].any()
     assert inflated[20, 1] and inflated[20, 38] and not inflated[20, 0]
+
+
+@settings(deadline=None, max_examples=40)
+@given(
+    st.integers(0, 2**31 - 1),
+    st.integers(2, 9),
+    st.integers(2, 9),
+    st.floats(0.0, 0.6),
+    st.sampled_from(["strict", "between"]),
+    st.booleans(),
+)
+def test_astar_property_small_maps(seed, nx, ny, fill, corner_rule, shortcut):
+    rng = np.random.default_rng(seed)
+    obs = rng.random((nx, ny)) < fill
+    s, g = rng.integers(0, [nx, ny]), rng.integers(0, [nx, ny])
+    r = A.astar(obs, s, g, shortcut=shortcut, corner_rule=corner_rule)
+    if obs[tuple(s)] or obs[tuple(g)]:
+        assert not r.found and "obstacle" in r.reason
+        return
+    want = dijkstra(reference_graph(obs, corner_rule), indices=[s[0] * ny + s[1]])[0]
+    want = want[g[0] * ny + g[1]]
+    assert r.found == np.isfinite(want)
+    if not r.found:
+        assert np.isinf(r.cost_cells) and r.path_cells.shape == (0, 2)
+    elif r.shortcut:
+        cells = A.supercover_cells(s, g)
+        assert not obs[cells[:, 0], cells[:, 1]].any()
+        assert r.cost_cells == pytest.approx(math.hypot(*(g - s))) and r.cost_cells <= want + 1e-9
+    else:
+        assert r.cost_cells == pytest.approx(want, abs=1e-9)
+        check_path_valid(obs, r.path_cells, corner_rule)
