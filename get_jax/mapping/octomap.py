@@ -77,6 +77,7 @@ class OctoMapSpec:
     chunk_rays: int = 512  # rays stepped together (divides every bucket)
     group_blocks: int = 1024  # touched blocks updated together
     prune: bool = True  # prune blocks that are uniformly clamped free (lossless)
+    unroll: int = 1  # traversal steps per loop turn (one scatter per turn)
 
     def __post_init__(self) -> None:
         if self.resolution_m <= 0:
@@ -162,18 +163,47 @@ class OctoMapState:
 
 @pytree_dataclass
 class PreparedRays:
-    """One scan's rays after host set-up, sorted by step count, padded to a bucket size P."""
+    """One scan's rays after host set-up, sorted by step count, padded to a bucket size P.
+
+    Packed in two arrays (one host->device copy each); the properties unpack them.
+    """
 
     key_origin: jax.Array  # (3,) int32, map voxel key of the sensor origin
     window_block0: jax.Array  # (3,) int32, map block coordinates of the window's corner
-    key_end: jax.Array  # (P, 3) int32, map voxel key of each ray's (possibly cut) end
-    t_max: jax.Array  # (P, 3) float64, OctoMap's tMax at the start (metres along the ray)
-    t_delta: jax.Array  # (P, 3) float64, OctoMap's tDelta
-    step: jax.Array  # (P, 3) int32, -1, 0 or 1 per axis
-    length_m: jax.Array  # (P,) float64, ray length (a float32 value, as OctoMap uses)
-    trace: jax.Array  # (P,) bool, the ray has free voxels to trace (origin voxel != end voxel)
-    hit: jax.Array  # (P,) bool, the end voxel is a hit (valid ray within max range)
-    label: jax.Array  # (P,) int32, class of the hit (-1: none)
+    real: jax.Array  # (P, 7) float64: OctoMap's tMax (3), tDelta (3) at the start, ray length
+    ints: jax.Array  # (P, 8) int32: end voxel key (3), step -1/0/1 (3), hit label, flags
+
+    @property
+    def t_max(self):  # (P, 3) float64, metres along the ray
+        return self.real[:, 0:3]
+
+    @property
+    def t_delta(self):  # (P, 3) float64
+        return self.real[:, 3:6]
+
+    @property
+    def length_m(self):  # (P,) float64, ray length (a float32 value, as OctoMap uses)
+        return self.real[:, 6]
+
+    @property
+    def key_end(self):  # (P, 3) int32, map voxel key of each ray's (possibly cut) end
+        return self.ints[:, 0:3]
+
+    @property
+    def step(self):  # (P, 3) int32
+        return self.ints[:, 3:6]
+
+    @property
+    def label(self):  # (P,) int32, class of the hit (-1: none)
+        return self.ints[:, 6]
+
+    @property
+    def trace(self):  # (P,) bool, the ray has free voxels to trace (origin voxel != end voxel)
+        return (self.ints[:, 7] & 1) != 0
+
+    @property
+    def hit(self):  # (P,) bool, the end voxel is a hit (valid ray within max range)
+        return (self.ints[:, 7] & 2) != 0
 
 
 def init_state(spec: OctoMapSpec, params: OctoMapParams | None = None) -> OctoMapState:
@@ -337,26 +367,26 @@ def prepare_scan(
         t_delta = np.where(step != 0, res / np.abs(dir64), _DBL_MAX)
     n_steps = np.where(trace, np.abs(key_e - key_o).sum(1), -1)
 
+    # Stable radix sort on small ints; padding rays (no trace, no hit) go first.
+    n_steps = n_steps.astype(np.int16 if n_steps.max(initial=0) < 32767 else np.int32)
     order = np.argsort(n_steps, kind="stable")
     pad = bucket - n
-
-    def sorted_padded(a: np.ndarray, fill: Any) -> np.ndarray:
-        a = a[order]
-        if pad:
-            a = np.concatenate([np.full((pad, *a.shape[1:]), fill, a.dtype), a])
-        return a
-
+    real = np.empty((n, 7), np.float64)
+    real[:, 0:3], real[:, 3:6], real[:, 6] = t_max, t_delta, length
+    ints = np.empty((n, 8), np.int32)
+    ints[:, 0:3], ints[:, 3:6], ints[:, 6] = key_e, step, lab
+    ints[:, 7] = trace.astype(np.int32) | (hit.astype(np.int32) << 1)
+    real_p = np.empty((bucket, 7), np.float64)
+    ints_p = np.empty((bucket, 8), np.int32)
+    real_p[:pad] = (_DBL_MAX,) * 6 + (0.0,)
+    ints_p[:pad] = (0, 0, 0, 0, 0, 0, -1, 0)
+    real_p[pad:] = real[order]
+    ints_p[pad:] = ints[order]
     rays = PreparedRays(
         key_origin=key_o.astype(np.int32),
         window_block0=b_lo.astype(np.int32),
-        key_end=sorted_padded(key_e.astype(np.int32), 0),
-        t_max=sorted_padded(t_max, _DBL_MAX),
-        t_delta=sorted_padded(t_delta, _DBL_MAX),
-        step=sorted_padded(step, 0),
-        length_m=sorted_padded(length.astype(np.float64), 0.0),
-        trace=sorted_padded(trace, False),
-        hit=sorted_padded(hit, False),
-        label=sorted_padded(lab, -1),
+        real=real_p,
+        ints=ints_p,
     )
     info = ScanInfo(
         n_points=n,
@@ -393,13 +423,18 @@ def trace_window(spec: OctoMapSpec, rays: PreparedRays) -> jax.Array:
     """
     size = int(np.prod(spec.window_blocks)) * BLOCK_VOXELS
     c = spec.chunk_rays
-    n_chunks = rays.key_end.shape[0] // c
+    n_chunks = rays.real.shape[0] // c
     one = jnp.uint8(1)
 
     def chunk(i, win):
-        sl = lambda a: lax.dynamic_slice_in_dim(a, i * c, c)  # noqa: E731
-        key_end, t_delta, step = sl(rays.key_end), sl(rays.t_delta), sl(rays.step)
-        length, active = sl(rays.length_m), sl(rays.trace)
+        chunk_rays = PreparedRays(
+            rays.key_origin,
+            rays.window_block0,
+            lax.dynamic_slice_in_dim(rays.real, i * c, c),
+            lax.dynamic_slice_in_dim(rays.ints, i * c, c),
+        )
+        key_end, t_delta, step = chunk_rays.key_end, chunk_rays.t_delta, chunk_rays.step
+        length, active = chunk_rays.length_m, chunk_rays.trace
         cur = jnp.broadcast_to(rays.key_origin, (c, 3))
         win = win.at[_window_index(spec, rays, cur, active)].set(one, mode="drop")
 
@@ -408,18 +443,21 @@ def trace_window(spec: OctoMapSpec, rays: PreparedRays) -> jax.Array:
 
         def body(s):
             cur, t_max, active, win = s
-            t0, t1, t2 = t_max[:, 0], t_max[:, 1], t_max[:, 2]
-            dim = jnp.where(t0 < t1, jnp.where(t0 < t2, 0, 2), jnp.where(t1 < t2, 1, 2))
-            pick = (dim[:, None] == jnp.arange(3)) & active[:, None]
-            cur = cur + jnp.where(pick, step, 0)
-            t_max = jnp.where(pick, t_max + t_delta, t_max)
-            reached = jnp.all(cur == key_end, axis=1)
-            too_far = jnp.min(t_max, axis=1) > length
-            active = active & ~reached & ~too_far
-            win = win.at[_window_index(spec, rays, cur, active)].set(one, mode="drop")
+            idx = []
+            for _ in range(spec.unroll):  # several steps per loop turn, one scatter
+                t0, t1, t2 = t_max[:, 0], t_max[:, 1], t_max[:, 2]
+                dim = jnp.where(t0 < t1, jnp.where(t0 < t2, 0, 2), jnp.where(t1 < t2, 1, 2))
+                pick = (dim[:, None] == jnp.arange(3)) & active[:, None]
+                cur = cur + jnp.where(pick, step, 0)
+                t_max = jnp.where(pick, t_max + t_delta, t_max)
+                reached = jnp.all(cur == key_end, axis=1)
+                too_far = jnp.min(t_max, axis=1) > length
+                active = active & ~reached & ~too_far
+                idx.append(_window_index(spec, rays, cur, active))
+            win = win.at[jnp.concatenate(idx)].set(one, mode="drop")
             return cur, t_max, active, win
 
-        return lax.while_loop(cond, body, (cur, sl(rays.t_max), active, win))[3]
+        return lax.while_loop(cond, body, (cur, chunk_rays.t_max, active, win))[3]
 
     win = lax.fori_loop(0, n_chunks, chunk, jnp.zeros((size,), jnp.uint8))
     hit_val = jnp.where(rays.label >= 0, rays.label + 3, 2).astype(jnp.uint8)
