@@ -6,13 +6,19 @@ horizon is 27 × 0.3 m). Ours: ``get_jax.planning.trajectory.refine`` (40 L-BFGS
 with the backtracking line search, time re-allocation and validation, in one jit). Same-run
 reference: the same kernel with ``linesearch="zoom"`` (``optax.lbfgs`` and its zoom line
 search). Also reported: the final cost of scipy's L-BFGS-B (40 iterations) on the
-same cost, as a check of optimisation quality. Bar: ≤ 2 ms median (the paper reports 8.64 ms
-per refinement on a Jetson Orin NX).
+same cost, as a check of optimisation quality, and both medians again in a child process pinned
+to one core (``details.pinned_one_core``). Bar: ≤ 2 ms median with the default threads (the
+paper reports 8.64 ms per refinement on a Jetson Orin NX).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -44,8 +50,8 @@ def scene(seed: int):
     return obs, np.array([c, c]), goal
 
 
-def main() -> None:
-    setup()
+def measure() -> tuple[list[float], list[float], list[dict]]:
+    """(ours ms, reference ms, per-scene details) over the 5 scenes."""
     es = E.EsdfSpec(size_cells=SIZE, resolution_m=RES)
     spec, params = T.TrajectorySpec(), T.TrajectoryParams()
     refiner = T.TrajectoryRefiner(spec, params, es)
@@ -100,6 +106,29 @@ def main() -> None:
                  optax_zoom_cost_final=zoom_cost, scipy_lbfgsb_cost_final=float(sr.fun),
                  min_distance_m=float(r.min_distance_m), time_scale=float(r.time_scale))
         )  # fmt: skip
+    return ours, ref, cases
+
+
+def pinned_medians() -> dict:
+    """Ours / reference medians in a child process pinned to one core (DESIGN §7: small-op
+    loops can run faster on one core than on the default thread pool; measure both)."""
+    out = subprocess.run(
+        [sys.executable, "-m", "benchmarks.bench_trajectory_refine", "--pinned-child"],
+        capture_output=True, text=True, check=True, cwd=Path(__file__).resolve().parents[1],
+    )  # fmt: skip
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    if "--pinned-child" in sys.argv:  # before JAX starts its threads: they inherit the mask
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    setup()
+    if "--pinned-child" in sys.argv:
+        ours, ref, _ = measure()
+        print(json.dumps(dict(ours_median_ms=median(ours), reference_median_ms=median(ref))))
+        return
+    ours, ref, cases = measure()
+    pinned = pinned_medians()
     ours_med = median(ours)
     write_result(
         "trajectory_refine",
@@ -110,10 +139,11 @@ def main() -> None:
         passed=bool(ours_med <= 2.0),
         paper_ms=PAPER_MS,
         ratio_to_paper=ours_med / PAPER_MS,
-        n_control=spec.n_control,
-        n_iterations=spec.n_iterations,
+        n_control=T.TrajectorySpec().n_control,
+        n_iterations=T.TrajectorySpec().n_iterations,
         esdf_cells=list(SIZE),
         cases=cases,
+        pinned_one_core=pinned,
     )
 
 
