@@ -13,3 +13,4 @@ blacklist_radius_m: 3.0  # viewpoints near a reached-but-uncleared / unreachable
 max_goal_s: 60.0  # a goal held this long is given up
 max_path_queries: 8  # A* queries per decision (best straight-line bound first; exact)
 retry_s: 30.0  # with nothing left, clear the blacklist at most this often
+update_task_map: false  # baselines keep no task map (the runner skips recording successes)

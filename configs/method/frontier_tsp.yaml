@@ -16,3 +16,4 @@ blacklist_radius_m: 3.0
 max_goal_s: 60.0
 max_path_queries: 8
 retry_s: 30.0
+update_task_map: false  # baselines keep no task map (the runner skips recording successes)

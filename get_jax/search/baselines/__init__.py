@@ -11,7 +11,9 @@ what they do; each module's docstring says what it follows and how it differs:
   target-related semantics (after Sem).
 
 ``build_baseline(method_cfg, cfg)`` makes one from its ``configs/method/<name>.yaml`` node (the
-composed root config supplies ``tsp``). They never import ``get_jax.sim``.
+composed root config supplies ``tsp``); ``make_baseline(name, cfg, maps, store)`` is the hook
+the runner's ``make_strategy`` calls for every method other than ``get``. They never import
+``get_jax.sim``.
 """
 
 from __future__ import annotations
@@ -58,6 +60,19 @@ def build_baseline(
     return cls(config)
 
 
+def make_baseline(
+    name: str, cfg: Mapping[str, Any], maps: Any = None, store: Any = None
+) -> FrontierStrategy:
+    """The runner's hook: the baseline ``name`` from the composed root config ``cfg`` (its
+    ``method`` node must carry the same name). ``maps`` and ``store`` are unused: baselines get
+    the map stack per episode through ``reset`` and keep no task map."""
+    method = dict(cfg["method"])
+    if method.get("name", name) != name:
+        raise ValueError(f"method config is {method.get('name')!r}, asked for {name!r}")
+    method["name"] = name
+    return build_baseline(method, cfg)
+
+
 __all__ = [
     "BASELINES",
     "FrontierConfig",
@@ -75,4 +90,5 @@ __all__ = [
     "build_baseline",
     "extract_frontiers",
     "lazy_best",
+    "make_baseline",
 ]

@@ -49,6 +49,7 @@ class FrontierStrategyConfig:
     max_goal_s: float = 60.0  # a goal held this long is given up (blacklisted)
     max_path_queries: int = 8  # A* queries per decision (lazy_best)
     retry_s: float = 30.0  # with nothing left, clear the blacklist at most this often
+    update_task_map: bool = False  # read by the runner: baselines do not feed the task map
 
     @classmethod
     def from_config(cls, cfg: Mapping[str, Any]):

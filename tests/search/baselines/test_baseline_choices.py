@@ -21,6 +21,7 @@ from get_jax.search.baselines import (
     SemanticFrontier,
     SemanticFrontierConfig,
     build_baseline,
+    make_baseline,
 )
 from get_jax.search.mapstack import MapStack
 from get_jax.search.motion import MotionConfig, MotionPlanner
@@ -210,3 +211,14 @@ def test_no_frontier_holds_still(stack):
     for name in BASELINES:
         d = _decide(build_baseline({"name": name}), _ctx(maps, motion, (20.0, 20.0), L))
         assert d.goal_xy_m is None and d.command is None
+
+
+def test_runner_hook(fast_cfg):
+    cfg = dict(fast_cfg)
+    for name in BASELINES:
+        cfg["method"] = {"name": name}
+        s = make_baseline(name, cfg, None, None)
+        assert s.name == name and not s.config.update_task_map
+    cfg["method"] = {"name": "frontier_tsp"}
+    with pytest.raises(ValueError, match="asked for"):
+        make_baseline("frontier_nearest", cfg)
