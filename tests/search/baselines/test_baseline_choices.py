@@ -35,8 +35,9 @@ TASK = SearchTask(target_class="vehicle", instance_name="vehicle-1")
 @pytest.fixture(scope="module")
 def stack(fast_cfg):
     maps = MapStack(fast_cfg, CLASSES, (0.0, 0.0), (80.0, 50.0))
-    motion = MotionPlanner(MotionConfig.from_config(fast_cfg["search"]["motion"]),
-                           fast_cfg["planner"], maps)  # fmt: skip
+    # the inflation is fixed here so the constructed doors stay passable whatever the config
+    mcfg = {**fast_cfg["search"]["motion"], "inflate_radius_m": 0.6}
+    motion = MotionPlanner(MotionConfig.from_config(mcfg), fast_cfg["planner"], maps)
     return maps, motion
 
 
@@ -123,56 +124,57 @@ def test_nearest_picks_nearest_by_path_not_straight_line(stack):
 
 
 def _corridor(maps, doors_x):
-    """Corridor x 10..70, y 24..26, closed at both ends, 1 m doors in its north wall."""
+    """Corridor x 10..70, y 24..26, closed at both ends, 2 m doors in its north wall."""
     L = Layout(maps)
     L.room(10, 70, 23.6, 26.4)
     for x in doors_x:
-        L.rect(x - 0.5, x + 0.5, 26.0, 26.4, FREE)
+        L.rect(x - 1.0, x + 1.0, 26.0, 26.4, FREE)
     return L
 
 
-DOORS = (34.0, 45.0, 50.0, 55.0, 62.0)
+# door centres in the middle of 4 m viewpoint tiles (and away from 8 m tile edges)
+DOORS = (36.0, 44.0, 48.0, 52.0, 60.0)
 
 
 def test_tsp_tour_order_differs_from_nearest(stack):
     maps, motion = stack
     L = _corridor(maps, DOORS)
-    robot = (40.0, 25.0)
+    robot = (41.0, 25.0)
     near = _decide(FrontierNearest(FrontierNearestConfig()), _ctx(maps, motion, robot, L))
-    assert abs(near.goal_xy_m[0] - 45.0) < 1.0  # nearest door: 5 m east
+    assert abs(near.goal_xy_m[0] - 44.0) < 1.0  # nearest door: 3 m east
     s = FrontierTsp(FrontierTspConfig())
     d = _decide(s, _ctx(maps, motion, robot, L))
-    # open tour: west door first (6 m), then the east ones in order: 6 + 28 < 22 + 28
-    assert abs(d.goal_xy_m[0] - 34.0) < 1.0
+    # open tour: west door first (5 m), then the east ones in order: 5 + 24 < 19 + 24
+    assert abs(d.goal_xy_m[0] - 36.0) < 1.0
     assert np.allclose(np.round(s.tour_xy_m[:, 0]), DOORS, atol=1.0)
     rec = d.record["frontier_tsp"]
     assert rec["tour_exact"] and rec["reachable"] == len(DOORS)
-    assert 34.0 <= rec["tour_cost_m"] <= 40.0
+    assert 29.0 <= rec["tour_cost_m"] <= 35.0
     # replan when the first viewpoint is explored: its door becomes a wall
     L2 = _corridor(maps, DOORS[1:])
     d2 = s.decide(_ctx(maps, motion, robot, L2, t=1.0))
-    assert abs(d2.goal_xy_m[0] - 45.0) < 1.0 and not d2.record["frontier_tsp"].get("kept")
+    assert abs(d2.goal_xy_m[0] - 44.0) < 1.0 and not d2.record["frontier_tsp"].get("kept")
 
 
 def test_hierarchical_local_tour_joins_global(stack):
     maps, motion = stack
     L = _corridor(maps, DOORS)
-    robot = (40.0, 25.0)
+    robot = (41.0, 25.0)
     s = HierarchicalCoverage(HierarchicalCoverageConfig(local_window_m=30.0, subspace_m=16.0))
     d = _decide(s, _ctx(maps, motion, robot, L))
     rec = d.record["hierarchical_coverage"]
-    # doors at 34..55 lie inside the +-15 m window; 62 is the global subspace
+    # doors at 36..52 lie inside the +-15 m window; 60 is the global subspace
     assert rec["local_viewpoints"] == 4 and rec["global_subspaces"] == 1
-    assert abs(s.global_tour_xy_m[0][0] - 62.0) < 1.0
+    assert abs(s.global_tour_xy_m[0][0] - 60.0) < 1.0
     # the local tour ends towards the global one: west door first, east doors, then exit
     assert np.allclose(np.round(s.local_tour_xy_m[:, 0]), DOORS[:4], atol=1.0)
-    assert abs(d.goal_xy_m[0] - 34.0) < 1.0
+    assert abs(d.goal_xy_m[0] - 36.0) < 1.0
     assert rec["exploring"] >= 2 and rec["explored"] + rec["unknown"] >= 1
     # without local viewpoints the goal is the first global subspace
-    L2 = _corridor(maps, (62.0,))
+    L2 = _corridor(maps, (60.0,))
     d2 = _decide(s, _ctx(maps, motion, robot, L2))
     assert d2.record["hierarchical_coverage"]["goal_from"] == "global"
-    assert abs(d2.goal_xy_m[0] - 62.0) < 1.0
+    assert abs(d2.goal_xy_m[0] - 60.0) < 1.0
 
 
 def test_semantic_weight_pulls_towards_related_labels(stack, monkeypatch):
