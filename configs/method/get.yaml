@@ -13,3 +13,6 @@ experienced_visit_radius_m: 6.0  # a tour target counts as checked when the robo
 experienced_min_region_cells: 4
 fade_radius_m: 6.0  # components within this of a checked, empty target fade
 update_task_map: true  # after a success, record the target in the task map and save it
+commit_distance_m: 2.5  # keep the current local target until this close, then decide again
+stall_window_decisions: 8  # reasoning decisions over which exploration progress is measured
+stall_min_gain_m2: 25.0  # less explored area gained than this over the window = stall -> coverage

@@ -11,7 +11,7 @@ map:  # get_jax.search.mapstack.MapStackConfig
   margin_m: 2.0
   z_range_m: [-1.6, 8.0]
 motion:  # get_jax.search.motion.MotionConfig
-  inflate_radius_m: 0.4  # obstacle inflation for A* (robot radius + margin)
+  inflate_radius_m: 0.6  # A* inflation: robot radius 0.35 + cell size + tracking margin
   sample_dt_s: 0.1  # reference sampling of Command.trajectory_xy_m
   refine: true  # B-spline refinement on the ESDF (false: the A* path at v_nominal)
   global_replan_s: 10.0  # the inflated global grid is recomputed at most this often (s)
@@ -29,3 +29,4 @@ agent:  # get_jax.search.agent.AgentConfig
   candidate_visit_radius_m: 5.0  # a candidate within this of a visited point is done
   success_radius_m: 3.0  # stop within this of an identified target (the scene's, if given)
   max_decisions: 100000
+  goal_snap_final_m: 6.0  # tour goals (task-map means, region points) inside obstacles snap this far

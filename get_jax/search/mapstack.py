@@ -350,6 +350,11 @@ class MapStack:
         known_free = jnp.asarray(self.global_values == FREE)
         return float(rm.explored_fraction(self.roadmap.state, known_free))
 
+    def explored_area_m2(self) -> float:
+        """Area of the roadmap's explored raster, m²."""
+        n = int(np.count_nonzero(np.asarray(self.roadmap.state.explored)))
+        return n * self.global_resolution_m**2
+
     def unexplored_regions(self, min_area_m2: float = 4.0, max_regions: int = 64) -> dict:
         return rm.unexplored_regions(
             self.roadmap.spec, self.roadmap.state, self.global_values == FREE, min_area_m2,

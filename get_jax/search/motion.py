@@ -144,6 +144,24 @@ def _nearest_free(obstacles: np.ndarray, cell: np.ndarray, radius_cells: int) ->
     return np.array([free[k, 0] + x0, free[k, 1] + y0], np.int64)
 
 
+def _nearest_reachable(dist: np.ndarray, cell: np.ndarray, radius_cells: int) -> np.ndarray | None:
+    """The cell with a finite distance (reachable) nearest to ``cell`` within the radius."""
+    nx, ny = dist.shape
+    cx, cy = int(cell[0]), int(cell[1])
+    x0, x1 = max(cx - radius_cells, 0), min(cx + radius_cells + 1, nx)
+    y0, y1 = max(cy - radius_cells, 0), min(cy + radius_cells + 1, ny)
+    if x0 >= x1 or y0 >= y1:
+        return None
+    ok = np.argwhere(np.isfinite(dist[x0:x1, y0:y1]))
+    if len(ok) == 0:
+        return None
+    d = np.hypot(ok[:, 0] + x0 - cx, ok[:, 1] + y0 - cy)
+    k = int(np.argmin(d))
+    if d[k] > radius_cells:
+        return None
+    return np.array([ok[k, 0] + x0, ok[k, 1] + y0], np.int64)
+
+
 class MotionPlanner:
     """Shared planner (see the module docstring). One per agent; ``reset`` per episode."""
 
@@ -156,6 +174,9 @@ class MotionPlanner:
         self.shortcut = bool(acfg.get("shortcut", True))
         self.refiner = TrajectoryRefiner.from_config(planner_cfg["trajectory"], maps.esdf.spec)
         self.v_nominal_mps = self.refiner.v_nominal_mps
+        self.robot_radius_m = float(
+            planner_cfg["trajectory"]["params"].get("collision_distance_m", 0.4)
+        )
         self.reset()
 
     def reset(self) -> None:
@@ -196,19 +217,25 @@ class MotionPlanner:
         return self._global_obs
 
     # ------------------------------------------------------------------ paths
-    def _grid_path(self, grid: Grid2D, obstacles: np.ndarray, start_xy, goal_xy):
+    def _grid_path(self, grid: Grid2D, obstacles: np.ndarray, start_xy, goal_xy, snap_m=3.0):
         o, r = np.asarray(grid.origin_xy_m, np.float64), grid.resolution_m
         s = np.floor((np.asarray(start_xy) - o) / r).astype(np.int64)
         g = np.floor((np.asarray(goal_xy) - o) / r).astype(np.int64)
         s2 = _nearest_free(obstacles, s, int(round(1.5 / r)))
-        g2 = _nearest_free(obstacles, g, int(round(3.0 / r)))
+        g2 = _nearest_free(obstacles, g, int(round(snap_m / r)))
         if s2 is None:
             return None, "start blocked"
         if g2 is None:
             return None, "goal blocked"
         res = A.astar(obstacles, s2, g2, shortcut=self.shortcut, corner_rule=self.corner_rule)
-        if not res.found:
-            return None, res.reason
+        if not res.found:  # the snapped goal may sit in a pocket: the nearest reachable cell
+            dist = A.distances_from(obstacles, s2, corner_rule=self.corner_rule)
+            g3 = _nearest_reachable(dist, g, int(round(snap_m / r)))
+            if g3 is None:
+                return None, res.reason
+            res = A.astar(obstacles, s2, g3, shortcut=self.shortcut, corner_rule=self.corner_rule)
+            if not res.found:
+                return None, res.reason
         xy = o + (res.path_cells + 0.5) * r
         xy = np.concatenate([np.asarray(start_xy, np.float64)[None], xy[1:]], 0)
         if not np.array_equal(g2, g):
@@ -223,16 +250,25 @@ class MotionPlanner:
             margin_cells <= c[0] < nx - margin_cells and margin_cells <= c[1] < ny - margin_cells
         )
 
-    def path(self, start_xy: np.ndarray, goal_xy: np.ndarray, time_s: float | None = None):
-        """``(path (K, 2) or None, reason)`` from ``start_xy`` to ``goal_xy`` (see step 2)."""
+    def path(
+        self,
+        start_xy: np.ndarray,
+        goal_xy: np.ndarray,
+        time_s: float | None = None,
+        snap_m: float = 3.0,
+    ):
+        """``(path (K, 2) or None, reason)`` from ``start_xy`` to ``goal_xy`` (see step 2); a
+        goal inside an inflated obstacle moves to the nearest free cell within ``snap_m``."""
         start_xy = np.asarray(start_xy, np.float64)
         goal_xy = np.asarray(goal_xy, np.float64)
         if self._in_local(goal_xy):
-            p, why = self._grid_path(self.maps.local, self.local_obstacles(), start_xy, goal_xy)
+            p, why = self._grid_path(
+                self.maps.local, self.local_obstacles(), start_xy, goal_xy, snap_m
+            )
             if p is not None:
                 return p, why
         gp, why = self._grid_path(
-            self.maps.global_grid(), self.global_obstacles(time_s), start_xy, goal_xy
+            self.maps.global_grid(), self.global_obstacles(time_s), start_xy, goal_xy, snap_m
         )
         if gp is None:
             return None, "global: " + why
@@ -258,16 +294,23 @@ class MotionPlanner:
         )  # fmt: skip
         return float(r.cost_m)
 
-    def distance_matrix_m(self, points_xy_m: np.ndarray, time_s: float | None = None) -> np.ndarray:
-        """(n, n) A* distances on the global grid (points snapped to free cells within 3 m)."""
+    def distance_matrix_m(
+        self, points_xy_m: np.ndarray, time_s: float | None = None, snap_m: float = 3.0
+    ) -> np.ndarray:
+        """(n, n) A* distances on the global grid (points snapped to free cells within
+        ``snap_m``)."""
         pts = np.asarray(points_xy_m, np.float64)
         grid = self.maps.global_grid()
         obs = self.global_obstacles(time_s)
         o, r = np.asarray(grid.origin_xy_m), grid.resolution_m
-        snapped = []
-        for p in pts:
-            c = np.floor((p - o) / r).astype(np.int64)
-            c2 = _nearest_free(obs, c, int(round(3.0 / r)))
+        cells0 = np.floor((pts - o) / r).astype(np.int64)
+        s0 = _nearest_free(obs, cells0[0], int(round(1.5 / r)))
+        if s0 is None:
+            return np.full((len(pts), len(pts)), np.inf)
+        reach = A.distances_from(obs, s0, corner_rule=self.corner_rule)
+        snapped = [s0]
+        for c in cells0[1:]:  # each target moves to the reachable cell nearest to it
+            c2 = _nearest_reachable(reach, c, int(round(snap_m / r)))
             snapped.append(c if c2 is None else c2)
         cells = np.asarray(snapped, np.int64).reshape(-1, 2)
         return A.distance_matrix(obs, cells, corner_rule=self.corner_rule) * r
@@ -293,6 +336,7 @@ class MotionPlanner:
         time_s: float,
         cycle_s: float,
         reason: str = "",
+        snap_m: float = 3.0,
     ) -> MotionPlan:
         """Plan from the robot to ``goal_xy_m`` and return the command (module docstring)."""
         self.n_plans += 1
@@ -300,15 +344,65 @@ class MotionPlanner:
         if goal.shape != (2,) or not np.all(np.isfinite(goal)):
             raise ValueError(f"goal_xy_m must be a finite (2,), got {goal_xy_m!r}")
         start = self.plan_start(pose_xy_yaw, time_s, cycle_s)
-        t0 = time_s + cycle_s
-        empty = np.zeros((0, 2))
         if np.hypot(*(goal - start)) <= self.config.goal_tolerance_m:
             return MotionPlan(self.stop(time_s, reason + ":at goal"), True, "at goal",
                               start[None], 0.0, False)  # fmt: skip
-        path, why = self.path(start, goal, time_s)
+        path, why = self.path(start, goal, time_s, snap_m)
+        return self._command(path, why, time_s, cycle_s, reason)
+
+    def plan_to_disc(
+        self,
+        pose_xy_yaw: np.ndarray,
+        center_xy_m: np.ndarray,
+        radius_m: float,
+        time_s: float,
+        cycle_s: float,
+        reason: str = "",
+    ) -> MotionPlan:
+        """Plan to the reachable local-window cell within ``radius_m`` of ``center_xy_m`` that
+        is nearest to the robot by path length (e.g. beside an identified target, which is
+        itself an obstacle). Tries the configured inflation, then the robot radius + 0.1 m."""
+        self.n_plans += 1
+        center = np.asarray(center_xy_m, np.float64)
+        start = self.plan_start(pose_xy_yaw, time_s, cycle_s)
+        if np.hypot(*(center - start)) <= radius_m:
+            return MotionPlan(self.stop(time_s, reason + ":at goal"), True, "at goal",
+                              start[None], 0.0, False)  # fmt: skip
+        if not self._in_local(center):
+            return self.plan(pose_xy_yaw, center, time_s, cycle_s, reason)
+        grid = self.maps.local
+        o, r = np.asarray(grid.origin_xy_m, np.float64), grid.resolution_m
+        nx, ny = grid.values.shape
+        xs = o[0] + (np.arange(nx) + 0.5) * r
+        ys = o[1] + (np.arange(ny) + 0.5) * r
+        disc = (xs[:, None] - center[0]) ** 2 + (ys[None, :] - center[1]) ** 2 <= radius_m**2
+        for inflate in (self.config.inflate_radius_m, self.robot_radius_m + 0.1):
+            obs = self.local_obstacles() if inflate == self.config.inflate_radius_m else (
+                A.grid_obstacles(grid, unknown_is_obstacle=self.unknown_is_obstacle,
+                                 inflate_radius_m=inflate))  # fmt: skip
+            s = np.floor((start - o) / r).astype(np.int64)
+            s2 = _nearest_free(obs, s, int(round(1.5 / r)))
+            if s2 is None:
+                continue
+            dist = A.distances_from(obs, s2, corner_rule=self.corner_rule)
+            cand = np.where(disc, dist, np.inf)
+            k = int(np.argmin(cand))
+            if not np.isfinite(cand.ravel()[k]):
+                continue
+            goal_cell = np.array(np.unravel_index(k, cand.shape), np.int64)
+            res = A.astar(obs, s2, goal_cell, shortcut=self.shortcut, corner_rule=self.corner_rule)
+            if not res.found:
+                continue
+            xy = o + (res.path_cells + 0.5) * r
+            path = np.concatenate([start[None], xy[1:]], 0)
+            return self._command(path, res.reason, time_s, cycle_s, reason)
+        return self.plan(pose_xy_yaw, center, time_s, cycle_s, reason)
+
+    def _command(self, path, why, time_s, cycle_s, reason) -> MotionPlan:
+        t0 = time_s + cycle_s
         if path is None:
-            return MotionPlan(self.stop(time_s, reason + ":no path"), False, why, empty,
-                              math.inf, False)  # fmt: skip
+            return MotionPlan(self.stop(time_s, reason + ":no path"), False, why,
+                              np.zeros((0, 2)), math.inf, False)  # fmt: skip
         length = polyline_length(path)
         traj, valid, problems = None, False, ()
         if self.config.refine and length > 0.3:

@@ -1,13 +1,55 @@
 """Runs search episodes against the simulator and writes their metrics and pictures.
 
-This is the only module of ``get_jax.search`` that imports the simulator (DESIGN §2).
+This is the only module of ``get_jax.search`` that imports the simulator (DESIGN §2): the agent
+sees :class:`~get_jax.types.Observation` and returns :class:`~get_jax.types.Command`.
+
+Entry point for the main job: :func:`run_from_config` (``configs/search_default.yaml`` composed,
+with groups ``scene``, ``sensor`` (lidar, camera, detector, robot, latency), ``method``,
+``proposer``, ``evaluator``, ``octomap``, ``esdf``, ``roadmap``, ``perception``, ``planner``,
+``memory``, ``tsp``, ``search`` and the ``run`` node). For each seed in ``run.seeds`` it
+generates the world, draws (or takes) the task and start, and runs ``run.episodes`` episodes with
+the same task and start (repeated search: with ``run.keep_map`` the octomap is kept, and after
+each success the task map learns the target and is saved atomically).
+
+Outputs in ``output_dir``:
+
+- ``episodes.jsonl``: one record per episode (metrics of DESIGN §5: success, path length, time,
+  SPL, collisions, failure cause, model calls / retries / tokens / latency, decisions, time per
+  mode, explored fraction over time, planner and recovery counts, wall time and speed);
+- ``summary.json``: mean/std per method and scene over the episodes, and where the files are;
+- ``episode_<seed>_<k>.png``: the top-down picture (world, explored area, trajectory coloured by
+  mode, decision points, task-map components shaded by weight, the target);
+- ``decisions_<seed>_<k>.jsonl``: the per-decision records; ``sequence_<seed>_<k>.npz``: the
+  reasoning decisions' inputs in the ``dout.sequence`` format;
+- ``task_maps_seed<seed>.json``: the task maps of each world (or ``run.task_map_path``).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import dataclasses
+import json
+import math
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from get_jax.dout.evaluator import Evaluator
+from get_jax.dout.factory import make_proposer
+from get_jax.dout.loop import LoopConfig
+from get_jax.io import atomic_write_bytes, atomic_write_text
+from get_jax.memory.store import TaskMapStore
+from get_jax.planning.local_target import LocalTargetPlanner
+from get_jax.planning.tsp import TSPConfig
+from get_jax.search.agent import AgentConfig, GetConfig, GetStrategy, SearchAgent
+from get_jax.search.coverage import CoverageSearch
+from get_jax.search.experienced import ExperiencedSearch
+from get_jax.search.mapstack import MapStack
+from get_jax.search.motion import MotionConfig, MotionPlanner
+from get_jax.search.reasoning import ReasoningSearch
+from get_jax.search.strategy import MODES, SearchTask, Strategy
 from get_jax.sim.camera import CameraSpec
 from get_jax.sim.detector import DetectorSpec
 from get_jax.sim.episode import Episode, LatencySpec
@@ -15,6 +57,21 @@ from get_jax.sim.lidar import LidarSpec
 from get_jax.sim.robot import RobotSpec
 from get_jax.sim.scene import generate
 from get_jax.sim.scene_spec import SceneSpec
+
+ProgressFn = Callable[[dict[str, Any]], None]
+PROPOSER_TARGETS = {"door": "classroom"}  # task class -> simulated proposer relevance key
+
+
+def _plain(cfg: Any) -> dict:
+    """A plain dict from a DictConfig or mapping (resolved)."""
+    try:
+        from omegaconf import DictConfig, OmegaConf
+
+        if isinstance(cfg, DictConfig):
+            return OmegaConf.to_container(cfg, resolve=True)
+    except ImportError:  # pragma: no cover
+        pass
+    return json.loads(json.dumps(cfg, default=list)) if not isinstance(cfg, dict) else cfg
 
 
 def build_episode(cfg: Mapping[str, Any], seed: int) -> Episode:
@@ -40,3 +97,363 @@ def build_episode(cfg: Mapping[str, Any], seed: int) -> Episode:
         max_collisions=max_coll,
         explore_radius_m=explore_r,
     )
+
+
+def make_proposer_checked(cfg: Mapping[str, Any]):
+    """The configured proposer, built at start-up so a missing API key fails before any
+    episode (``ProposerConfigError`` with the variable's name)."""
+    return make_proposer(dict(cfg["proposer"]))
+
+
+def make_strategy(
+    cfg: Mapping[str, Any],
+    maps: MapStack,
+    store: TaskMapStore | None,
+    proposer: Any = None,
+) -> Strategy:
+    """The ``method`` config's strategy: ``get`` here, anything else from
+    ``get_jax.search.baselines.make_baseline(name, cfg, maps, store)``."""
+    method = dict(cfg["method"])
+    name = method.get("name", "get")
+    tsp = TSPConfig(**dict(cfg.get("tsp") or {}))
+    if name != "get":
+        from get_jax.search import baselines
+
+        factory = getattr(baselines, "make_baseline", None)
+        if factory is None:
+            raise ValueError(
+                f"unknown method {name!r}: get_jax.search.baselines has no baselines yet"
+            )
+        return factory(name, cfg, maps, store)
+    gcfg = GetConfig.from_config(method)
+    reasoning = None
+    if gcfg.reasoning:
+        proposer = proposer if proposer is not None else make_proposer_checked(cfg)
+        pcfg = dict(cfg["proposer"])
+        send_image = pcfg.get("kind") == "openai"
+        from get_jax.perception.panorama import config_from_dict
+
+        reasoning = ReasoningSearch(
+            proposer,
+            Evaluator.from_config(dict(cfg["evaluator"])),
+            LocalTargetPlanner.from_config(cfg["planner"]["local_target"]),
+            LoopConfig.from_config(pcfg),
+            send_image=send_image,
+            render_cfg=config_from_dict(cfg["perception"]).render,
+        )
+    experienced = ExperiencedSearch(
+        store, tsp, gcfg.experienced_visit_radius_m, gcfg.fade_radius_m,
+        gcfg.experienced_min_region_cells,
+    )  # fmt: skip
+    coverage = CoverageSearch(
+        tsp, gcfg.coverage_visit_radius_m, gcfg.coverage_min_area_m2, gcfg.coverage_max_regions
+    )
+    return GetStrategy(gcfg, reasoning, experienced, coverage, store)
+
+
+def build_agent(
+    cfg: Mapping[str, Any],
+    episode: Episode,
+    store: TaskMapStore | None,
+    proposer: Any = None,
+    seed: int = 0,
+) -> SearchAgent:
+    """A :class:`SearchAgent` for the episode's world (maps sized to its rectangle)."""
+    w = episode.scene.world
+    maps = MapStack(cfg, episode.scene.class_names, w.origin_xy_m, w.size_m, seed=seed)
+    scfg = cfg.get("search") or {}
+    motion = MotionPlanner(MotionConfig.from_config(scfg.get("motion")), cfg["planner"], maps)
+    strategy = make_strategy(cfg, maps, store, proposer)
+    acfg = AgentConfig.from_config(scfg.get("agent"))
+    acfg = dataclasses.replace(acfg, success_radius_m=float(episode.scene.spec.success_radius_m))
+    update = bool(dict(cfg["method"]).get("update_task_map", True))
+    return SearchAgent(maps, motion, strategy, acfg, store, update_task_map=update)
+
+
+def search_task(task: Any) -> SearchTask:
+    """The agent's view of a simulator task (no position)."""
+    return SearchTask(
+        target_class=task.class_name,
+        instance_name=task.instance_name,
+        description=f"Find the target {task.class_name} {task.instance_name}.",
+        size_m=float(task.size_m),
+        proposer_target=PROPOSER_TARGETS.get(task.class_name, task.class_name),
+    )
+
+
+def run_episode(
+    episode: Episode,
+    agent: SearchAgent,
+    seed: int,
+    task: Any = None,
+    start: Any = None,
+    progress: ProgressFn | None = None,
+    progress_every: int = 10,
+    label: str = "",
+) -> dict[str, Any]:
+    """One episode: reset, ``act``/``step`` until done, then the metrics record (a dict)."""
+    obs = episode.reset(seed, task=task, start=start)
+    info = episode.info
+    agent.reset(search_task(info.task))
+    mode_time = {m: 0.0 for m in MODES}
+    wall0 = time.perf_counter()
+    wall_after_warmup, sim_after_warmup = None, None
+    n = 0
+    while not info.done and n < agent.config.max_decisions:
+        cmd = agent.act(obs)
+        t_prev = obs.time_s
+        obs = episode.step(cmd, llm=agent.last_llm)
+        mode_time[agent.last_mode] = mode_time.get(agent.last_mode, 0.0) + (obs.time_s - t_prev)
+        n += 1
+        if n == 3:  # compile excluded: speed measured from the third cycle on
+            wall_after_warmup, sim_after_warmup = time.perf_counter(), obs.time_s
+        if progress is not None and (n % max(1, progress_every) == 0 or info.done):
+            progress({"label": label, "decisions": n, "time_s": round(obs.time_s, 1),
+                      "path_length_m": round(info.path_length_m, 1), "mode": agent.last_mode,
+                      "explored_fraction": round(info.explored_fraction, 3),
+                      "done": info.done})  # fmt: skip
+    wall = time.perf_counter() - wall0
+    if info.success and agent.target_xyz_m is not None:
+        agent.record_success(agent.target_xyz_m, info.task.size_m)
+    rec = info.summary()
+    u = agent.usage
+    speed = None
+    if wall_after_warmup is not None:
+        dw = time.perf_counter() - wall_after_warmup
+        speed = (obs.time_s - sim_after_warmup) / dw if dw > 0 else None
+    rec.update(
+        {
+            "label": label,
+            "seed": int(seed),
+            "method": agent.strategy.name,
+            "decisions": n,
+            "model_calls": u["calls"],
+            "retries": u["retries"],
+            "prompt_tokens": u["prompt_tokens"],
+            "completion_tokens": u["completion_tokens"],
+            "proposer_latency_ms": u["proposer_latency_ms"],
+            "decisions_with_model": u["decisions_llm"],
+            "time_per_mode_s": {k: round(v, 3) for k, v in mode_time.items() if v > 0},
+            "explored_history": [[float(t), float(f)] for t, f in info.explored_history],
+            "blocked_replans": agent.n_blocked_replans,
+            "recoveries": agent.n_recoveries,
+            "start_pose": info.start_pose.tolist(),
+            "target_xy_m": info.task.position_world_m[:2].tolist(),
+            "wall_s": wall,
+            "sim_speed_x": speed,
+            "mean_cycle_ms": float(np.mean([r["wall_ms"]["cycle_ms"] for r in agent.records]))
+            if agent.records
+            else None,
+        }
+    )
+    strat = agent.strategy
+    exp = getattr(strat, "experienced", None)
+    if exp is not None and exp.source is not None:
+        rec["experienced"] = exp.summary()
+    cov = getattr(strat, "coverage", None)
+    if cov is not None:
+        rec["coverage"] = {"tours": cov.n_tours, "regions_covered": cov.n_covered}
+    return rec
+
+
+# ------------------------------------------------------------------------------- picture
+
+MODE_BGR = {
+    "reasoning": (0, 0, 230),
+    "experienced": (200, 60, 0),
+    "coverage": (0, 160, 0),
+    "approach": (0, 200, 255),
+    "recovery": (200, 0, 200),
+    "frontier": (0, 120, 255),
+}
+
+
+def episode_picture(
+    episode: Episode, agent: SearchAgent, store: TaskMapStore | None, pixel_m: float = 0.2
+) -> np.ndarray:
+    """(H, W, 3) uint8 RGB: world, explored area, trajectory by mode, decision points, task-map
+    components (circles, darker = heavier), the target (red circle)."""
+    import cv2
+
+    from get_jax.sim.render import top_down
+
+    info = episode.info
+    img = top_down(episode.scene, info.time_s, info.task, None, pixel_m=pixel_m).astype(np.float32)
+    h, wpx = img.shape[:2]
+    w = episode.scene.world
+    res = pixel_m
+
+    def px(xy: np.ndarray) -> np.ndarray:
+        xy = np.asarray(xy, np.float64)
+        u = (xy[..., 0] - w.origin_xy_m[0]) / res
+        v = h - (xy[..., 1] - w.origin_xy_m[1]) / res
+        return np.round(np.stack([u, v], -1)).astype(np.int32)
+
+    # explored area: the agent's explored raster, brightened
+    maps = agent.maps
+    ex = np.asarray(maps.roadmap.state.explored)
+    ix, iy = np.nonzero(ex)
+    if len(ix):
+        p = px(maps.global_cell_to_world(np.stack([ix, iy], -1)))
+        ok = (p[:, 0] >= 0) & (p[:, 0] < wpx) & (p[:, 1] >= 0) & (p[:, 1] < h)
+        p = p[ok]
+        img[p[:, 1], p[:, 0]] = 0.55 * img[p[:, 1], p[:, 0]] + 0.45 * 255
+    bgr = np.ascontiguousarray(np.clip(img, 0, 255).astype(np.uint8)[..., ::-1])
+    # trajectory coloured by the mode active at each tick
+    path = np.asarray(info.path_xy_m)
+    recs = agent.records
+    if len(path) > 1 and recs:
+        times = np.array([r["time_s"] for r in recs])
+        modes = [r["mode"] for r in recs]
+        n_ticks = len(path)
+        t_ticks = np.linspace(0.0, info.time_s, n_ticks)
+        k = np.clip(np.searchsorted(times, t_ticks, side="right") - 1, 0, len(recs) - 1)
+        pts = px(path[:, :2])
+        for i in range(n_ticks - 1):
+            col = MODE_BGR.get(modes[k[i]], (60, 60, 60))
+            cv2.line(bgr, tuple(map(int, pts[i])), tuple(map(int, pts[i + 1])), col, 2)
+        for r in recs:
+            c = px(np.asarray(r["pose"][:2]))
+            cv2.circle(bgr, (int(c[0]), int(c[1])), 2, (0, 0, 0), -1)
+    # task-map components shaded by weight
+    if store is not None and info.task.class_name in store:
+        means, wts = store.targets(info.task.class_name)
+        wmax = max(float(np.max(wts)), 1e-9) if len(wts) else 1.0
+        for m, wt in zip(means, wts, strict=True):
+            c = px(np.asarray(m[:2]))
+            shade = int(255 * (1.0 - 0.8 * float(wt) / wmax))
+            cv2.circle(bgr, (int(c[0]), int(c[1])), max(3, int(3.0 / res)), (255, shade, shade), 2)
+    c = px(info.task.position_world_m[:2])
+    cv2.circle(bgr, (int(c[0]), int(c[1])), max(4, int(3.0 / res)), (0, 0, 255), 2)
+    y = 18
+    for m, col in MODE_BGR.items():
+        cv2.putText(bgr, m, (8, y), cv2.FONT_HERSHEY_SIMPLEX, 0.5, col, 2)
+        y += 18
+    return np.ascontiguousarray(bgr[..., ::-1])
+
+
+def save_png(path: Path, rgb: np.ndarray) -> Path:
+    import cv2
+
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(rgb[..., ::-1]))
+    if not ok:
+        raise RuntimeError("PNG encoding failed")
+    return atomic_write_bytes(path, buf.tobytes())
+
+
+# ------------------------------------------------------------------------------- summary
+
+
+def _stats(xs: list[float]) -> dict[str, float | None]:
+    a = np.asarray([x for x in xs if x is not None and math.isfinite(x)], np.float64)
+    if a.size == 0:
+        return {"mean": None, "std": None, "n": 0}
+    return {"mean": float(a.mean()), "std": float(a.std()), "n": int(a.size)}
+
+
+def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
+    """Mean and std of the DESIGN §5 metrics over episode records."""
+    if not records:
+        return {"episodes": 0}
+    ok = [r for r in records if r["success"]]
+    return {
+        "episodes": len(records),
+        "success_rate": len(ok) / len(records),
+        "spl": float(np.mean([r["spl"] for r in records])),
+        "path_length_m": _stats([r["path_length_m"] for r in records]),
+        "path_length_success_m": _stats([r["path_length_m"] for r in ok]),
+        "time_s": _stats([r["time_s"] for r in records]),
+        "time_success_s": _stats([r["time_s"] for r in ok]),
+        "collisions": int(sum(r["collisions"] for r in records)),
+        "model_calls": _stats([r["model_calls"] for r in records]),
+        "sim_speed_x": _stats([r["sim_speed_x"] for r in records]),
+        "failure_causes": {
+            c: sum(1 for r in records if r["failure_cause"] == c)
+            for c in sorted({r["failure_cause"] for r in records if r["failure_cause"]})
+        },
+    }
+
+
+def _jsonable(x: Any) -> Any:
+    return json.loads(
+        json.dumps(x, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
+    )
+
+
+def run_from_config(
+    cfg: Any, output_dir: str | Path, progress: ProgressFn | None = None
+) -> dict[str, Any]:
+    """Run the episodes of a composed config (module docstring) and write the outputs.
+
+    Returns the summary dict (also written to ``output_dir/summary.json``) with ``outputs``
+    (paths) and ``episodes`` (the per-episode records). Raises at start-up, before any episode,
+    for a proposer profile without its API key or a bad config.
+    """
+    cfg = _plain(cfg)
+    out = Path(output_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    run = dict(cfg.get("run") or {})
+    method = dict(cfg["method"]).get("name", "get")
+    proposer = None
+    if method == "get" and dict(cfg["method"]).get("reasoning", True):
+        proposer = make_proposer_checked(cfg)  # fails here, not mid-episode, without a key
+    seeds = list(run.get("seeds") or [0])
+    n_eps = int(run.get("episodes", 1))
+    keep_map = bool(run.get("keep_map", True))
+    records: list[dict[str, Any]] = []
+    files: dict[str, list[str]] = {"png": [], "decisions": [], "sequences": [], "task_maps": []}
+    jsonl = out / "episodes.jsonl"
+    for seed in seeds:
+        episode = build_episode(cfg, int(seed))
+        tm_path = run.get("task_map_path") or out / f"task_maps_seed{seed}.json"
+        mcfg = dict(cfg["memory"])
+        store = TaskMapStore.from_config({**mcfg, "path": str(tm_path)})
+        files["task_maps"].append(str(tm_path))
+        agent = None
+        task, start = run.get("task"), run.get("start")
+        for k in range(n_eps):
+            if agent is None or not keep_map:
+                agent = build_agent(cfg, episode, store, proposer, seed=int(seed))
+            label = f"{cfg['scene']['scene']}/{method}/seed{seed}/ep{k}"
+            rec = run_episode(
+                episode, agent, int(seed), task, start, progress,
+                int(run.get("progress_every", 10)), label,
+            )  # fmt: skip
+            rec["episode"] = k
+            rec["scene"] = cfg["scene"]["scene"]
+            # repeated search: same task and start as the first episode of this seed
+            task = episode.info.task.instance_name
+            start = episode.info.start_pose.tolist()
+            records.append(_jsonable(rec))
+            atomic_write_text(jsonl, "".join(json.dumps(r) + "\n" for r in records))
+            dec_path = out / f"decisions_{seed}_{k}.jsonl"
+            atomic_write_text(
+                dec_path, "".join(json.dumps(_jsonable(r)) + "\n" for r in agent.records)
+            )
+            files["decisions"].append(str(dec_path))
+            reasoning = getattr(agent.strategy, "reasoning", None)
+            if run.get("record_sequence", True) and reasoning is not None:
+                seq = reasoning.sequence(agent.maps.class_names, f"search episode {label}")
+                if seq is not None:
+                    p = out / f"sequence_{seed}_{k}.npz"
+                    seq.save(p)
+                    files["sequences"].append(str(p))
+            if run.get("png", True):
+                p = out / f"episode_{seed}_{k}.png"
+                save_png(p, episode_picture(episode, agent, store))
+                files["png"].append(str(p))
+    summary = {
+        "method": method,
+        "scene": cfg["scene"]["scene"],
+        "proposer": dict(cfg["proposer"]).get("name"),
+        **summarise(records),
+        "outputs": {"dir": str(out), "episodes_jsonl": str(jsonl), **files},
+    }
+    by_episode = {}
+    for k in range(n_eps):
+        by_episode[str(k)] = summarise([r for r in records if r["episode"] == k])
+    if n_eps > 1:
+        summary["by_episode_index"] = by_episode
+    atomic_write_text(out / "summary.json", json.dumps(_jsonable(summary), indent=2))
+    summary["records"] = records
+    return summary

@@ -1,0 +1,430 @@
+"""The search agent: ``act(observation) -> Command`` over a pluggable :class:`Strategy`.
+
+:class:`SearchAgent` runs one decision cycle per observation (DESIGN §3):
+
+1. the map stack integrates the observation (perception, octomap, roadmap, ESDF);
+2. blocked / stuck checks (``motion.StuckMonitor``): a blocked robot rebuilds the ESDF and
+   replans; a stuck one backs off (mode ``recovery``) and the strategy avoids that direction;
+3. the target: once the detector identifies the task's instance the agent plans to it (mode
+   ``approach``) and holds still inside ``success_radius_m``; with
+   ``approach_candidates`` an unidentified detection of the target class within
+   ``candidate_max_range_m`` is driven to first, so the detector can identify it (every method
+   shares this, so the comparison stays fair);
+4. otherwise the strategy decides (a goal or a command and its mode);
+5. the shared motion planner turns the goal into a refined trajectory command.
+
+:class:`GetStrategy` is GET: experienced search first (task map Eq. (1), else labelled regions
+of a kept octomap Eq. (2)), then reasoning search (DoUT), with the coverage fallback when the
+explored fraction passes ``coverage_threshold`` or reasoning stalls for ``stall_decisions``.
+
+Per-decision records (``SearchAgent.records``) are plain JSON-serialisable dicts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from get_jax.memory.store import TaskMapStore
+from get_jax.search.coverage import CoverageSearch
+from get_jax.search.experienced import ExperiencedSearch
+from get_jax.search.mapstack import MapStack
+from get_jax.search.motion import MotionPlanner, StuckMonitor, reference_at
+from get_jax.search.reasoning import ReasoningSearch
+from get_jax.search.strategy import (
+    APPROACH,
+    REASONING,
+    RECOVERY,
+    Decision,
+    SearchTask,
+    StepContext,
+    Strategy,
+)
+from get_jax.types import Command, Observation
+
+
+@dataclasses.dataclass(frozen=True)
+class AgentConfig:
+    """``configs/search/*.yaml`` node ``agent``."""
+
+    approach_on_identified: bool = True  # plan to the target once identified
+    approach_candidates: bool = True  # drive to unidentified detections of the target class
+    candidate_max_range_m: float = 40.0  # candidates farther than this are ignored
+    candidate_visit_radius_m: float = 5.0  # a candidate this close to a visited point is done
+    success_radius_m: float = 3.0  # hold still within this of the identified target
+    goal_snap_final_m: float = 6.0  # tour goals inside obstacles move to a free cell this near
+    max_decisions: int = 100000
+
+    @staticmethod
+    def from_config(cfg: Mapping[str, Any] | None) -> AgentConfig:
+        cfg = dict(cfg or {})
+        names = {f.name for f in dataclasses.fields(AgentConfig)}
+        unknown = set(cfg) - names
+        if unknown:
+            raise ValueError(f"unknown search.agent keys {sorted(unknown)}")
+        return AgentConfig(**cfg)
+
+
+@dataclasses.dataclass(frozen=True)
+class GetConfig:
+    """``configs/method/get.yaml``."""
+
+    name: str = "get"
+    experienced: bool = True
+    reasoning: bool = True
+    coverage_fallback: bool = True
+    coverage_threshold: float = 0.85
+    stall_decisions: int = 3
+    coverage_min_area_m2: float = 6.0
+    coverage_max_regions: int = 12
+    coverage_visit_radius_m: float = 4.0
+    experienced_visit_radius_m: float = 6.0
+    experienced_min_region_cells: int = 4
+    fade_radius_m: float = 6.0
+    update_task_map: bool = True
+    commit_distance_m: float = 2.5  # keep the local target until this close (0: decide every cycle)
+    stall_window_decisions: int = 8  # reasoning decisions over which exploration progress is read
+    stall_min_gain_m2: float = 25.0  # explored area gained over the window below this = stall
+
+    @staticmethod
+    def from_config(cfg: Mapping[str, Any]) -> GetConfig:
+        cfg = dict(cfg)
+        names = {f.name for f in dataclasses.fields(GetConfig)}
+        unknown = set(cfg) - names
+        if unknown:
+            raise ValueError(f"unknown method keys {sorted(unknown)} for GET")
+        return GetConfig(**cfg)
+
+
+class GetStrategy:
+    """GET's mode logic (module docstring). Modes: experienced, reasoning, coverage."""
+
+    def __init__(
+        self,
+        config: GetConfig,
+        reasoning: ReasoningSearch | None,
+        experienced: ExperiencedSearch | None,
+        coverage: CoverageSearch,
+        store: TaskMapStore | None = None,
+    ):
+        self.config = config
+        self.name = config.name
+        self.reasoning = reasoning
+        self.experienced = experienced
+        self.coverage = coverage
+        self.store = store
+        self.task: SearchTask | None = None
+
+    def reset(self, task: SearchTask, maps: MapStack) -> None:
+        self.task = task
+        self.prior_map = maps.n_scans > 0  # the octomap holds earlier episodes
+        self.stalls = 0
+        self.committed_goal: np.ndarray | None = None
+        self.area_history: list[float] = []
+        self.experienced_done = not (self.config.experienced and self.experienced is not None)
+        if self.experienced is not None:
+            self.experienced.reset()
+        self.coverage.reset()
+        if self.reasoning is not None:
+            self.reasoning.reset(task)
+
+    def _coverage(self, ctx: StepContext, trigger: str, legs: int | None) -> Decision | None:
+        if not self.config.coverage_fallback:
+            return None
+        if not self.coverage.start(ctx, trigger, legs):
+            return None
+        return self.coverage.decide(ctx)
+
+    def suppress_candidates(self, ctx: StepContext) -> bool:
+        """While the experienced tour runs the agent does not chase other detections."""
+        if self.experienced_done:
+            return False
+        if not self.experienced.planned:
+            self.experienced.plan(ctx, allow_regions=self.prior_map)
+        return self.experienced.active
+
+    def decide(self, ctx: StepContext) -> Decision:
+        if not self.experienced_done:
+            exp = self.experienced
+            if not exp.planned:
+                exp.plan(ctx, allow_regions=self.prior_map)
+            d = exp.decide(ctx)
+            if d is not None:
+                return d
+            self.experienced_done = True
+        if self.coverage.active:
+            d = self.coverage.decide(ctx)
+            if d is not None:
+                return d
+        if self.config.coverage_fallback and self.reasoning is not None:
+            frac = ctx.maps.explored_fraction()
+            if frac >= self.config.coverage_threshold:
+                d = self._coverage(ctx, "explored_fraction", None)
+                if d is not None:
+                    d.record["explored_fraction"] = frac
+                    return d
+        if self.reasoning is None:
+            d = self._coverage(ctx, "coverage_only", None)
+            return d if d is not None else Decision(mode="coverage")
+        g = self.committed_goal
+        if g is not None and self.config.commit_distance_m > 0 and not ctx.blocked_segments:
+            if np.hypot(*(g - ctx.pose_xy_yaw[:2])) > self.config.commit_distance_m:
+                return Decision(mode=REASONING, goal_xy_m=g.copy(), record={"committed": True})
+        d = self.reasoning.decide(ctx)
+        self.committed_goal = None if d.goal_xy_m is None else np.asarray(d.goal_xy_m).copy()
+        self.stalls = 0 if d.goal_xy_m is not None else self.stalls + 1
+        self.area_history.append(ctx.maps.explored_area_m2())
+        w = self.config.stall_window_decisions
+        no_gain = (
+            w > 0
+            and len(self.area_history) > w
+            and self.area_history[-1] - self.area_history[-1 - w] < self.config.stall_min_gain_m2
+        )
+        if self.stalls >= self.config.stall_decisions or no_gain:
+            trigger = "stall:no_local_target" if self.stalls else "stall:no_progress"
+            c = self._coverage(ctx, trigger, 1)
+            self.stalls = 0
+            self.area_history = []
+            if c is not None:
+                c.llm, c.calls, c.retries = d.llm, d.calls, d.retries
+                c.prompt_tokens, c.completion_tokens = d.prompt_tokens, d.completion_tokens
+                c.record["reasoning"] = d.record
+                return c
+        return d
+
+    def on_success(self, ctx: StepContext, target_xy_m: np.ndarray) -> None:
+        pass  # the task map is updated by the agent (shared by every method)
+
+    def on_unreachable(self, mode: str) -> None:
+        """The motion planner found no path to this mode's goal: skip that target."""
+        self.committed_goal = None
+        if mode == "experienced" and self.experienced is not None:
+            self.experienced.skip_current()
+        elif mode == "coverage":
+            self.coverage.skip_current()
+
+
+class SearchAgent:
+    """One robot's search (module docstring). ``reset(task)`` per episode, ``act`` per cycle."""
+
+    def __init__(
+        self,
+        maps: MapStack,
+        motion: MotionPlanner,
+        strategy: Strategy,
+        config: AgentConfig = AgentConfig(),
+        store: TaskMapStore | None = None,
+        update_task_map: bool = True,
+    ):
+        self.maps = maps
+        self.motion = motion
+        self.strategy = strategy
+        self.config = config
+        self.store = store
+        self.update_task_map = update_task_map
+        self.monitor = StuckMonitor(motion.config)
+        self.task: SearchTask | None = None
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, task: SearchTask) -> None:
+        self.task = task
+        self.motion.reset()
+        self.monitor.reset()
+        self.strategy.reset(task, self.maps)
+        self.decision_index = 0
+        self.last_time_s: float | None = None
+        self.prev_command: Command | None = None  # the command the robot followed last cycle
+        self.target_xy_m: np.ndarray | None = None
+        self.target_xyz_m: np.ndarray | None = None
+        self.approach_radius_m = max(self.config.success_radius_m - 0.7, 0.6)
+        self.visited: list[np.ndarray] = []
+        self.candidate_xy_m: np.ndarray | None = None
+        self.blocked: dict[int, int] = {}  # segment -> decisions left
+        self.records: list[dict[str, Any]] = []
+        self.last_llm = False
+        self.last_mode = ""
+        self.usage = {"calls": 0, "retries": 0, "prompt_tokens": 0, "completion_tokens": 0,
+                      "proposer_latency_ms": 0.0, "decisions_llm": 0}  # fmt: skip
+        self.n_blocked_replans = 0
+        self.n_recoveries = 0
+
+    # ------------------------------------------------------------------ helpers
+    def _target_from(self, obs: Observation) -> None:
+        """The identified target's centre, estimated from the detection (the mean of its visible
+        surface) pushed ``0.2 * size_m`` further along the line of sight."""
+        robot = np.asarray(obs.pose.position_m[:2], np.float64)
+        for d in obs.detections:
+            if d.instance_id is not None and d.instance_id == self.task.instance_name:
+                p = np.asarray(d.position_world_m, np.float64)
+                ray = p[:2] - robot
+                ray = ray / max(float(np.hypot(*ray)), 1e-9)
+                p = p.copy()
+                p[:2] += 0.2 * self.task.size_m * ray
+                if self.target_xy_m is None:
+                    self.approach_radius_m = max(self.config.success_radius_m - 0.7, 0.6)
+                self.target_xyz_m = p
+                self.target_xy_m = p[:2].copy()
+
+    def _candidate(self, obs: Observation, xy: np.ndarray) -> np.ndarray | None:
+        c = self.config
+        r_vis = c.candidate_visit_radius_m
+        if self.candidate_xy_m is not None:
+            if np.hypot(*(self.candidate_xy_m - xy)) <= r_vis:
+                self.visited.append(self.candidate_xy_m)
+                self.candidate_xy_m = None
+            else:
+                return self.candidate_xy_m
+        best, best_r = None, math.inf
+        for d in obs.detections:
+            if d.class_name != self.task.target_class or d.instance_id is not None:
+                continue
+            p = np.asarray(d.position_world_m[:2], np.float64)
+            r = float(np.hypot(*(p - xy)))
+            if r > c.candidate_max_range_m or r >= best_r:
+                continue
+            if any(np.hypot(*(p - v)) <= r_vis for v in self.visited):
+                continue
+            best, best_r = p, r
+        self.candidate_xy_m = best
+        return best
+
+    def _heading_segment(self) -> int:
+        """The segment holding the heading, D_(N-1)/2 (the robot backs off along it)."""
+        return self.maps.n_segments // 2
+
+    # ------------------------------------------------------------------ the cycle
+    def act(self, obs: Observation) -> Command:
+        """One decision cycle (module docstring). Sets ``last_llm`` and ``last_mode``."""
+        assert self.task is not None, "reset(task) first"
+        t_start = time.perf_counter()
+        cycle_s = 2.4 if self.last_time_s is None else max(obs.time_s - self.last_time_s, 0.05)
+        expected = 0.0
+        if self.last_time_s is not None and self.prev_command is not None:
+            a = reference_at(self.prev_command, self.last_time_s)
+            b = reference_at(self.prev_command, obs.time_s)
+            if a is not None and b is not None:
+                expected = float(np.hypot(*(b - a)))
+        self.maps.integrate(obs)
+        pose = obs.pose.as_se2().astype(np.float64)
+        xy = pose[:2]
+        blocked, stuck = self.monitor.update(xy, expected, self.last_mode not in ("", RECOVERY))
+        if blocked:
+            self.maps.rebuild_esdf(xy)
+            self.n_blocked_replans += 1
+        self._target_from(obs)
+        self.blocked = {s: n - 1 for s, n in self.blocked.items() if n > 1}
+        ctx = StepContext(
+            observation=obs,
+            maps=self.maps,
+            motion=self.motion,
+            task=self.task,
+            pose_xy_yaw=pose,
+            time_s=float(obs.time_s),
+            cycle_s=float(cycle_s),
+            decision_index=self.decision_index,
+            blocked_segments=frozenset(self.blocked),
+        )
+        decision: Decision
+        c = self.config
+        if stuck and not (
+            self.target_xy_m is not None
+            and np.hypot(*(self.target_xy_m - xy)) <= 0.5 * c.success_radius_m
+        ):
+            self.n_recoveries += 1
+            seg = self._heading_segment()
+            self.blocked[seg] = self.motion.config.block_cycles
+            if self.candidate_xy_m is not None:
+                self.visited.append(self.candidate_xy_m)
+            self.candidate_xy_m = None
+            back = self.motion.recovery_command(obs.time_s, pose)
+            decision = Decision(mode=RECOVERY, command=back,
+                                record={"recovery": {"blocked_segment": seg}})  # fmt: skip
+        elif self.target_xy_m is not None and c.approach_on_identified:
+            decision = Decision(mode=APPROACH, goal_xy_m=self.target_xy_m.copy(), final_goal=True,
+                                record={"approach": "identified"})  # fmt: skip
+        else:
+            suppress = getattr(self.strategy, "suppress_candidates", None)
+            use = c.approach_candidates and not (suppress is not None and suppress(ctx))
+            cand = self._candidate(obs, xy) if use else None
+            if cand is not None:
+                decision = Decision(mode=APPROACH, goal_xy_m=cand, final_goal=True,
+                                    record={"approach": "candidate"})  # fmt: skip
+            else:
+                decision = self.strategy.decide(ctx)
+        t_decide = time.perf_counter()
+        plan_info: dict[str, Any] = {}
+        if decision.command is not None:
+            cmd = decision.command
+            self.motion.last_command = cmd
+        elif decision.goal_xy_m is not None:
+            if decision.record.get("approach") == "identified":
+                plan = self.motion.plan_to_disc(pose, decision.goal_xy_m, self.approach_radius_m,
+                                                obs.time_s, cycle_s, decision.mode)  # fmt: skip
+                if plan.reason == "at goal":  # inside the disc but not yet successful: closer
+                    self.approach_radius_m = max(0.6, self.approach_radius_m - 0.4)
+            else:
+                snap = self.config.goal_snap_final_m if decision.final_goal else 3.0
+                plan = self.motion.plan(pose, decision.goal_xy_m, obs.time_s, cycle_s,
+                                        decision.mode, snap)  # fmt: skip
+            cmd = plan.command
+            plan_info = {"found": plan.found, "reason": plan.reason,
+                         "path_length_m": plan.path_length_m if plan.found else None,
+                         "trajectory_valid": plan.trajectory_valid,
+                         "problems": list(plan.problems)}  # fmt: skip
+            if not plan.found:
+                if decision.mode == APPROACH and self.candidate_xy_m is not None:
+                    self.visited.append(self.candidate_xy_m)
+                    self.candidate_xy_m = None
+                hook = getattr(self.strategy, "on_unreachable", None)
+                if hook is not None:
+                    hook(decision.mode)
+        else:
+            cmd = self.motion.stop(obs.time_s, decision.mode + ":no goal")
+        self.prev_command = self.motion.last_command if decision.command is None else cmd
+        self.last_time_s = float(obs.time_s)
+        self.last_llm = bool(decision.llm)
+        self.last_mode = decision.mode
+        u = self.usage
+        u["calls"] += decision.calls
+        u["retries"] += decision.retries
+        u["prompt_tokens"] += decision.prompt_tokens
+        u["completion_tokens"] += decision.completion_tokens
+        u["proposer_latency_ms"] += decision.proposer_latency_ms
+        u["decisions_llm"] += int(decision.llm)
+        t_end = time.perf_counter()
+        self.records.append(
+            {
+                "decision": self.decision_index,
+                "time_s": float(obs.time_s),
+                "pose": pose.tolist(),
+                "mode": decision.mode,
+                "goal_xy_m": None
+                if decision.goal_xy_m is None
+                else list(map(float, decision.goal_xy_m)),
+                "llm": bool(decision.llm),
+                "blocked": bool(blocked),
+                "stuck": bool(stuck),
+                "plan": plan_info,
+                "wall_ms": {
+                    **{k: round(v, 2) for k, v in self.maps.timings_ms.items()},
+                    "decide_ms": round((t_decide - t_start) * 1e3, 2),
+                    "cycle_ms": round((t_end - t_start) * 1e3, 2),
+                },  # fmt: skip
+                **decision.record,
+            }
+        )
+        self.decision_index += 1
+        return cmd
+
+    def record_success(self, target_xyz_m: np.ndarray, size_m: float) -> bool:
+        """After a successful episode: update and (atomically) save the task map."""
+        if self.store is None or not self.update_task_map:
+            return False
+        self.store.record_success(self.task.target_class, np.asarray(target_xyz_m, np.float64),
+                                  float(size_m))  # fmt: skip
+        return True

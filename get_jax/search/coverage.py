@@ -1,0 +1,125 @@
+"""Coverage fallback: a TSP tour over the roadmap's unexplored regions, FAEL-style (DESIGN §4.5).
+
+Reasoning search alone does not guarantee coverage. Once the explored fraction passes the
+configured threshold, or reasoning stalls (no reachable local target for a few decisions), the
+agent tours the unexplored regions: 8-connected components of known-free cells not yet inside
+the roadmap's explored band (``mapping.roadmap.unexplored_regions``, at least ``min_area_m2``,
+the ``max_regions`` largest). Each region is represented by its cell nearest to the centroid
+(the centroid of a non-convex region may lie outside it); the open tour from the robot over them
+minimises the A* length (Eq. (2) costs, ``planning.tsp.plain_tour``). A region is covered once
+the robot comes within ``visit_radius_m`` of its point or the explored raster covers that point.
+
+:meth:`CoverageSearch.decide` returns None when the tour is done (or there is nothing to cover);
+``legs`` bounds how many regions one activation covers (a stall covers one region, then the
+agent goes back to reasoning search; the explored-fraction trigger tours them all).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from get_jax.planning.tsp import TSPConfig, plain_tour
+from get_jax.search.strategy import COVERAGE, Decision, StepContext
+
+
+class CoverageSearch:
+    """See the module docstring."""
+
+    def __init__(
+        self,
+        tsp: TSPConfig | None = None,
+        visit_radius_m: float = 4.0,
+        min_area_m2: float = 6.0,
+        max_regions: int = 12,
+    ):
+        self.tsp = tsp if tsp is not None else TSPConfig()
+        self.visit_radius_m = float(visit_radius_m)
+        self.min_area_m2 = float(min_area_m2)
+        self.max_regions = int(max_regions)
+        self.reset()
+
+    def reset(self) -> None:
+        self.points = np.zeros((0, 2))
+        self.done = np.zeros(0, bool)
+        self.legs_left = 0
+        self.trigger = ""
+        self.n_tours = 0
+        self.n_covered = 0
+
+    @property
+    def active(self) -> bool:
+        return self.legs_left > 0 and not bool(np.all(self.done))
+
+    def start(self, ctx: StepContext, trigger: str, legs: int | None = None) -> bool:
+        """Plan a tour over the current unexplored regions; False when there are none."""
+        maps = ctx.maps
+        reg = maps.unexplored_regions(self.min_area_m2, self.max_regions)
+        n = len(reg["area_m2"])
+        if n == 0:
+            self.legs_left = 0
+            return False
+        labels = reg["labels"]
+        pts = []
+        for r in range(n):
+            cells = np.argwhere(labels == r + 1)
+            xy = maps.global_cell_to_world(cells)
+            k = int(np.argmin(np.hypot(*(xy - reg["centroid_xy_m"][r]).T)))
+            pts.append(xy[k])
+        pts = np.asarray(pts, np.float64)
+        robot = np.asarray(ctx.pose_xy_yaw[:2], np.float64)
+        dist = ctx.motion.distance_matrix_m(np.concatenate([robot[None], pts], 0), ctx.time_s)
+        ok = np.isfinite(dist[0, 1:]) & (np.hypot(*(pts - robot).T) > self.visit_radius_m)
+        if not ok.any():
+            self.legs_left = 0
+            return False
+        keep = np.concatenate([[True], ok])
+        tour = plain_tour(dist[np.ix_(keep, keep)], self.tsp)
+        self.points = pts[ok][np.asarray(tour.order[1:]) - 1]
+        self.done = np.zeros(len(self.points), bool)
+        self.legs_left = len(self.points) if legs is None else int(legs)
+        self.trigger = trigger
+        self.n_tours += 1
+        return True
+
+    def skip_current(self) -> None:
+        idx = np.flatnonzero(~self.done)
+        if len(idx):
+            self.done[idx[0]] = True
+            self.legs_left -= 1
+
+    def decide(self, ctx: StepContext) -> Decision | None:
+        if not self.active:
+            return None
+        robot = np.asarray(ctx.pose_xy_yaw[:2], np.float64)
+        explored = ctx.maps.roadmap.state.explored
+        cells = ctx.maps.world_to_global_cell(self.points)
+        gx, gy = ctx.maps.global_values.shape
+        inside = (cells[:, 0] >= 0) & (cells[:, 0] < gx) & (cells[:, 1] >= 0) & (cells[:, 1] < gy)
+        ex = np.zeros(len(self.points), bool)
+        if inside.any():
+            e = np.asarray(explored)
+            ex[inside] = e[cells[inside, 0], cells[inside, 1]]
+        near = np.hypot(*(self.points - robot).T) <= self.visit_radius_m
+        new = (near | ex) & ~self.done
+        if new.any():
+            self.done |= new
+            self.n_covered += int(new.sum())
+            self.legs_left -= int(new.sum())
+        idx = np.flatnonzero(~self.done)
+        if len(idx) == 0 or self.legs_left <= 0:
+            self.legs_left = 0
+            return None
+        i = int(idx[0])
+        return Decision(
+            mode=COVERAGE,
+            goal_xy_m=self.points[i].copy(),
+            final_goal=True,
+            record={
+                "coverage": {
+                    "trigger": self.trigger,
+                    "region": i,
+                    "n_regions": int(len(self.points)),
+                    "n_done": int(self.done.sum()),
+                }
+            },
+        )

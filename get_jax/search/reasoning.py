@@ -1,0 +1,187 @@
+"""Reasoning search: one DoUT decision (D*, C*) -> a local target (paper "Reasoning Search").
+
+Per cycle (DESIGN §3): the Proposer ranks the N panorama segments from what it sees (the class
+histogram per segment, the encoded panorama for a vision-language model, the per-segment obstacle
+distance it perceives noisily); the Evaluator checks the mandatory format (retry with feedback)
+and re-ranks with the advisory criteria (safety ``d_i``, repeated exploration
+``S_overlap/S_cover``, direction change against the previous heading), ``dout.loop.dout_decide``.
+The ranked D* goes to ``planning.local_target`` (the paper's search-path generation rules: the
+first ranked direction with a reachable, known-free target at the continuous-movement distance).
+Segments that stuck recovery blocks are moved to the end of D*.
+
+Every decision's inputs are kept in the ``dout.sequence`` format (:meth:`ReasoningSearch.sequence`)
+so real episodes can be replayed by the DoUT experiments.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from get_jax.dout.evaluator import Evaluator
+from get_jax.dout.loop import LoopConfig, SegmentInputs, dout_decide
+from get_jax.dout.protocol import FeedbackMemory, Proposer, ProposerObservation
+from get_jax.dout.protocol import Task as ProposerTask
+from get_jax.dout.sequence import DecisionSequence
+from get_jax.perception import render as pano_render
+from get_jax.planning.local_target import LocalTargetPlanner
+from get_jax.search.strategy import REASONING, Decision, SearchTask, StepContext
+
+
+class ReasoningSearch:
+    """DoUT decisions turned into local targets.
+
+    Args:
+      proposer, evaluator: the DoUT pair (``dout.factory.make_proposer``, ``Evaluator``).
+      local_target: ``LocalTargetPlanner`` (``planner.local_target`` config).
+      loop_config: bounds of one decision (retries, budget).
+      send_image: encode the labelled panorama for the proposer (vision-language models); the
+        simulated proposer does not need it.
+      render_cfg: the perception config's ``render`` node (size, format) when sending images.
+      memory_size: Evaluator rankings kept in the feedback memory.
+    """
+
+    def __init__(
+        self,
+        proposer: Proposer,
+        evaluator: Evaluator,
+        local_target: LocalTargetPlanner,
+        loop_config: LoopConfig | None = None,
+        send_image: bool = False,
+        render_cfg: Any = None,
+        memory_size: int = 3,
+    ):
+        self.proposer = proposer
+        self.evaluator = evaluator
+        self.local_target = local_target
+        self.loop_config = loop_config if loop_config is not None else LoopConfig()
+        self.send_image = bool(send_image)
+        self.render_cfg = render_cfg
+        self.memory_size = int(memory_size)
+        self.memory = FeedbackMemory(max_evaluations=self.memory_size)
+        self.prev_heading_rad: float | None = None
+        self.rows: list[dict[str, Any]] = []
+        self.task: SearchTask | None = None
+
+    def reset(self, task: SearchTask) -> None:
+        """A new episode. The feedback memory is kept (in-context learning across tasks)."""
+        self.task = task
+        self.prev_heading_rad = None
+        self.rows = []
+
+    def proposer_task(self) -> ProposerTask:
+        t = self.task
+        assert t is not None, "reset() first"
+        desc = t.description or f"Find the target {t.target_class} {t.instance_name}."
+        prefix = t.instance_name if t.relevance_key == "classroom" else None
+        return ProposerTask(target=t.relevance_key, description=desc, instance=prefix)
+
+    def decide(self, ctx: StepContext) -> Decision:
+        """One DoUT decision and its local target; ``goal_xy_m`` is None when every ranked
+        direction is blocked (a stall the caller may answer with coverage)."""
+        maps = ctx.maps
+        seg = maps.segments
+        assert seg is not None, "integrate an observation first"
+        yaw = float(ctx.pose_xy_yaw[2])
+        prev = yaw if self.prev_heading_rad is None else self.prev_heading_rad
+        image = None
+        if self.send_image:
+            rc = self.render_cfg
+            image = pano_render.render_for_vlm(
+                ctx.observation.panorama_rgb, maps.pano_spec, rc.out_width_px, rc.out_height_px,
+                rc.fmt, rc.quality,
+            )  # fmt: skip
+        pobs = ProposerObservation(
+            num_segments=maps.n_segments,
+            image=image,
+            class_histogram=seg.class_histogram,
+            class_names=maps.class_names,
+            obstacle_distance_m=seg.obstacle_distance_m,
+            decision_id=ctx.decision_index,
+        )
+        inputs = SegmentInputs(
+            obstacle_distance_m=seg.obstacle_distance_m,
+            cover_area_m2=seg.cover_area_m2,
+            overlap_area_m2=seg.overlap_area_m2,
+            segment_yaw_rad=seg.segment_yaw_rad,
+            prev_heading_rad=float(prev),
+        )
+        res = dout_decide(
+            self.proposer,
+            self.evaluator,
+            self.proposer_task(),
+            pobs,
+            inputs,
+            self.memory,
+            self.loop_config,
+        )
+        ranking = np.asarray(res.ranking, np.int64)
+        if ctx.blocked_segments:
+            keep = [int(i) for i in ranking if int(i) not in ctx.blocked_segments]
+            ranking = np.asarray(keep + [int(i) for i in ranking if int(i) in ctx.blocked_segments])
+        choice = self.local_target.select(
+            ranking, seg.segment_yaw_rad, np.asarray(ctx.pose_xy_yaw, np.float32), maps.local,
+            maps.clearance_grid(),
+        )  # fmt: skip
+        self.rows.append(
+            {
+                "class_histogram": seg.class_histogram,
+                "obstacle_distance_m": seg.obstacle_distance_m,
+                "cover_area_m2": seg.cover_area_m2,
+                "overlap_area_m2": seg.overlap_area_m2,
+                "segment_yaw_rad": seg.segment_yaw_rad,
+                "prev_heading_rad": float(prev),
+            }
+        )
+        rec = res.record
+        record = {
+            "dout": rec.to_dict(),
+            "local_target": {
+                "found": choice.found,
+                "reason": choice.reason,
+                "target_xy_m": choice.target_xy_m.tolist(),
+                "rank": choice.rank,
+                "segment": choice.segment,
+                "distance_m": choice.distance_m,
+            },
+            "blocked_segments": sorted(ctx.blocked_segments),
+        }
+        goal = None
+        if choice.found:
+            goal = choice.target_xy_m
+            th = float(seg.segment_yaw_rad[choice.segment]) + choice.angle_offset_rad
+            self.prev_heading_rad = math.atan2(math.sin(th), math.cos(th))
+        return Decision(
+            mode=REASONING,
+            goal_xy_m=goal,
+            llm=True,
+            calls=rec.calls,
+            retries=rec.retries,
+            prompt_tokens=rec.prompt_tokens,
+            completion_tokens=rec.completion_tokens,
+            proposer_latency_ms=rec.proposer_latency_ms,
+            record=record,
+        )
+
+    def sequence(self, class_names: tuple[str, ...], source: str) -> DecisionSequence | None:
+        """This episode's decision inputs in the ``dout.sequence`` format (None if none)."""
+        if not self.rows:
+            return None
+        t = self.task
+        st = lambda k: np.stack([r[k] for r in self.rows]).astype(np.float32)  # noqa: E731
+        pt = self.proposer_task()
+        return DecisionSequence(
+            class_histogram=st("class_histogram"),
+            obstacle_distance_m=st("obstacle_distance_m"),
+            cover_area_m2=st("cover_area_m2"),
+            overlap_area_m2=st("overlap_area_m2"),
+            segment_yaw_rad=st("segment_yaw_rad"),
+            prev_heading_rad=np.asarray([r["prev_heading_rad"] for r in self.rows], np.float32),
+            task_index=np.zeros(len(self.rows), np.int32),
+            class_names=tuple(class_names),
+            tasks=(pt,),
+            synthetic=False,
+            source=f"{source}; target {t.instance_name if t else ''}",
+        )

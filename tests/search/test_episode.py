@@ -1,0 +1,68 @@
+"""A full GET episode in the small scene, then a repeated one that starts from the task map."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from search_cfg import compose_search
+
+from get_jax.dout.sequence import DecisionSequence
+from get_jax.memory.store import load_task_maps
+from get_jax.search.runner import run_from_config
+
+
+@pytest.fixture(scope="module")
+def two_episodes(tmp_path_factory):
+    out = tmp_path_factory.mktemp("search_run")
+    cfg = compose_search(["run.episodes=2", "run.png=true"])
+    lines = []
+    summary = run_from_config(cfg, out, progress=lines.append)
+    return out, summary, lines
+
+
+def test_first_episode_finds_the_target(two_episodes):
+    out, summary, lines = two_episodes
+    r0 = summary["records"][0]
+    assert r0["success"], r0
+    assert r0["failure_cause"] == ""
+    assert 0 < r0["spl"] <= 1
+    assert r0["path_length_m"] >= r0["shortest_path_m"] * 0.99
+    assert r0["decisions"] > 5 and r0["time_s"] <= 300.0
+    assert sum(r0["time_per_mode_s"].values()) == pytest.approx(r0["time_s"], rel=1e-6)
+    assert isinstance(r0["collisions"], int)
+    assert r0["explored_history"] and all(0 <= f <= 1 for _, f in r0["explored_history"])
+    # progress lines carry simulated time, distance and decisions
+    assert lines and {"time_s", "path_length_m", "decisions"} <= set(lines[-1])
+
+
+def test_outputs_written(two_episodes):
+    out, summary, _ = two_episodes
+    recs = [json.loads(x) for x in (out / "episodes.jsonl").read_text().splitlines()]
+    assert len(recs) == 2
+    s = json.loads((out / "summary.json").read_text())
+    assert s["episodes"] == 2 and s["outputs"]["dir"] == str(out)
+    png = out / "episode_0_0.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    decisions = (out / "decisions_0_0.jsonl").read_text().splitlines()
+    assert len(decisions) == recs[0]["decisions"]
+    for p in summary["outputs"]["sequences"]:
+        seq = DecisionSequence.load(p)
+        assert seq.num_segments == 11 and not seq.synthetic
+
+
+def test_task_map_learnt_and_repeated_search_uses_it(two_episodes):
+    out, summary, _ = two_episodes
+    r0, r1 = summary["records"]
+    maps = load_task_maps(out / "task_maps_seed0.json")
+    assert "vehicle" in maps.class_names
+    layer = maps.layers
+    valid = np.asarray(layer.valid)[0]
+    means = np.asarray(layer.mean_m)[0][valid]
+    d = np.hypot(*(means[:, :2] - np.asarray(r0["target_xy_m"])).T)
+    assert d.min() < 3.0  # the component sits at the found target
+    assert r1["time_per_mode_s"].get("experienced", 0) > 0
+    assert r1["experienced"]["source"] == "task_map"
+    assert r1["success"]
+    assert r1["path_length_m"] < r0["path_length_m"]

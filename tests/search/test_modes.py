@@ -1,0 +1,205 @@
+"""Mode switches of GET, the experienced tour (Eq. 1 order, fading) and the coverage trigger,
+on stub maps and planners (no simulator)."""
+
+from __future__ import annotations
+
+import types
+
+import numpy as np
+
+from get_jax.memory.gmm import GMMParams, GMMSpec
+from get_jax.memory.store import TaskMapStore
+from get_jax.planning.tsp import TSPConfig, experienced_tour
+from get_jax.search.agent import GetConfig, GetStrategy
+from get_jax.search.coverage import CoverageSearch
+from get_jax.search.experienced import SEMANTIC_MAP, TASK_MAP, ExperiencedSearch
+from get_jax.search.strategy import (
+    COVERAGE,
+    EXPERIENCED,
+    REASONING,
+    Decision,
+    SearchTask,
+    StepContext,
+    Strategy,
+)
+
+TASK = SearchTask(target_class="vehicle", instance_name="vehicle-1", size_m=4.5)
+
+
+class StubMotion:
+    """Euclidean distances instead of A*."""
+
+    def distance_matrix_m(self, pts, time_s=None, snap_m=3.0):
+        p = np.asarray(pts, np.float64)
+        return np.hypot(*(p[:, None, :] - p[None, :, :]).transpose(2, 0, 1))
+
+
+class StubMaps:
+    def __init__(self, regions=(), explored_fraction=0.1, n_scans=0):
+        self.regions = list(regions)
+        self.frac = explored_fraction
+        self.n_scans = n_scans
+        self.area = 0.0
+        self.global_values = np.zeros((50, 50), np.int8)
+        self.roadmap = types.SimpleNamespace(
+            state=types.SimpleNamespace(explored=np.zeros((50, 50), bool))
+        )
+
+    def labelled_regions(self, cls, min_cells=4):
+        return self.regions
+
+    def explored_fraction(self):
+        return self.frac
+
+    def explored_area_m2(self):
+        return self.area
+
+    def unexplored_regions(self, min_area_m2, max_regions):
+        labels = np.zeros((50, 50), np.int32)
+        labels[40:45, 40:45] = 1
+        labels[5:8, 40:45] = 2
+        return {
+            "centroid_xy_m": np.array([[42.5, 42.5], [6.5, 42.5]]),
+            "area_m2": np.array([25.0, 15.0]),
+            "labels": labels,
+        }
+
+    def global_cell_to_world(self, cells):
+        return np.asarray(cells) + 0.5
+
+    def world_to_global_cell(self, xy):
+        return np.floor(np.asarray(xy)).astype(np.int64)
+
+
+def ctx(maps, xy=(0.0, 0.0), i=0):
+    return StepContext(
+        observation=None, maps=maps, motion=StubMotion(), task=TASK,
+        pose_xy_yaw=np.array([xy[0], xy[1], 0.0]), time_s=float(i), cycle_s=2.4, decision_index=i,
+    )  # fmt: skip
+
+
+class StubReasoning:
+    def __init__(self, goals):
+        self.goals = list(goals)
+        self.calls = 0
+
+    def reset(self, task):
+        pass
+
+    def decide(self, c):
+        self.calls += 1
+        g = self.goals.pop(0) if self.goals else None
+        return Decision(mode=REASONING, goal_xy_m=None if g is None else np.asarray(g, float),
+                        llm=True, calls=1)  # fmt: skip
+
+
+def store_with(tmp_path, points):
+    s = TaskMapStore(GMMSpec(capacity=8), GMMParams(), tmp_path / "tm.json")
+    for p in points:
+        s.record_success("vehicle", np.asarray(p, np.float64), 1.0)
+    return s
+
+
+def test_get_is_a_strategy():
+    g = GetStrategy(GetConfig(), None, None, CoverageSearch())
+    assert isinstance(g, Strategy)
+
+
+def test_experienced_tour_follows_eq1_and_fades(tmp_path):
+    pts = [(30.0, 0.0, 0.0), (10.0, 0.0, 0.0), (10.0, 0.0, 0.0), (20.0, 5.0, 0.0)]
+    store = store_with(tmp_path, pts)
+    exp = ExperiencedSearch(store, TSPConfig(), visit_radius_m=2.0, fade_radius_m=2.0)
+    maps = StubMaps()
+    assert exp.plan(ctx(maps), allow_regions=False)
+    assert exp.source == TASK_MAP
+    means, w = store.targets("vehicle")
+    # reference: the Eq. (1) tour on the same distances
+    all_pts = np.concatenate([[[0.0, 0.0]], means[:, :2]], 0)
+    ref = experienced_tour(StubMotion().distance_matrix_m(all_pts), w / w.sum(), TSPConfig())
+    np.testing.assert_allclose(exp.targets_xyz[:, :2], means[np.asarray(ref.order[1:]) - 1, :2])
+    first = exp.decide(ctx(maps))
+    assert first.mode == EXPERIENCED
+    w_before = dict(zip(map(tuple, np.round(means[:, :2], 3)), w, strict=True))
+    # reaching the first target without finding anything fades that component
+    d = exp.decide(ctx(maps, xy=first.goal_xy_m))
+    assert exp.searched[0]
+    means2, w2 = store.targets("vehicle")
+    w_after = dict(zip(map(tuple, np.round(means2[:, :2], 3)), w2, strict=True))
+    key = tuple(np.round(first.goal_xy_m, 3))
+    assert w_after.get(key, 0.0) < w_before[key]
+    assert d is None or not np.allclose(d.goal_xy_m, first.goal_xy_m)
+    # visiting everything ends the tour
+    for p in exp.targets_xyz:
+        exp.decide(ctx(maps, xy=p[:2]))
+    assert exp.decide(ctx(maps)) is None and not exp.active
+
+
+def test_experienced_from_semantic_regions():
+    regions = [types.SimpleNamespace(centroid_xy_m=(5.0, 5.0), area_m2=10.0),
+               types.SimpleNamespace(centroid_xy_m=(1.0, 1.0), area_m2=4.0)]  # fmt: skip
+    exp = ExperiencedSearch(None, TSPConfig())
+    maps = StubMaps(regions=regions)
+    assert not exp.plan(ctx(maps), allow_regions=False)  # a fresh map: no Eq. (2) tour
+    exp.reset()
+    assert exp.plan(ctx(maps), allow_regions=True)
+    assert exp.source == SEMANTIC_MAP
+    np.testing.assert_allclose(exp.targets_xyz[:, :2], [[1.0, 1.0], [5.0, 5.0]])  # nearest first
+
+
+def test_get_switches_experienced_then_reasoning(tmp_path):
+    store = store_with(tmp_path, [(8.0, 0.0, 0.0)])
+    exp = ExperiencedSearch(store, TSPConfig(), visit_radius_m=2.0)
+    reasoning = StubReasoning([(1.0, 1.0)] * 10)
+    g = GetStrategy(GetConfig(), reasoning, exp, CoverageSearch(), store)
+    maps = StubMaps()
+    g.reset(TASK, maps)
+    assert g.decide(ctx(maps)).mode == EXPERIENCED
+    assert reasoning.calls == 0
+    d = g.decide(ctx(maps, xy=(8.0, 0.0)))  # tour target checked, empty -> reasoning search
+    assert d.mode == REASONING and reasoning.calls == 1
+
+
+def test_reasoning_commits_to_its_local_target():
+    reasoning = StubReasoning([(10.0, 0.0), (20.0, 0.0)])
+    g = GetStrategy(GetConfig(experienced=False, commit_distance_m=2.5), reasoning, None,
+                    CoverageSearch())  # fmt: skip
+    maps = StubMaps()
+    g.reset(TASK, maps)
+    d0 = g.decide(ctx(maps))
+    d1 = g.decide(ctx(maps, xy=(3.0, 0.0)))  # still 7 m away: no new model call
+    assert reasoning.calls == 1 and not d1.llm and np.allclose(d1.goal_xy_m, d0.goal_xy_m)
+    g.decide(ctx(maps, xy=(8.0, 0.0)))  # within 2.5 m: decide again
+    assert reasoning.calls == 2
+
+
+def test_stall_triggers_coverage_then_back_to_reasoning():
+    reasoning = StubReasoning([None] * 3 + [(1.0, 0.0)] * 5)
+    cov = CoverageSearch(TSPConfig(), visit_radius_m=2.0, min_area_m2=1.0)
+    g = GetStrategy(GetConfig(experienced=False, stall_decisions=3, commit_distance_m=0.0),
+                    reasoning, None, cov)  # fmt: skip
+    maps = StubMaps()
+    g.reset(TASK, maps)
+    modes = [g.decide(ctx(maps)).mode for _ in range(3)]
+    assert modes == [REASONING, REASONING, COVERAGE]
+    assert cov.trigger == "stall:no_local_target"
+    goal = cov.decide(ctx(maps)).goal_xy_m
+    d = g.decide(ctx(maps, xy=goal))  # one region covered: back to reasoning search
+    assert d.mode == REASONING
+
+
+def test_no_progress_stall_and_explored_threshold_trigger_coverage():
+    reasoning = StubReasoning([(1.0, 0.0)] * 20)
+    cfg = GetConfig(experienced=False, commit_distance_m=0.0, stall_window_decisions=3,
+                    stall_min_gain_m2=10.0)  # fmt: skip
+    g = GetStrategy(cfg, reasoning, None, CoverageSearch(min_area_m2=1.0))
+    maps = StubMaps()
+    g.reset(TASK, maps)
+    modes = [g.decide(ctx(maps)).mode for _ in range(4)]
+    assert modes[-1] == COVERAGE and g.coverage.trigger == "stall:no_progress"
+    g2 = GetStrategy(GetConfig(experienced=False, coverage_threshold=0.5), StubReasoning([]), None,
+                     CoverageSearch(min_area_m2=1.0))  # fmt: skip
+    maps2 = StubMaps(explored_fraction=0.9)
+    g2.reset(TASK, maps2)
+    d = g2.decide(ctx(maps2))
+    assert d.mode == COVERAGE and g2.coverage.trigger == "explored_fraction"
+    assert g2.coverage.legs_left == 2  # the threshold trigger tours every region
