@@ -106,7 +106,7 @@ class HierarchicalCoverage(FrontierStrategy):
     def replan_due(self, ctx: StepContext, fr: Frontiers) -> bool:
         return ctx.time_s - self.plan_time_s >= self.config.replan_s
 
-    def subspace_status(self, ctx: StepContext, fr: Frontiers, pts: np.ndarray) -> dict:
+    def subspace_status(self, ctx: StepContext, pts: np.ndarray) -> dict:
         """Counts of exploring / explored / unknown subspaces and each point's subspace id."""
         maps = ctx.maps
         lo, hi = world_rect(maps)
@@ -137,7 +137,7 @@ class HierarchicalCoverage(FrontierStrategy):
         if len(pts) == 0:
             self.local_tour_xy_m = self.global_tour_xy_m = np.zeros((0, 2))
             return None, {"candidates": 0}
-        st = self.subspace_status(ctx, fr, pts)
+        st = self.subspace_status(ctx, pts)
         local = np.all(np.abs(pts - robot) <= 0.5 * c.local_window_m, axis=1)
         # global: one representative per exploring subspace outside the window
         gpts = pts[~local]
