@@ -156,7 +156,8 @@ class MapStack:
         nb = spec0.n_blocks
         self.octomap_spec = dataclasses.replace(
             spec0,
-            window_blocks=(min(wxy, nb[0]), min(wxy, nb[1]), nb[2]),
+            # +1 in z: the scan window keeps one voxel of slack above the top voxel
+            window_blocks=(min(wxy, nb[0] + 1), min(wxy, nb[1] + 1), nb[2] + 1),
             capacity_blocks=int(
                 min(c.octomap_capacity_blocks or ospec.capacity_blocks, nb[0] * nb[1] * nb[2])
             ),
