@@ -287,6 +287,12 @@ def prepare_scan(
     (counted in the returned ScanInfo). Raises ValueError for a bad origin, bad shapes, labels
     out of range, a scan larger than the largest bucket, or one wider than the window.
     """
+    # Huge and non-finite coordinates are masked explicitly; silence NumPy's warnings about them.
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        return _prepare_scan(spec, params, points_world, origin_world, labels, valid)
+
+
+def _prepare_scan(spec, params, points_world, origin_world, labels, valid):
     o = check_origin(spec, origin_world)
     pts = np.asarray(points_world)
     if pts.ndim != 2 or pts.shape[1] != 3:
