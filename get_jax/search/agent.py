@@ -56,6 +56,9 @@ class AgentConfig:
     approach_candidates: bool = True  # drive to unidentified detections of the target class
     candidate_max_range_m: float = 40.0  # candidates farther than this are ignored
     candidate_visit_radius_m: float = 5.0  # a candidate this close to a visited point is done
+    candidate_checked_range_m: float = 6.5  # detections this close, not identified, are done
+    candidate_static_m: float = 1.0  # seen within this of a previous detection = not moving
+    candidate_max_decisions: int = 25  # a candidate pursued this long is given up
     success_radius_m: float = 3.0  # hold still within this of the identified target
     goal_snap_final_m: float = 6.0  # tour goals inside obstacles move to a free cell this near
     max_decisions: int = 100000
@@ -242,8 +245,10 @@ class SearchAgent:
         self.target_xy_m: np.ndarray | None = None
         self.target_xyz_m: np.ndarray | None = None
         self.approach_radius_m = max(self.config.success_radius_m - 0.7, 0.6)
-        self.visited: list[np.ndarray] = []
+        self.visited = np.zeros((0, 2))  # (V, 2) checked candidate positions, world m
         self.candidate_xy_m: np.ndarray | None = None
+        self.candidate_age = 0
+        self.prev_detections: list[np.ndarray] = []
         self.blocked: dict[int, int] = {}  # segment -> decisions left
         self.records: list[dict[str, Any]] = []
         self.last_llm = False
@@ -270,26 +275,51 @@ class SearchAgent:
                 self.target_xyz_m = p
                 self.target_xy_m = p[:2].copy()
 
+    def _visit(self, p: np.ndarray) -> None:
+        self.visited = np.concatenate([self.visited, np.asarray(p, np.float64)[None, :2]], 0)
+
+    def _is_visited(self, p: np.ndarray, radius_m: float) -> bool:
+        if len(self.visited) == 0:
+            return False
+        d2 = np.sum((self.visited - np.asarray(p)[:2]) ** 2, axis=1)
+        return bool(d2.min() <= radius_m * radius_m)
+
     def _candidate(self, obs: Observation, xy: np.ndarray) -> np.ndarray | None:
+        """The nearest unvisited, *static* detection of the target class (seen at the same place,
+        within ``candidate_static_m``, in the previous observation too: moving vehicles are not
+        chased); a candidate pursued for ``candidate_max_decisions`` is given up."""
         c = self.config
         r_vis = c.candidate_visit_radius_m
+        dets = [
+            np.asarray(d.position_world_m[:2], np.float64)
+            for d in obs.detections
+            if d.class_name == self.task.target_class and d.instance_id is None
+        ]
+        prev, self.prev_detections = self.prev_detections, dets
+        for p in dets:  # seen up close and not identified: not the target
+            if np.hypot(*(p - xy)) <= c.candidate_checked_range_m and not self._is_visited(p, 1.0):
+                self._visit(p)
         if self.candidate_xy_m is not None:
-            if np.hypot(*(self.candidate_xy_m - xy)) <= r_vis:
-                self.visited.append(self.candidate_xy_m)
+            self.candidate_age += 1
+            if (
+                np.hypot(*(self.candidate_xy_m - xy)) <= r_vis
+                or self.candidate_age > c.candidate_max_decisions
+            ):
+                self._visit(self.candidate_xy_m)
                 self.candidate_xy_m = None
             else:
                 return self.candidate_xy_m
         best, best_r = None, math.inf
-        for d in obs.detections:
-            if d.class_name != self.task.target_class or d.instance_id is not None:
-                continue
-            p = np.asarray(d.position_world_m[:2], np.float64)
+        for p in dets:
             r = float(np.hypot(*(p - xy)))
             if r > c.candidate_max_range_m or r >= best_r:
                 continue
-            if any(np.hypot(*(p - v)) <= r_vis for v in self.visited):
+            if not any(np.hypot(*(p - q)) <= c.candidate_static_m for q in prev):
+                continue
+            if self._is_visited(p, r_vis):
                 continue
             best, best_r = p, r
+        self.candidate_age = 0
         self.candidate_xy_m = best
         return best
 
@@ -339,7 +369,7 @@ class SearchAgent:
             seg = self._heading_segment()
             self.blocked[seg] = self.motion.config.block_cycles
             if self.candidate_xy_m is not None:
-                self.visited.append(self.candidate_xy_m)
+                self._visit(self.candidate_xy_m)
             self.candidate_xy_m = None
             back = self.motion.recovery_command(obs.time_s, pose)
             decision = Decision(mode=RECOVERY, command=back,
@@ -378,7 +408,7 @@ class SearchAgent:
                          "problems": list(plan.problems)}  # fmt: skip
             if not plan.found:
                 if decision.mode == APPROACH and self.candidate_xy_m is not None:
-                    self.visited.append(self.candidate_xy_m)
+                    self._visit(self.candidate_xy_m)
                     self.candidate_xy_m = None
                 hook = getattr(self.strategy, "on_unreachable", None)
                 if hook is not None:
