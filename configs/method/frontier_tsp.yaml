@@ -9,7 +9,8 @@ frontier:
   gain_radius_m: 6.0
   split_m: 8.0  # one viewpoint per 8 m tile of a cluster (viewpoint sampling)
 max_viewpoints: 16  # the nearest viewpoints (straight line) in one tour
-replan_s: 20.0  # replan the tour at least this often, s
+replan_s: 0.0  # > 0: also replan this often, s (0: only when the first viewpoint is done;
+  # a 20 s period made the tour flip between the ends of a corridor in the buildings scene)
 reach_radius_m: 1.5
 keep_radius_m: 2.0
 blacklist_radius_m: 3.0

@@ -12,7 +12,7 @@ local_window_m: 30.0  # side of the local planning window (detailed tour, exact 
 local_max_viewpoints: 10  # viewpoints of the local tour (Held-Karp exact up to tsp.exact_max_n)
 subspace_m: 16.0  # side of a global subspace (exploring / explored / unknown)
 global_max_subspaces: 24  # exploring subspaces in the global tour (distances on the roadmap)
-replan_s: 15.0  # replan at least this often, s
+replan_s: 0.0  # > 0: also replan this often, s (0: only when the goal is explored/reached)
 reach_radius_m: 1.5
 keep_radius_m: 2.0
 blacklist_radius_m: 3.0

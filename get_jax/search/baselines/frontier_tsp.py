@@ -4,8 +4,10 @@ Follows "FAEL: Fast Autonomous Exploration for Large-scale Environments with a M
 (Huang et al., RA-L 2023): frontiers are clustered, a viewpoint is sampled per cluster, the
 distances between the robot and the viewpoints are path lengths over the map, and the robot
 follows the open tour from its position that visits every viewpoint at least cost (a TSP); the
-tour is replanned once its first viewpoint is explored (its frontier cleared), reached, or after
-``replan_s``. Here clusters are cut into tiles of ``frontier.split_m`` (one viewpoint each,
+tour is replanned once its first viewpoint is explored (its frontier cleared) or reached
+(``replan_s`` > 0 also replans periodically: measured in the buildings scene, a 20 s period made
+the tour flip between the two ends of a corridor of viewpoints, so it is off by default).
+Here clusters are cut into tiles of ``frontier.split_m`` (one viewpoint each,
 :mod:`~get_jax.search.baselines.frontiers`), the ``max_viewpoints`` nearest (straight line) are
 toured, distances are A* lengths on the shared planner's inflated global grid
 (``MotionPlanner.distance_matrix_m``, one multi-goal search per source), and the tour is
@@ -35,7 +37,7 @@ class FrontierTspConfig(FrontierStrategyConfig):
     name: str = "frontier_tsp"
     frontier: FrontierConfig = FrontierConfig(split_m=8.0)
     max_viewpoints: int = 16  # the nearest viewpoints (straight line) in one tour
-    replan_s: float = 20.0  # replan the tour at least this often, s
+    replan_s: float = 0.0  # > 0: also replan this often, s (0: only when the goal is done)
 
 
 class FrontierTsp(FrontierStrategy):
@@ -54,6 +56,8 @@ class FrontierTsp(FrontierStrategy):
         self.n_tours = 0
 
     def replan_due(self, ctx: StepContext, fr: Frontiers) -> bool:
+        if self.config.replan_s <= 0:
+            return False
         return ctx.time_s - self.tour_time_s >= self.config.replan_s
 
     def select(self, ctx: StepContext, fr: Frontiers) -> tuple[np.ndarray | None, dict]:

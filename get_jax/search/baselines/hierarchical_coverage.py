@@ -18,7 +18,8 @@ but no viewpoint, *unknown* otherwise. Each cycle that needs a plan:
    priced prohibitively, so the open tour must finish there): the local tour is connected to
    the global one.
 3. The goal is the local tour's first viewpoint, or the first global subspace when the window
-   holds none. The plan is redone when that goal is explored or reached, or after ``replan_s``.
+   holds none. The plan is redone when that goal is explored or reached (and every
+   ``replan_s`` when that is > 0; off by default, periodic replans made tours flip direction).
 
 How it differs from TARE: TARE plans in 3-D with a viewpoint set-cover of the uncovered
 surfaces in the local horizon and a dense local roadmap; here viewpoints are 2-D frontier
@@ -54,7 +55,7 @@ class HierarchicalCoverageConfig(FrontierStrategyConfig):
     local_max_viewpoints: int = 10  # viewpoints in the detailed local tour
     subspace_m: float = 16.0  # side of a global subspace
     global_max_subspaces: int = 24  # exploring subspaces in the coarse global tour (nearest)
-    replan_s: float = 15.0  # replan at least this often, s
+    replan_s: float = 0.0  # > 0: also replan this often, s (0: only when the goal is done)
 
 
 def roadmap_distances(maps, points_xy_m: np.ndarray) -> np.ndarray:
@@ -104,6 +105,8 @@ class HierarchicalCoverage(FrontierStrategy):
         self.n_plans = 0
 
     def replan_due(self, ctx: StepContext, fr: Frontiers) -> bool:
+        if self.config.replan_s <= 0:
+            return False
         return ctx.time_s - self.plan_time_s >= self.config.replan_s
 
     def subspace_status(self, ctx: StepContext, pts: np.ndarray) -> dict:
