@@ -1,6 +1,6 @@
 # Semantic octomap at campus scale: 320 m x 210 m x 8 m at 0.1 m (configs/scene/campus.yaml).
 # Dense index 400 x 263 x 12 blocks (5 MB); pool 256k blocks x 512 x (4 + 10) B = 1.84 GB
-# (a 1 km drive at max range 20 m needs about 200k: benchmarks/bench_octomap_memory_campus_drive).
+# (a 1 km drive at max range 20 m used 225k: benchmarks/bench_octomap_memory_campus_drive).
 spec:
   resolution_m: 0.1
   origin_m: [0.0, 0.0, -1.6]  # the sim campus world spans [0, 320] x [0, 210] m
