@@ -21,6 +21,13 @@ defaults:
   - search: default
   - _self_
 
+planner:
+  local_target:
+    params:
+      # d* = v_max * latency: with the commitment rule (method.commit_distance_m) the robot
+      # decides again only near its local target, so the target sits at the planner's 8 m cap
+      decision_latency_s: 8.0
+
 run:
   seeds: [0]  # one world + task per seed
   episodes: 1  # episodes per seed (same world, task and start: repeated search)

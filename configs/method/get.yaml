@@ -11,8 +11,9 @@ coverage_max_regions: 12
 coverage_visit_radius_m: 4.0  # a region counts as covered when the robot is this close
 experienced_visit_radius_m: 6.0  # a tour target counts as checked when the robot is this close
 experienced_min_region_cells: 4
+experienced_max_regions: 12  # Eq. (2) tours the largest regions only
 fade_radius_m: 6.0  # components within this of a checked, empty target fade
 update_task_map: true  # after a success, record the target in the task map and save it
-commit_distance_m: 2.5  # keep the current local target until this close, then decide again
+commit_distance_m: 1.0  # keep the current local target until this close, then decide again
 stall_window_decisions: 8  # reasoning decisions over which exploration progress is measured
 stall_min_gain_m2: 25.0  # less explored area gained than this over the window = stall -> coverage

@@ -88,9 +88,10 @@ class GetConfig:
     coverage_visit_radius_m: float = 4.0
     experienced_visit_radius_m: float = 6.0
     experienced_min_region_cells: int = 4
+    experienced_max_regions: int = 12
     fade_radius_m: float = 6.0
     update_task_map: bool = True
-    commit_distance_m: float = 2.5  # keep the local target until this close (0: decide every cycle)
+    commit_distance_m: float = 1.0  # keep the local target until this close (0: decide every cycle)
     stall_window_decisions: int = 8  # reasoning decisions over which exploration progress is read
     stall_min_gain_m2: float = 25.0  # explored area gained over the window below this = stall
 
@@ -144,12 +145,13 @@ class GetStrategy:
         return self.coverage.decide(ctx)
 
     def suppress_candidates(self, ctx: StepContext) -> bool:
-        """While the experienced tour runs the agent does not chase other detections."""
+        """While a task-map tour runs the agent does not chase other detections (a semantic-map
+        tour does: its regions are such detections)."""
         if self.experienced_done:
             return False
         if not self.experienced.planned:
             self.experienced.plan(ctx, allow_regions=self.prior_map)
-        return self.experienced.active
+        return self.experienced.active and self.experienced.source == "task_map"
 
     def decide(self, ctx: StepContext) -> Decision:
         if not self.experienced_done:

@@ -8,7 +8,8 @@ Targets of the tour (``T_0`` = the robot):
   ``sum d(T_i, T_j) (1 - beta pi_j)`` (``planning.tsp.experienced_tour``), heavier components
   pulled forward.
 - **Semantic map** (no layer, but the octomap holds regions labelled with the target class, e.g.
-  from a previous episode in the same world): ``T_i`` = the regions' centroids, and the tour
+  from a previous episode in the same world): ``T_i`` = the centroids of the ``max_regions``
+  largest regions, and the tour
   minimises Eq. (2) ``sum d(T_i, T_j)`` (``planning.tsp.plain_tour``).
 
 ``d`` is the A* distance on the global grid (``MotionPlanner.distance_matrix_m``); targets the
@@ -41,12 +42,14 @@ class ExperiencedSearch:
         visit_radius_m: float = 6.0,
         fade_radius_m: float = 6.0,
         min_region_cells: int = 4,
+        max_regions: int = 12,
     ):
         self.store = store
         self.tsp = tsp if tsp is not None else TSPConfig()
         self.visit_radius_m = float(visit_radius_m)
         self.fade_radius_m = float(fade_radius_m)
         self.min_region_cells = int(min_region_cells)
+        self.max_regions = int(max_regions)
         self.reset()
 
     def reset(self) -> None:
@@ -68,7 +71,7 @@ class ExperiencedSearch:
             if len(means):
                 return TASK_MAP, np.asarray(means, np.float64), np.asarray(w, np.float64)
         if allow_regions:
-            regions = ctx.maps.labelled_regions(cls, self.min_region_cells)
+            regions = ctx.maps.labelled_regions(cls, self.min_region_cells)[: self.max_regions]
             if regions:
                 xy = np.array([r.centroid_xy_m for r in regions], np.float64)
                 xyz = np.concatenate([xy, np.zeros((len(xy), 1))], 1)

@@ -143,7 +143,7 @@ def make_strategy(
         )
     experienced = ExperiencedSearch(
         store, tsp, gcfg.experienced_visit_radius_m, gcfg.fade_radius_m,
-        gcfg.experienced_min_region_cells,
+        gcfg.experienced_min_region_cells, gcfg.experienced_max_regions,
     )  # fmt: skip
     coverage = CoverageSearch(
         tsp, gcfg.coverage_visit_radius_m, gcfg.coverage_min_area_m2, gcfg.coverage_max_regions
