@@ -343,8 +343,9 @@ def _prepare_scan(spec, params, points_world, origin_world, labels, valid):
 
     # Window of blocks around every voxel the scan can touch (one voxel of slack per side).
     if n_used:
-        lo = np.minimum(key_e[ok].min(0), key_o) - 1
-        hi = np.maximum(key_e[ok].max(0), key_o) + 1
+        # Slack clipped to the map: voxels outside it are never stored.
+        lo = np.maximum(np.minimum(key_e[ok].min(0), key_o) - 1, 0)
+        hi = np.minimum(np.maximum(key_e[ok].max(0), key_o) + 1, np.asarray(spec.n_voxels) - 1)
     else:
         lo = hi = key_o
     b_lo, b_hi = np.floor_divide(lo, BLOCK), np.floor_divide(hi, BLOCK)

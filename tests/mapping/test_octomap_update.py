@@ -331,3 +331,16 @@ def test_pruning_is_lossless():
             q.max_logodds_at(sp, params, mp.state, pts, f),
             q.max_logodds_at(su, params, mu.state, pts, f),
         )
+
+
+def test_window_as_tall_as_the_map_takes_scans_touching_top_and_bottom():
+    """The window's one-voxel slack is clipped to the map, so window z = map z suffices."""
+    spec = small_spec(window_blocks=(24, 24, 6))
+    assert spec.n_blocks[2] == 6
+    m = om.SemanticOctoMap(spec)
+    origin = np.array([0.1, 0.1, 4.0])
+    pts = np.array([[3.0, 0.5, -0.95], [2.0, -1.0, 8.55], [4.0, 4.0, 1.0]], np.float32)
+    info = m.insert(pts, origin)
+    assert info.n_used == 3
+    occ = q.occupancy_at(spec, om.OctoMapParams(), m.state, pts)
+    np.testing.assert_array_equal(occ, [1, 1, 1])
