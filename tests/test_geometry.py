@@ -12,7 +12,9 @@ finite = st.floats(-1e3, 1e3, allow_nan=False)
 def test_wrap_angle_range_and_equivalence(a):
     w = float(g.wrap_angle(np.float64(a)))
     assert -np.pi <= w < np.pi
-    assert np.isclose(np.cos(w), np.cos(a), atol=1e-9) and np.isclose(np.sin(w), np.sin(a), atol=1e-9)
+    assert np.isclose(np.cos(w), np.cos(a), atol=1e-9) and np.isclose(
+        np.sin(w), np.sin(a), atol=1e-9
+    )
 
 
 @settings(deadline=None, max_examples=30)
@@ -21,7 +23,9 @@ def test_se2_round_trip(x, y, yaw, px, py):
     pose = np.array([x, y, yaw])
     p = np.array([px, py])
     back = g.se2_inverse_apply(pose, g.se2_apply(pose, p))
-    np.testing.assert_allclose(np.asarray(back), p, atol=1e-6 * (1 + abs(x) + abs(y) + abs(px) + abs(py)))
+    np.testing.assert_allclose(
+        np.asarray(back), p, atol=1e-6 * (1 + abs(x) + abs(y) + abs(px) + abs(py))
+    )
 
 
 def test_transform_inverse():

@@ -303,10 +303,7 @@ def test_no_recompile_for_new_maps_and_params() -> None:
 
 def test_config_group_instantiates() -> None:
     with hydra.initialize_config_dir(str(ROOT / "configs"), version_base=None):
-        if (ROOT / "configs" / "config.yaml").exists():
-            node = hydra.compose(config_name="config", overrides=["+esdf=default"]).esdf
-        else:  # the primary config is not there yet: compose the group on its own
-            node = hydra.compose(config_name="esdf/default").esdf
+        node = hydra.compose(config_name=None, overrides=["+esdf=default"]).esdf
     spec, params = esdf.config_to_spec_params(node)
     assert spec.size_cells == (400, 400) and spec.resolution_m == pytest.approx(0.1)
     assert params.rebuild_distance_m > 0

@@ -311,10 +311,7 @@ def test_bad_spec() -> None:
 
 def test_config_group_instantiates() -> None:
     with hydra.initialize_config_dir(str(ROOT / "configs"), version_base=None):
-        if (ROOT / "configs" / "config.yaml").exists():
-            node = hydra.compose(config_name="config", overrides=["+roadmap=default"]).roadmap
-        else:  # the primary config is not there yet: compose the group on its own
-            node = hydra.compose(config_name="roadmap/default").roadmap
+        node = hydra.compose(config_name=None, overrides=["+roadmap=default"]).roadmap
     spec, params = rm.config_to_spec_params(node)
     assert spec.max_nodes > 0 and params.node_spacing_m > 0
 

@@ -461,14 +461,7 @@ def test_config_composes_and_builds():
     from hydra import compose, initialize_config_dir
 
     with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base=None):
-        if (ROOT / "configs" / "config.yaml").exists():
-            base = compose(config_name="config")
-            if "perception" in base:  # the primary config already selects a perception option
-                node = compose(config_name="config", overrides=["perception=default"]).perception
-            else:
-                node = compose(config_name="config", overrides=["+perception=default"]).perception
-        else:  # the primary config is not there yet: compose the group on its own
-            node = compose(config_name="perception/default").perception
+        node = compose(config_name=None, overrides=["+perception=default"]).perception
     pc = pn.config_from_dict(node)
     assert pc.spec == pn.PanoramaSpec(width_px=2048, height_px=1024, n_segments=11)
     assert pc.render.fmt in ("jpeg", "png")

@@ -290,10 +290,7 @@ def test_config_node_drives_astar_world():
 
     root = Path(__file__).resolve().parents[2]
     with initialize_config_dir(str(root / "configs"), version_base=None):
-        if (root / "configs" / "config.yaml").exists():
-            node = compose(config_name="config", overrides=["+planner=default"]).planner
-        else:
-            node = compose(config_name="planner/default").planner
+        node = compose(config_name=None, overrides=["+planner=default"]).planner
     values = np.zeros((40, 40), np.int8)
     values[20, 5:35] = OCCUPIED
     grid = Grid2D(values=values, origin_xy_m=np.zeros(2, np.float32), resolution_m=0.1)

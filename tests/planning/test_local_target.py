@@ -195,10 +195,7 @@ def test_config_composes():
     from hydra import compose, initialize_config_dir
 
     with initialize_config_dir(str(ROOT / "configs"), version_base=None):
-        if (ROOT / "configs" / "config.yaml").exists():
-            node = compose(config_name="config", overrides=["+planner=default"]).planner
-        else:  # the primary config is not there yet: compose the group on its own
-            node = compose(config_name="planner/default").planner
+        node = compose(config_name=None, overrides=["+planner=default"]).planner
     p = LT.LocalTargetPlanner.from_config(node.local_target)
     assert p.params.robot_radius_m == 0.4 and p.spec.n_radial == 64
     assert dataclasses.asdict(p.spec).keys() == node.local_target.spec.keys()

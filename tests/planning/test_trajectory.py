@@ -259,10 +259,7 @@ def test_config_composes():
     from hydra import compose, initialize_config_dir
 
     with initialize_config_dir(str(ROOT / "configs"), version_base=None):
-        if (ROOT / "configs" / "config.yaml").exists():
-            node = compose(config_name="config", overrides=["+planner=default"]).planner
-        else:
-            node = compose(config_name="planner/default").planner
+        node = compose(config_name=None, overrides=["+planner=default"]).planner
     r = T.TrajectoryRefiner.from_config(node.trajectory, ES)
     assert r.spec.n_control == 30 and r.params.safety_distance_m == 1.0
     assert r.spec.linesearch == "backtracking"

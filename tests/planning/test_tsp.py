@@ -173,7 +173,6 @@ def test_config_group_instantiates():
     from hydra import compose, initialize_config_dir
 
     root = Path(__file__).resolve().parents[2] / "configs"
-    name = "config" if (root / "config.yaml").exists() else None
     with initialize_config_dir(config_dir=str(root), version_base="1.3"):
-        cfg = compose(config_name=name, overrides=["+tsp=default"])
+        cfg = compose(config_name=None, overrides=["+tsp=default"])
     assert T.TSPConfig(**cfg.tsp) == T.TSPConfig(**dict(cfg.tsp))

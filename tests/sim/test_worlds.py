@@ -126,10 +126,9 @@ def test_every_config_composes_with_hydra(group):
             {k: v for k, v in c.items() if k not in ("max_collisions", "explore_radius_m")}
         ),
     }
-    primary = "config" if (CONFIGS / "config.yaml").is_file() else None
     with initialize_config_dir(str(CONFIGS), version_base=None):
         for opt in options:
-            cfg = compose(config_name=primary, overrides=[f"+{group}={opt}"])
+            cfg = compose(config_name=None, overrides=[f"+{group}={opt}"])
             node = dict(cfg[group])
             if group == "scene":
                 assert SceneSpec.from_config(cfg[group]).scene == node["scene"]

@@ -1,4 +1,4 @@
-# Main job (experiments/search.py, `make demo`). Until the search episode exists it builds a
+# Map demo (experiments/map_demo.py): builds a
 # semantic octomap of the analytic demo yard from LiDAR scans along a short drive and writes
 # map statistics (JSON) and a top-down PNG (labels + occupancy) to the Hydra output folder.
 defaults:

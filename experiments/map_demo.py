@@ -1,13 +1,13 @@
-"""Main job (``make demo``, ``get-search``): for now, a semantic octomap of the demo yard.
+"""Map demo: a semantic octomap of the analytic demo yard (the first main job, kept as an example).
 
-Until the search episode exists this builds a semantic octomap from LiDAR scans of the labelled
+This builds a semantic octomap from LiDAR scans of the labelled
 analytic demo scene (``get_jax.sim.analytic``) along a short drive, then writes to the Hydra
 output folder: ``map_stats.json`` (voxel and block counts, per-class voxel counts, timings),
 ``map_topdown.png`` (top-down labels beside the obstacle map of the robot's height band) and,
 with ``demo.save_map``, ``map.gjo`` (``get_jax.mapping.octomap_io``). It prints where they are.
 
-    python -m experiments.search                       # the embedded default
-    python -m experiments.search demo.n_scans=3 octomap.spec.resolution_m=0.2
+    python -m experiments.map_demo                       # the embedded default
+    python -m experiments.map_demo demo.n_scans=3 octomap.spec.resolution_m=0.2
 """
 
 from __future__ import annotations
@@ -154,7 +154,7 @@ def run(cfg: DictConfig, out_dir: Path) -> dict:
     return stats
 
 
-@hydra.main(config_path="../configs", config_name="config", version_base="1.3")
+@hydra.main(config_path="../configs", config_name="map_demo", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     enable_compilation_cache()
     out_dir = Path(HydraConfig.get().runtime.output_dir)

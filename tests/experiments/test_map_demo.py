@@ -1,4 +1,4 @@
-"""The main job (make demo) end to end: Hydra compose in-process and the real entry point."""
+"""The map demo job end to end: Hydra compose in-process and the real entry point."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 from hydra import compose, initialize_config_dir
 
-from experiments import search
+from experiments import map_demo
 from get_jax.mapping import octomap_io
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -20,8 +20,8 @@ SMALL = ["demo.n_scans=3", "demo.lidar.n_az=240", "demo.lidar.n_el=12"]
 
 def test_config_composes_and_instantiates():
     with initialize_config_dir(str(ROOT / "configs"), version_base="1.3"):
-        cfg = compose(config_name="config")
-        campus = compose(config_name="config", overrides=["octomap=campus"])
+        cfg = compose(config_name="map_demo")
+        campus = compose(config_name="map_demo", overrides=["octomap=campus"])
     from omegaconf import OmegaConf
 
     from get_jax.mapping import octomap as om
@@ -36,8 +36,8 @@ def test_config_composes_and_instantiates():
 
 def test_demo_writes_stats_png_and_map(tmp_path):
     with initialize_config_dir(str(ROOT / "configs"), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=SMALL)
-    stats = search.run(cfg, tmp_path)
+        cfg = compose(config_name="map_demo", overrides=SMALL)
+    stats = map_demo.run(cfg, tmp_path)
     saved = json.loads((tmp_path / "map_stats.json").read_text())
     assert saved["n_scans"] == 3 and saved["occupied_voxels"] > 1000
     assert saved["free_voxels"] > saved["occupied_voxels"]
@@ -54,7 +54,7 @@ def test_demo_writes_stats_png_and_map(tmp_path):
 def test_entry_point_runs(tmp_path):
     env = dict(os.environ, GET_JAX_CACHE_DIR=str(ROOT / ".jax_cache" / "tests"))
     out = subprocess.run(
-        [sys.executable, "-m", "experiments.search", f"hydra.run.dir={tmp_path}", *SMALL],
+        [sys.executable, "-m", "experiments.map_demo", f"hydra.run.dir={tmp_path}", *SMALL],
         cwd=ROOT,
         env=env,
         capture_output=True,
