@@ -14,7 +14,7 @@ from hydra import compose, initialize_config_dir
 from experiments import map_demo
 from get_jax.mapping import octomap_io
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SMALL = ["demo.n_scans=3", "demo.lidar.n_az=240", "demo.lidar.n_el=12"]
 
 
