@@ -12,6 +12,8 @@ semantic_weight: 4.0
 semantic_radius_m: 8.0  # S counts related labels within this square half-side, m
 semantic_area_m2: 10.0  # S = related area / this
 cost_offset_m: 2.0
+semantic_band_m: [0.0, 3.0]  # label map from the highest occupied voxel in this band (world z);
+  # null: the whole height (in the buildings scene, roofs then hide doors and corridors)
 related_classes:  # target class -> classes of the label map that count as related
   vehicle: [vehicle, parking]
   door: [door, door_sign, corridor]

@@ -64,7 +64,7 @@ class FrontierStrategyConfig:
         if "frontier" in cfg:
             cfg["frontier"] = FrontierConfig.from_config(cfg["frontier"])
         for f in dataclasses.fields(cls):
-            if f.name in cfg and isinstance(f.default, tuple):
+            if f.name in cfg and isinstance(cfg[f.name], list):
                 cfg[f.name] = tuple(cfg[f.name])
         out = cls(**cfg)
         for f in dataclasses.fields(cls):

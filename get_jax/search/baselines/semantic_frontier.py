@@ -11,7 +11,9 @@ into tiles of ``frontier.split_m``, :mod:`~get_jax.search.baselines.frontiers`) 
 with G the information gain (worth-visiting unknown cells within ``frontier.gain_radius_m``),
 L the A* path length on the shared planner's inflated grid, and S the target-related semantics
 near the viewpoint: the area (m²) of cells of the shared semantic octomap's top-down label map
-(``MapStack.label_grid``: class of the highest occupied voxel) carrying a class related to the
+(``octomap_query.label_map``: class of the highest occupied voxel within ``semantic_band_m``, so
+that roofs do not hide what is under them; null: the whole height, ``MapStack.label_grid``)
+carrying a class related to the
 task's target class (``related_classes[target_class]``; the target class itself when it has no
 entry) within a square of half-side ``semantic_radius_m``, divided by ``semantic_area_m2``. The
 robot drives to the viewpoint of highest utility (found exactly with few A* queries: the
@@ -29,8 +31,11 @@ import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
+import jax
 import numpy as np
 
+from get_jax.mapping import octomap_query as oq
+from get_jax.mapping.grid2d import Grid2D
 from get_jax.search.baselines.common import FrontierStrategy, FrontierStrategyConfig, lazy_best
 from get_jax.search.baselines.frontiers import FrontierConfig, Frontiers, box_sum, summed_area
 from get_jax.search.strategy import StepContext
@@ -48,12 +53,35 @@ class SemanticFrontierConfig(FrontierStrategyConfig):
     cost_offset_m: float = 2.0  # keeps U finite at zero path length
     related_classes: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     max_path_queries: int = 12
+    semantic_band_m: tuple[float, float] | None = (0.0, 3.0)  # label-map height band (world z)
 
 
 class SemanticFrontier(FrontierStrategy):
     """Frontier utility with semantic weighting (module docstring)."""
 
     config_class = SemanticFrontierConfig
+
+    def reset(self, task, maps) -> None:
+        super().reset(task, maps)
+        if getattr(self, "_label_maps", None) is not maps:
+            self._label_maps, self._label_jit, self._label_cache = maps, None, None
+
+    def label_grid(self, ctx: StepContext) -> Grid2D:
+        """Top-down label map of the shared octomap in ``semantic_band_m`` (cached per scan)."""
+        maps = ctx.maps
+        band = self.config.semantic_band_m
+        if band is None:
+            return maps.label_grid()
+        if self._label_cache is not None and self._label_cache[0] == maps.n_scans:
+            return self._label_cache[1]
+        if self._label_jit is None:
+            spec, params = maps.octomap_spec, maps.octomap.params
+            b = (float(band[0]), float(band[1]))
+            self._label_jit = jax.jit(lambda state: oq.label_map(spec, params, state, b))
+        g = self._label_jit(maps.octomap.state)
+        grid = Grid2D(np.asarray(g.values), np.asarray(g.origin_xy_m, np.float64), g.resolution_m)
+        self._label_cache = (maps.n_scans, grid)
+        return grid
 
     def related_ids(self, ctx: StepContext) -> list[int]:
         cls = self.task.target_class
@@ -66,7 +94,7 @@ class SemanticFrontier(FrontierStrategy):
         ids = self.related_ids(ctx)
         if not ids or len(points_xy_m) == 0:
             return np.zeros(len(points_xy_m))
-        grid = ctx.maps.label_grid()
+        grid = self.label_grid(ctx)
         related = np.isin(np.asarray(grid.values), ids)
         if not related.any():
             return np.zeros(len(points_xy_m))

@@ -189,7 +189,7 @@ def test_semantic_weight_pulls_towards_related_labels(stack, monkeypatch):
     a, b = maps.world_to_global_cell((3.0, 18.0)), maps.world_to_global_cell((9.0, 32.0))
     lab[a[0] : b[0], a[1] : b[1]] = CLASSES.index("parking")
     grid = Grid2D(lab, maps.global_origin_xy_m, maps.global_resolution_m)
-    monkeypatch.setattr(maps, "label_grid", lambda: grid)
+    monkeypatch.setattr(SemanticFrontier, "label_grid", lambda self, ctx: grid)
     plain = SemanticFrontier(
         SemanticFrontierConfig(semantic_weight=0.0, related_classes={"vehicle": ["parking"]})
     )

@@ -48,7 +48,8 @@ def test_method_config_composes(method):
     for k, v in cfg["method"].items():
         if k != "frontier":
             got = getattr(s.config, k)
-            assert (dict(got) if isinstance(v, dict) else got) == v
+            got = dict(got) if isinstance(v, dict) else list(got) if isinstance(v, list) else got
+            assert got == v, k
 
 
 def test_short_episode_of_each_baseline():
