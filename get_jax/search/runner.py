@@ -165,7 +165,15 @@ def build_agent(
     motion = MotionPlanner(MotionConfig.from_config(scfg.get("motion")), cfg["planner"], maps)
     strategy = make_strategy(cfg, maps, store, proposer)
     acfg = AgentConfig.from_config(scfg.get("agent"))
-    acfg = dataclasses.replace(acfg, success_radius_m=float(episode.scene.spec.success_radius_m))
+    # the robot knows its detector's identification range: a detection counts as checked, and a
+    # candidate as visited, only well inside it (door signs are read at 4 m, vehicles at 8 m)
+    ident = float(episode.detector.identify_range_m)
+    acfg = dataclasses.replace(
+        acfg,
+        success_radius_m=float(episode.scene.spec.success_radius_m),
+        candidate_checked_range_m=min(acfg.candidate_checked_range_m, 0.8 * ident),
+        candidate_visit_radius_m=min(acfg.candidate_visit_radius_m, 0.75 * ident),
+    )
     update = bool(dict(cfg["method"]).get("update_task_map", True))
     return SearchAgent(maps, motion, strategy, acfg, store, update_task_map=update)
 
