@@ -1,6 +1,6 @@
 """Search-episode speed: simulated seconds per wall second over a whole GET episode.
 
-The measured episode runs the default job (``configs/search_default.yaml``: GET, simulated
+The measured episode runs the default job (``configs/config.yaml``: GET, simulated
 proposer, the paper's weights) in a scene (default: campus; ``--scene small`` for a quick run).
 Compile time is excluded: a short warm-up episode in the same world first compiles the kernels
 and their buckets, and any XLA backend compile that still happens during the measured episode
@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):
         cfg = compose(
-            config_name="search_default", overrides=[f"scene={args.scene}", *args.overrides]
+            config_name="config", overrides=[f"scene={args.scene}", *args.overrides]
         )
     cfg = OmegaConf.to_container(cfg, resolve=True)
     ours_ms, details = [], []

@@ -3,7 +3,7 @@
 This is the only module of ``get_jax.search`` that imports the simulator (DESIGN §2): the agent
 sees :class:`~get_jax.types.Observation` and returns :class:`~get_jax.types.Command`.
 
-Entry point for the main job: :func:`run_from_config` (``configs/search_default.yaml`` composed,
+Entry point for the main job: :func:`run_from_config` (``configs/config.yaml`` composed,
 with groups ``scene``, ``sensor`` (lidar, camera, detector, robot, latency), ``method``,
 ``proposer``, ``evaluator``, ``octomap``, ``esdf``, ``roadmap``, ``perception``, ``planner``,
 ``memory``, ``tsp``, ``search`` and the ``run`` node). For each seed in ``run.seeds`` it

@@ -21,5 +21,5 @@ FAST = [
 
 def compose_search(overrides: list[str] | None = None) -> dict:
     with initialize_config_dir(config_dir=str(CONFIGS), version_base="1.3"):
-        cfg = compose(config_name="search_default", overrides=FAST + list(overrides or []))
+        cfg = compose(config_name="config", overrides=FAST + list(overrides or []))
     return OmegaConf.to_container(cfg, resolve=True)

@@ -34,7 +34,7 @@ FAST = [
 
 def _compose(method: str) -> dict:
     with initialize_config_dir(config_dir=str(CONFIGS), version_base="1.3"):
-        cfg = compose(config_name="search_default", overrides=FAST + [f"method={method}"])
+        cfg = compose(config_name="config", overrides=FAST + [f"method={method}"])
     return OmegaConf.to_container(cfg, resolve=True)
 
 

@@ -1,5 +1,6 @@
-# Root config of the search runner (get_jax.search.runner.run_from_config): one reasoning-search
-# episode of GET in the campus scene with the simulated proposer and the paper's weights.
+# Root config of the main job (experiments/search.py, `make demo`, get_jax.search.runner):
+# one reasoning-search episode of GET in the campus scene with the simulated proposer and the
+# paper's weights.
 # Examples: scene=small, method=get, proposer=gpt-4o, run.seeds=[0,1,2], run.episodes=3.
 defaults:
   - scene: campus
@@ -19,6 +20,8 @@ defaults:
   - memory: default
   - tsp: default
   - search: default
+  - logger: none
+  - override hydra/launcher: joblib
   - _self_
 
 planner:

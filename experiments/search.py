@@ -1,0 +1,102 @@
+"""Main job (``make demo``, ``get-search``): GET search episodes in the simulator.
+
+The default is one reasoning-search episode of GET in the campus scene with the simulated
+proposer and the paper's weights (``configs/config.yaml``). Outputs go to the Hydra run folder
+(``outputs/<date>/<time>/``): ``episodes.jsonl``, ``summary.json``, a top-down PNG and the
+per-decision records of each episode (see ``get_jax.search.runner``).
+
+    python -m experiments.search                                  # the embedded default
+    python -m experiments.search scene=buildings                  # find classroom in Scene 2
+    python -m experiments.search method=frontier_tsp              # a baseline
+    python -m experiments.search run.seeds=[0,1,2] run.episodes=4 # repeated search
+    python -m experiments.search proposer=gpt-4o-mini             # a real model (needs its key)
+    python -m experiments.search -m method=get,frontier_nearest   # a sweep (joblib launcher)
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+
+from get_jax.jax_setup import enable_compilation_cache
+
+
+def _progress_printer() -> Any:
+    t0 = time.perf_counter()
+
+    def progress(info: dict[str, Any]) -> None:
+        wall = time.perf_counter() - t0
+        fields = [f"[{info.get('label', 'episode')}]"]
+        for key, fmt in (
+            ("time_s", "sim {:.0f} s"),
+            ("path_length_m", "path {:.0f} m"),
+            ("decisions", "{} decisions"),
+            ("mode", "mode {}"),
+            ("explored_fraction", "explored {:.0%}"),
+        ):
+            if info.get(key) is not None:
+                fields.append(fmt.format(info[key]))
+        if info.get("event"):
+            fields.append(str(info["event"]))
+        fields.append(f"wall {wall:.0f} s")
+        print("  ".join(fields), flush=True)
+
+    return progress
+
+
+def run(cfg: DictConfig, output_dir: Path) -> dict[str, Any]:
+    """Run the composed config's episodes into ``output_dir``; returns the summary."""
+    from experiments.logger import make_logger
+    from get_jax.search.runner import run_from_config
+
+    resolved = OmegaConf.to_container(cfg, resolve=True)
+    logger = make_logger(cfg.logger, output_dir, resolved)
+    try:
+        summary = run_from_config(cfg, output_dir, progress=_progress_printer())
+        for i, rec in enumerate(summary.get("records", [])):
+            logger.log({k: v for k, v in rec.items() if isinstance(v, int | float)}, step=i)
+        logger.summary({k: v for k, v in summary.items() if isinstance(v, int | float)})
+    finally:
+        logger.close()
+    return summary
+
+
+def _print_summary(summary: dict[str, Any]) -> None:
+    print("\n== episode metrics")
+    for rec in summary.get("records", []):
+        keys = ("success", "failure_cause", "path_length_m", "time_s", "spl", "collisions")
+        keys += ("decisions", "model_calls", "sim_speed_x")
+        print("  " + ", ".join(f"{k}={rec[k]}" for k in keys if k in rec))
+    outputs = summary.get("outputs", {})
+    print(f"\noutputs in {outputs.get('dir')}")
+    for key in ("episodes_jsonl", "png"):
+        if outputs.get(key):
+            print(f"  {key}: {outputs[key]}")
+
+
+@hydra.main(config_path="../configs", config_name="config", version_base="1.3")
+def _hydra_main(cfg: DictConfig) -> None:
+    enable_compilation_cache()
+    out = Path(HydraConfig.get().runtime.output_dir)
+    try:
+        summary = run(cfg, out)
+    except (ValueError, KeyError, FileNotFoundError, RuntimeError) as e:
+        # Start-up failures (a proposer without its key, a bad config) end the job cleanly.
+        print(f"get-search: {e}", file=sys.stderr)
+        raise SystemExit(2) from e
+    _print_summary(summary)
+
+
+def main() -> None:
+    """Console-script entry point (``get-search``)."""
+    _hydra_main()
+
+
+if __name__ == "__main__":
+    main()
