@@ -48,9 +48,7 @@ def main(argv: list[str] | None = None) -> dict:
     from get_jax.search.runner import build_agent, build_episode, run_episode
 
     with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):
-        cfg = compose(
-            config_name="config", overrides=[f"scene={args.scene}", *args.overrides]
-        )
+        cfg = compose(config_name="config", overrides=[f"scene={args.scene}", *args.overrides])
     cfg = OmegaConf.to_container(cfg, resolve=True)
     ours_ms, details = [], []
     for seed in args.seeds:

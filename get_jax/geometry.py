@@ -71,7 +71,7 @@ def make_transform(rotation: jax.Array, translation: jax.Array) -> jax.Array:
 
 
 def pose_to_transform(position_m: jax.Array, yaw_rad: jax.Array) -> jax.Array:
-    """(4, 4) ``T_world_body`` for a ground robot at ``position_m`` (3,) with heading ``yaw_rad``."""
+    """(4, 4) ``T_world_body`` of a ground robot at ``position_m`` (3,), heading ``yaw_rad``."""
     return make_transform(yaw_to_rotation3(jnp.asarray(yaw_rad)), jnp.asarray(position_m))
 
 
