@@ -204,9 +204,8 @@ def test_memory_config_group_instantiates(tmp_path):
     from hydra import compose, initialize_config_dir
 
     configs = ROOT / "configs"
-    name = "config" if (configs / "config.yaml").exists() else None
     with initialize_config_dir(config_dir=str(configs), version_base="1.3"):
-        cfg = compose(config_name=name, overrides=["+memory=default"])
+        cfg = compose(config_name=None, overrides=["+memory=default"])
     mem = dict(cfg.memory)
     mem["path"] = str(tmp_path / "from_cfg.json")
     store = S.TaskMapStore.from_config(mem)
