@@ -32,7 +32,7 @@ def _spec() -> tuple[om.OctoMapSpec, om.OctoMapParams]:
     cfg["spec"].update(
         origin_m=[-160.0, -105.0, -2.0],
         extent_m=[320.0, 210.0, 16.0],
-        window_blocks=[80, 80, 16],
+        window_blocks=[48, 48, 16],  # 38.4 x 38.4 x 12.8 m: the real scan spans 27 x 32 x 11 m
         capacity_blocks=40000,
         buckets=[131072],
     )
