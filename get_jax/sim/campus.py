@@ -184,11 +184,7 @@ def generate_campus(spec: SceneSpec, seed: int):
             if any((tx - px) ** 2 + (ty - py) ** 2 < 36.0 for px, py in pts):
                 continue
             pts.append((tx, ty))
-            th = rng.uniform(2.2, 3.0)
-            ch = th + rng.uniform(3.0, 5.0)
-            iid = b.add_instance(f"tree-{n_tree}", "tree", (tx, ty, ch / 2), 4.0)
-            b.solid_disk(tx, ty, 0.25, 0.0, th, "tree", iid)
-            b.solid_disk(tx, ty, 2.0, th, ch, "tree", iid)
+            b.tree(f"tree-{n_tree}", tx, ty, rng)
             n_tree += 1
     # moving agents
     first = len(b.instances)

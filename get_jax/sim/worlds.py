@@ -244,6 +244,18 @@ class WorldBuilder:
         sx, sy, mask = self.disk_mask(cx, cy, radius)
         self._solid(sx, sy, mask, lo_m, hi_m, cls, inst)
 
+    def tree(self, name: str, x_m: float, y_m: float, rng: np.random.Generator) -> int:
+        """A tree at (x, y): a 0.25 m trunk to 2.2-3 m and a 2 m canopy 3-5 m deep above it.
+
+        Draws the trunk and canopy heights from ``rng`` (two uniforms); returns the instance id.
+        """
+        trunk_m = rng.uniform(2.2, 3.0)
+        top_m = trunk_m + rng.uniform(3.0, 5.0)
+        iid = self.add_instance(name, "tree", (x_m, y_m, top_m / 2), 4.0)
+        self.solid_disk(x_m, y_m, 0.25, 0.0, trunk_m, "tree", iid)
+        self.solid_disk(x_m, y_m, 2.0, trunk_m, top_m, "tree", iid)
+        return iid
+
     def _solid(self, sx, sy, mask, lo_m, hi_m, cls, inst) -> None:
         if not (0.0 <= lo_m < hi_m):
             raise ValueError(f"interval needs 0 <= lo < hi, got [{lo_m}, {hi_m}]")
