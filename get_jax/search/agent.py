@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from get_jax.config import config_dict
 from get_jax.memory.store import TaskMapStore
 from get_jax.search.coverage import CoverageSearch
 from get_jax.search.experienced import ExperiencedSearch
@@ -65,11 +66,7 @@ class AgentConfig:
 
     @staticmethod
     def from_config(cfg: Mapping[str, Any] | None) -> AgentConfig:
-        cfg = dict(cfg or {})
-        names = {f.name for f in dataclasses.fields(AgentConfig)}
-        unknown = set(cfg) - names
-        if unknown:
-            raise ValueError(f"unknown search.agent keys {sorted(unknown)}")
+        cfg = config_dict(AgentConfig, cfg, "search.agent")
         return AgentConfig(**cfg)
 
 
@@ -97,11 +94,7 @@ class GetConfig:
 
     @staticmethod
     def from_config(cfg: Mapping[str, Any]) -> GetConfig:
-        cfg = dict(cfg)
-        names = {f.name for f in dataclasses.fields(GetConfig)}
-        unknown = set(cfg) - names
-        if unknown:
-            raise ValueError(f"unknown method keys {sorted(unknown)} for GET")
+        cfg = config_dict(GetConfig, cfg, "method")
         return GetConfig(**cfg)
 
 

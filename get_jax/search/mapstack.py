@@ -43,6 +43,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from get_jax.config import config_dict
 from get_jax.mapping import esdf as esdf_mod
 from get_jax.mapping import octomap as om
 from get_jax.mapping import octomap_query as oq
@@ -68,11 +69,7 @@ class MapStackConfig:
 
     @staticmethod
     def from_config(cfg: Mapping[str, Any] | None) -> MapStackConfig:
-        cfg = dict(cfg or {})
-        names = {f.name for f in dataclasses.fields(MapStackConfig)}
-        unknown = set(cfg) - names
-        if unknown:
-            raise ValueError(f"unknown search.map keys {sorted(unknown)}; expected {sorted(names)}")
+        cfg = config_dict(MapStackConfig, cfg, "search.map")
         for k in ("band_m", "point_buckets", "z_range_m"):
             if k in cfg:
                 cfg[k] = tuple(cfg[k])

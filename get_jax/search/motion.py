@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from get_jax.config import config_dict
 from get_jax.mapping.grid2d import Grid2D
 from get_jax.planning import astar as A
 from get_jax.planning.trajectory import (
@@ -72,11 +73,7 @@ class MotionConfig:
 
     @staticmethod
     def from_config(cfg: Mapping[str, Any] | None) -> MotionConfig:
-        cfg = dict(cfg or {})
-        names = {f.name for f in dataclasses.fields(MotionConfig)}
-        unknown = set(cfg) - names
-        if unknown:
-            raise ValueError(f"unknown search.motion keys {sorted(unknown)}")
+        cfg = config_dict(MotionConfig, cfg, "search.motion")
         return MotionConfig(**cfg)
 
 

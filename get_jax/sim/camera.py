@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from get_jax.config import config_dict
 from get_jax.pytree import spec_dataclass
 from get_jax.sim.raycast import cast, shade_panorama
 from get_jax.sim.render import class_colors
@@ -52,10 +53,7 @@ class CameraSpec:
 
     @classmethod
     def from_config(cls, cfg: Mapping[str, Any]) -> CameraSpec:
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(cfg) - names
-        if unknown:
-            raise ValueError(f"unknown camera config keys {sorted(unknown)}")
+        cfg = config_dict(cls, cfg, "camera config")
         return cls(**dict(cfg))
 
     def panorama_spec(self):

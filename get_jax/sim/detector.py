@@ -10,12 +10,12 @@ surface points (an estimate, not the ground truth).
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
+from get_jax.config import config_dict
 from get_jax.pytree import spec_dataclass
 from get_jax.types import Detection
 
@@ -36,10 +36,7 @@ class DetectorSpec:
 
     @classmethod
     def from_config(cls, cfg: Mapping[str, Any]) -> DetectorSpec:
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(cfg) - names
-        if unknown:
-            raise ValueError(f"unknown detector config keys {sorted(unknown)}")
+        cfg = config_dict(cls, cfg, "detector config")
         return cls(**dict(cfg))
 
 

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from get_jax.config import config_dict
 from get_jax.pytree import spec_dataclass
 from get_jax.sim.camera import CameraSpec, PanoramaCamera
 from get_jax.sim.detector import DetectorSpec, detect
@@ -56,10 +57,7 @@ class LatencySpec:
 
     @classmethod
     def from_config(cls, cfg: Mapping[str, Any]) -> LatencySpec:
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(cfg) - names
-        if unknown:
-            raise ValueError(f"unknown latency config keys {sorted(unknown)}")
+        cfg = config_dict(cls, cfg, "latency config")
         return cls(**dict(cfg))
 
     def parts_ms(self, llm: bool = True) -> dict[str, float]:

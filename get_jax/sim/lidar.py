@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from get_jax.config import config_dict
 from get_jax.pytree import spec_dataclass
 from get_jax.sim.raycast import cast, lidar_points
 
@@ -58,10 +59,7 @@ class LidarSpec:
 
     @classmethod
     def from_config(cls, cfg: Mapping[str, Any]) -> LidarSpec:
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(cfg) - names
-        if unknown:
-            raise ValueError(f"unknown lidar config keys {sorted(unknown)}")
+        cfg = config_dict(cls, cfg, "lidar config")
         return cls(**dict(cfg))
 
     @property

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from get_jax.config import config_dict
 from get_jax.pytree import spec_dataclass
 from get_jax.types import Command
 
@@ -51,10 +52,7 @@ class RobotSpec:
 
     @classmethod
     def from_config(cls, cfg: Mapping[str, Any]) -> RobotSpec:
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(cfg) - names
-        if unknown:
-            raise ValueError(f"unknown robot config keys {sorted(unknown)}")
+        cfg = config_dict(cls, cfg, "robot config")
         return cls(**dict(cfg))
 
 

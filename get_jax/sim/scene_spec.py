@@ -12,6 +12,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from get_jax.config import config_dict
 from get_jax.pytree import spec_dataclass
 
 CAMPUS_CLASSES = (
@@ -175,10 +176,7 @@ class SceneSpec:
                 cfg = OmegaConf.to_container(cfg, resolve=True)  # type: ignore[assignment]
         except ImportError:  # pragma: no cover
             pass
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(cfg) - names
-        if unknown:
-            raise ValueError(f"unknown scene config keys {sorted(unknown)}")
+        cfg = config_dict(cls, cfg, "scene config")
         return cls(**dict(cfg))
 
     def prior(self) -> dict[str, float]:

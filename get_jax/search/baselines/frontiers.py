@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 import scipy.ndimage as ndi
 
+from get_jax.config import config_dict
 from get_jax.mapping.grid2d import FREE, UNKNOWN
 
 _FOUR = ndi.generate_binary_structure(2, 1)
@@ -63,11 +64,7 @@ class FrontierConfig:
 
     @staticmethod
     def from_config(cfg: Mapping[str, Any] | None) -> FrontierConfig:
-        cfg = dict(cfg or {})
-        names = {f.name for f in dataclasses.fields(FrontierConfig)}
-        unknown = set(cfg) - names
-        if unknown:
-            raise ValueError(f"unknown frontier keys {sorted(unknown)}; expected {sorted(names)}")
+        cfg = config_dict(FrontierConfig, cfg, "frontier")
         return FrontierConfig(**cfg)
 
 
