@@ -35,6 +35,7 @@ run:
   seeds: [0]  # one world + task per seed
   episodes: 1  # episodes per seed (same world, task and start: repeated search)
   keep_map: true  # repeated episodes start from the previous episode's octomap
+  change_task: false  # true: episodes after the first draw a new start and target (same world)
   task: null  # instance name (e.g. vehicle-3); null: drawn from the scene prior with the seed
   start: null  # [x, y, yaw]; null: a random free start drawn with the seed
   time_budget_s: null  # null: the scene's time_budget_s

@@ -207,6 +207,15 @@ class GetStrategy:
             self.coverage.skip_current()
 
 
+def _dout_ms(record: Mapping[str, Any]) -> dict[str, float]:
+    """The model and evaluator wall times of a reasoning decision's DoUT record (ms)."""
+    rec = record.get("dout") or (record.get("reasoning") or {}).get("dout")
+    if not rec:
+        return {}
+    return {"model_ms": round(float(rec.get("proposer_latency_ms", 0.0)), 2),
+            "evaluator_ms": round(float(rec.get("evaluator_latency_ms", 0.0)), 2)}  # fmt: skip
+
+
 class SearchAgent:
     """One robot's search (module docstring). ``reset(task)`` per episode, ``act`` per cycle."""
 
@@ -327,6 +336,7 @@ class SearchAgent:
         """One decision cycle (module docstring). Sets ``last_llm`` and ``last_mode``."""
         assert self.task is not None, "reset(task) first"
         t_start = time.perf_counter()
+        self.motion.timings_ms = {}
         cycle_s = 2.4 if self.last_time_s is None else max(obs.time_s - self.last_time_s, 0.05)
         expected = 0.0
         if self.last_time_s is not None and self.prev_command is not None:
@@ -437,6 +447,8 @@ class SearchAgent:
                 "plan": plan_info,
                 "wall_ms": {
                     **{k: round(v, 2) for k, v in self.maps.timings_ms.items()},
+                    **{k: round(v, 2) for k, v in self.motion.timings_ms.items()},
+                    **_dout_ms(decision.record),
                     "decide_ms": round((t_decide - t_start) * 1e3, 2),
                     "cycle_ms": round((t_end - t_start) * 1e3, 2),
                 },  # fmt: skip

@@ -274,6 +274,9 @@ class MapStack:
         T = jnp.asarray(T, jnp.float32)
         mask = jnp.asarray(obs.panorama_mask, jnp.int32)
         labels = pano.label_points(spec, T, pad, valid, mask, self.pano_params)
+        labels.block_until_ready()  # the paper's Table 3 times labelling on its own
+        t_label = time.perf_counter()
+        tm["label_points_ms"] = (t_label - t0) * 1e3
         d_i = pano.segment_obstacle_distance(
             spec, self.pano_params, jnp.asarray(pos[:2], jnp.float32), jnp.float32(yaw), pad,
             valid, jnp.asarray(self._band_z),
@@ -292,6 +295,7 @@ class MapStack:
             segment_yaw_rad=np.asarray(theta, np.float32),
         )
         t1 = time.perf_counter()
+        tm["segment_stats_ms"] = (t1 - t_label) * 1e3  # semantic match: histograms, d_i, areas
         tm["perception_ms"] = (t1 - t0) * 1e3
         if self.n_scans % max(1, self.config.scan_stride) == 0 and n > 0:
             origin = self.lidar_origin_world(pos, yaw)

@@ -33,6 +33,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import math
+import time
 from collections.abc import Mapping
 from typing import Any
 
@@ -184,6 +185,10 @@ class MotionPlanner:
         self._global_time_s = -math.inf
         self.n_plans = 0
         self.n_refined = 0
+        self.timings_ms: dict[str, float] = {}  # this cycle's astar_ms, trajectory_ms
+
+    def _add_ms(self, key: str, t0: float) -> None:
+        self.timings_ms[key] = self.timings_ms.get(key, 0.0) + (time.perf_counter() - t0) * 1e3
 
     # ------------------------------------------------------------------ obstacle rasters
     def _inflate(self, grid: Grid2D) -> np.ndarray:
@@ -344,7 +349,9 @@ class MotionPlanner:
         if np.hypot(*(goal - start)) <= self.config.goal_tolerance_m:
             return MotionPlan(self.stop(time_s, reason + ":at goal"), True, "at goal",
                               start[None], 0.0, False)  # fmt: skip
+        t_path = time.perf_counter()
         path, why = self.path(start, goal, time_s, snap_m)
+        self._add_ms("astar_ms", t_path)
         return self._command(path, why, time_s, cycle_s, reason)
 
     def plan_to_disc(
@@ -373,6 +380,7 @@ class MotionPlanner:
         xs = o[0] + (np.arange(nx) + 0.5) * r
         ys = o[1] + (np.arange(ny) + 0.5) * r
         disc = (xs[:, None] - center[0]) ** 2 + (ys[None, :] - center[1]) ** 2 <= radius_m**2
+        t_path = time.perf_counter()
         for inflate in (self.config.inflate_radius_m, self.robot_radius_m + 0.1):
             obs = self.local_obstacles() if inflate == self.config.inflate_radius_m else (
                 A.grid_obstacles(grid, unknown_is_obstacle=self.unknown_is_obstacle,
@@ -392,7 +400,9 @@ class MotionPlanner:
                 continue
             xy = o + (res.path_cells + 0.5) * r
             path = np.concatenate([start[None], xy[1:]], 0)
+            self._add_ms("astar_ms", t_path)
             return self._command(path, res.reason, time_s, cycle_s, reason)
+        self._add_ms("astar_ms", t_path)
         return self.plan(pose_xy_yaw, center, time_s, cycle_s, reason)
 
     def _command(self, path, why, time_s, cycle_s, reason) -> MotionPlan:
@@ -403,7 +413,9 @@ class MotionPlanner:
         length = polyline_length(path)
         traj, valid, problems = None, False, ()
         if self.config.refine and length > 0.3:
+            t_refine = time.perf_counter()
             r = self.refiner.refine(path, self.maps.esdf.window)
+            self._add_ms("trajectory_ms", t_refine)
             problems = tuple(r.problems)
             if not (r.status & _REJECT):
                 traj = sample_positions(r.control_points, r.dt_s, self.config.sample_dt_s)

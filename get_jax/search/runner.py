@@ -9,7 +9,9 @@ with groups ``scene``, ``sensor`` (lidar, camera, detector, robot, latency), ``m
 ``memory``, ``tsp``, ``search`` and the ``run`` node). For each seed in ``run.seeds`` it
 generates the world, draws (or takes) the task and start, and runs ``run.episodes`` episodes with
 the same task and start (repeated search: with ``run.keep_map`` the octomap is kept, and after
-each success the task map learns the target and is saved atomically).
+each success the task map learns the target and is saved atomically). With ``run.change_task``
+every episode after the first draws a new start and target from the scene's priors (the paper's
+"changed task"), in the same world and with the same kept maps.
 
 Outputs in ``output_dir``:
 
@@ -26,7 +28,6 @@ Outputs in ``output_dir``:
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import time
@@ -36,20 +37,11 @@ from typing import Any
 
 import numpy as np
 
-from get_jax.dout.evaluator import Evaluator
-from get_jax.dout.factory import make_proposer
-from get_jax.dout.loop import LoopConfig
 from get_jax.io import atomic_write_bytes, atomic_write_text
 from get_jax.memory.store import TaskMapStore
-from get_jax.planning.local_target import LocalTargetPlanner
-from get_jax.planning.tsp import TSPConfig
-from get_jax.search.agent import AgentConfig, GetConfig, GetStrategy, SearchAgent
-from get_jax.search.coverage import CoverageSearch
-from get_jax.search.experienced import ExperiencedSearch
-from get_jax.search.mapstack import MapStack
-from get_jax.search.motion import MotionConfig, MotionPlanner
-from get_jax.search.reasoning import ReasoningSearch
-from get_jax.search.strategy import MODES, SearchTask, Strategy
+from get_jax.search.agent import SearchAgent
+from get_jax.search.factory import make_agent, make_proposer_checked, make_strategy
+from get_jax.search.strategy import MODES, SearchTask
 from get_jax.sim.camera import CameraSpec
 from get_jax.sim.detector import DetectorSpec
 from get_jax.sim.episode import Episode, LatencySpec
@@ -59,6 +51,9 @@ from get_jax.sim.scene import generate
 from get_jax.sim.scene_spec import SceneSpec
 
 ProgressFn = Callable[[dict[str, Any]], None]
+__all__ = ["build_agent", "build_episode", "make_proposer_checked", "make_strategy",
+           "run_episode", "run_from_config", "search_task"]  # fmt: skip
+CHANGED_TASK_SEED_STRIDE = 7919  # run.change_task: episode k draws its task with seed + k * this
 PROPOSER_TARGETS = {"door": "classroom"}  # task class -> simulated proposer relevance key
 
 
@@ -99,58 +94,6 @@ def build_episode(cfg: Mapping[str, Any], seed: int) -> Episode:
     )
 
 
-def make_proposer_checked(cfg: Mapping[str, Any]):
-    """The configured proposer, built at start-up so a missing API key fails before any
-    episode (``ProposerConfigError`` with the variable's name)."""
-    return make_proposer(dict(cfg["proposer"]))
-
-
-def make_strategy(
-    cfg: Mapping[str, Any],
-    maps: MapStack,
-    store: TaskMapStore | None,
-    proposer: Any = None,
-) -> Strategy:
-    """The ``method`` config's strategy: ``get`` here, anything else from
-    ``get_jax.search.baselines.make_baseline(name, cfg, maps, store)``."""
-    method = dict(cfg["method"])
-    name = method.get("name", "get")
-    tsp = TSPConfig(**dict(cfg.get("tsp") or {}))
-    if name != "get":
-        from get_jax.search import baselines
-
-        factory = getattr(baselines, "make_baseline", None)
-        if factory is None:
-            raise ValueError(
-                f"unknown method {name!r}: get_jax.search.baselines has no baselines yet"
-            )
-        return factory(name, cfg, maps, store)
-    gcfg = GetConfig.from_config(method)
-    reasoning = None
-    if gcfg.reasoning:
-        proposer = proposer if proposer is not None else make_proposer_checked(cfg)
-        pcfg = dict(cfg["proposer"])
-        send_image = pcfg.get("kind") == "openai"
-        from get_jax.perception.panorama import config_from_dict
-
-        reasoning = ReasoningSearch(
-            proposer,
-            Evaluator.from_config(dict(cfg["evaluator"])),
-            LocalTargetPlanner.from_config(cfg["planner"]["local_target"]),
-            LoopConfig.from_config(pcfg),
-            send_image=send_image,
-            render_cfg=config_from_dict(cfg["perception"]).render,
-        )
-    experienced = ExperiencedSearch(
-        store, tsp, gcfg.experienced_visit_radius_m, gcfg.fade_radius_m,
-        gcfg.experienced_min_region_cells, gcfg.experienced_max_regions,
-    )  # fmt: skip
-    coverage = CoverageSearch(
-        tsp, gcfg.coverage_visit_radius_m, gcfg.coverage_min_area_m2, gcfg.coverage_max_regions
-    )
-    return GetStrategy(gcfg, reasoning, experienced, coverage, store)
-
-
 def build_agent(
     cfg: Mapping[str, Any],
     episode: Episode,
@@ -158,24 +101,14 @@ def build_agent(
     proposer: Any = None,
     seed: int = 0,
 ) -> SearchAgent:
-    """A :class:`SearchAgent` for the episode's world (maps sized to its rectangle)."""
+    """A :class:`SearchAgent` for the episode's world (maps sized to its rectangle; the
+    detector's identification range and the scene's success radius as the robot knows them)."""
     w = episode.scene.world
-    maps = MapStack(cfg, episode.scene.class_names, w.origin_xy_m, w.size_m, seed=seed)
-    scfg = cfg.get("search") or {}
-    motion = MotionPlanner(MotionConfig.from_config(scfg.get("motion")), cfg["planner"], maps)
-    strategy = make_strategy(cfg, maps, store, proposer)
-    acfg = AgentConfig.from_config(scfg.get("agent"))
-    # the robot knows its detector's identification range: a detection counts as checked, and a
-    # candidate as visited, only well inside it (door signs are read at 4 m, vehicles at 8 m)
-    ident = float(episode.detector.identify_range_m)
-    acfg = dataclasses.replace(
-        acfg,
+    return make_agent(
+        cfg, episode.scene.class_names, w.origin_xy_m, w.size_m, store, proposer, seed,
+        identify_range_m=float(episode.detector.identify_range_m),
         success_radius_m=float(episode.scene.spec.success_radius_m),
-        candidate_checked_range_m=min(acfg.candidate_checked_range_m, 0.8 * ident),
-        candidate_visit_radius_m=min(acfg.candidate_visit_radius_m, 0.75 * ident),
-    )
-    update = bool(dict(cfg["method"]).get("update_task_map", True))
-    return SearchAgent(maps, motion, strategy, acfg, store, update_task_map=update)
+    )  # fmt: skip
 
 
 def search_task(task: Any) -> SearchTask:
@@ -198,9 +131,11 @@ def run_episode(
     progress: ProgressFn | None = None,
     progress_every: int = 10,
     label: str = "",
+    draw_seed: int | None = None,
 ) -> dict[str, Any]:
-    """One episode: reset, ``act``/``step`` until done, then the metrics record (a dict)."""
-    obs = episode.reset(seed, task=task, start=start)
+    """One episode: reset, ``act``/``step`` until done, then the metrics record (a dict).
+    ``draw_seed`` (default ``seed``) draws the task and start when they are not given."""
+    obs = episode.reset(seed if draw_seed is None else int(draw_seed), task=task, start=start)
     info = episode.info
     agent.reset(search_task(info.task))
     mode_time = {m: 0.0 for m in MODES}
@@ -408,6 +343,10 @@ def run_from_config(
     seeds = list(run.get("seeds") or [0])
     n_eps = int(run.get("episodes", 1))
     keep_map = bool(run.get("keep_map", True))
+    change_task = bool(run.get("change_task", False))
+    if change_task and (run.get("task") is not None or run.get("start") is not None):
+        raise ValueError("run.change_task draws every episode's task and start: "
+                         "leave run.task and run.start null")  # fmt: skip
     records: list[dict[str, Any]] = []
     files: dict[str, list[str]] = {"png": [], "decisions": [], "sequences": [], "task_maps": []}
     jsonl = out / "episodes.jsonl"
@@ -423,15 +362,18 @@ def run_from_config(
             if agent is None or not keep_map:
                 agent = build_agent(cfg, episode, store, proposer, seed=int(seed))
             label = f"{cfg['scene']['scene']}/{method}/seed{seed}/ep{k}"
+            draw = int(seed) + CHANGED_TASK_SEED_STRIDE * k if change_task else int(seed)
             rec = run_episode(
                 episode, agent, int(seed), task, start, progress,
-                int(run.get("progress_every", 10)), label,
+                int(run.get("progress_every", 10)), label, draw_seed=draw,
             )  # fmt: skip
             rec["episode"] = k
             rec["scene"] = cfg["scene"]["scene"]
-            # repeated search: same task and start as the first episode of this seed
-            task = episode.info.task.instance_name
-            start = episode.info.start_pose.tolist()
+            rec["task"] = episode.info.task.instance_name
+            rec["change_task"] = change_task
+            if not change_task:  # repeated search: the first episode's task and start
+                task = episode.info.task.instance_name
+                start = episode.info.start_pose.tolist()
             records.append(_jsonable(rec))
             atomic_write_text(jsonl, "".join(json.dumps(r) + "\n" for r in records))
             dec_path = out / f"decisions_{seed}_{k}.jsonl"

@@ -67,3 +67,30 @@ def test_task_map_learnt_and_repeated_search_uses_it(two_episodes):
     assert r1["success"]
     # no longer than the first search, or already within 15 % of the shortest path
     assert r1["path_length_m"] <= max(r0["path_length_m"], 1.15 * r1["shortest_path_m"])
+
+
+def test_decision_records_time_each_module(two_episodes):
+    """The paper's Table 3 modules are timed per decision (wall ms, finite, non-negative)."""
+    out, _, _ = two_episodes
+    recs = [json.loads(x) for x in (out / "decisions_0_0.jsonl").read_text().splitlines()]
+    keys = set().union(*(r["wall_ms"] for r in recs))
+    assert {"label_points_ms", "segment_stats_ms", "esdf_ms", "astar_ms", "trajectory_ms",
+            "model_ms", "evaluator_ms", "cycle_ms"} <= keys  # fmt: skip
+    for r in recs:
+        assert all(np.isfinite(v) and v >= 0 for v in r["wall_ms"].values()), r["wall_ms"]
+        assert r["wall_ms"]["label_points_ms"] <= r["wall_ms"]["perception_ms"] + 1e-6
+
+
+def test_changed_task_draws_a_new_start_and_target(tmp_path):
+    cfg = compose_search(["run.episodes=2", "run.change_task=true", "run.time_budget_s=30"])
+    summary = run_from_config(cfg, tmp_path)
+    r0, r1 = summary["records"]
+    assert r0["change_task"] and r1["change_task"]
+    assert r0["start_pose"] != r1["start_pose"]
+    assert (r0["task"], r0["target_xy_m"]) != (r1["task"], r1["target_xy_m"])
+
+
+def test_changed_task_refuses_a_fixed_task(tmp_path):
+    cfg = compose_search(["run.change_task=true", "run.task=vehicle-0"])
+    with pytest.raises(ValueError, match="change_task"):
+        run_from_config(cfg, tmp_path)
