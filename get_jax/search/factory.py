@@ -9,7 +9,7 @@ stores): groups ``method``, ``proposer``, ``evaluator``, ``planner``, ``percepti
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -91,16 +91,18 @@ def make_agent(
     seed: int = 0,
     identify_range_m: float | None = None,
     success_radius_m: float | None = None,
+    kernels: Mapping[str, Callable] | None = None,
 ) -> SearchAgent:
     """A :class:`SearchAgent` whose maps cover the rectangle ``origin_xy_m`` (2,) + ``size_m``
     (2,) in world metres.
 
     ``identify_range_m`` is the detector's identification range as the robot knows it: a
     detection counts as checked, and a candidate as visited, only well inside it (door signs are
-    read at 4 m, vehicles at 8 m). ``success_radius_m`` overrides ``search.agent``'s."""
+    read at 4 m, vehicles at 8 m). ``success_radius_m`` overrides ``search.agent``'s.
+    ``kernels`` replaces the map stack's per-cycle kernels (``MapStack``; e.g. a bundle's)."""
     origin = np.asarray(origin_xy_m, np.float64)
     size = np.asarray(size_m, np.float64)
-    maps = MapStack(cfg, tuple(class_names), origin, size, seed=seed)
+    maps = MapStack(cfg, tuple(class_names), origin, size, seed=seed, kernels=kernels)
     scfg = cfg.get("search") or {}
     motion = MotionPlanner(MotionConfig.from_config(scfg.get("motion")), cfg["planner"], maps)
     strategy = make_strategy(cfg, maps, store, proposer)

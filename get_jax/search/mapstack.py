@@ -27,6 +27,14 @@ are fitted to the world rectangle the runner hands in (a robot knows the area it
 the octomap's ``window_blocks`` is sized to the ray cut ``max_range_m``; the ESDF window takes
 the octomap resolution and ``local_window_m``. Everything else comes from the config groups.
 
+Replaceable kernels. ``MapStack(..., kernels={...})`` swaps the per-cycle kernels for
+callables with the same signatures (the robot runtime passes ``get_jax.runtime.bundle``'s
+``jax.export``-ed ones); keys of :data:`KERNEL_NAMES`, absent keys keep the in-process kernel:
+``label_points``, ``segment_obstacle_distance``, ``segment_class_histogram`` (as in
+``perception.panorama``), ``octomap_insert`` (as the unbound ``SemanticOctoMap.insert``),
+``esdf_update`` (as the unbound ``EsdfMap.update``) and ``obstacle_map`` (``(octomap state,
+center_xy_m (2,) float32) -> Grid2D``, the local window of step 4).
+
 Grids are indexed ``[ix, iy]`` (axis 0 = world x); a cell's centre is
 ``origin_xy_m + (index + 0.5) * resolution_m``.
 """
@@ -36,7 +44,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import jax
@@ -87,6 +95,16 @@ class SegmentObservation:
     segment_yaw_rad: np.ndarray  # (N,) float32, theta_i world
 
 
+KERNEL_NAMES = (
+    "label_points",
+    "segment_obstacle_distance",
+    "segment_class_histogram",
+    "octomap_insert",
+    "esdf_update",
+    "obstacle_map",
+)
+
+
 def _bucket(n: int, buckets: Sequence[int]) -> int:
     for b in buckets:
         if n <= b:
@@ -106,6 +124,7 @@ class MapStack:
         ``search.map`` optional).
       class_names: the K semantic classes (index = label).
       world_origin_xy_m, world_size_xy_m: the world rectangle, m.
+      kernels: replacements of the per-cycle kernels (module docstring); None: in-process.
     """
 
     def __init__(
@@ -115,7 +134,21 @@ class MapStack:
         world_origin_xy_m: Sequence[float],
         world_size_xy_m: Sequence[float],
         seed: int = 0,
+        kernels: Mapping[str, Callable] | None = None,
     ):
+        kernels = dict(kernels or {})
+        unknown = sorted(set(kernels) - set(KERNEL_NAMES))
+        if unknown:
+            raise ValueError(f"unknown MapStack kernels {unknown}; expected {list(KERNEL_NAMES)}")
+        self._label_points = kernels.get("label_points", pano.label_points)
+        self._segment_obstacle_distance = kernels.get(
+            "segment_obstacle_distance", pano.segment_obstacle_distance
+        )
+        self._segment_class_histogram = kernels.get(
+            "segment_class_histogram", pano.segment_class_histogram
+        )
+        self._octomap_insert = kernels.get("octomap_insert", om.SemanticOctoMap.insert)
+        self._esdf_update = kernels.get("esdf_update", esdf_mod.EsdfMap.update)
         search_cfg = cfg.get("search", {}) or {}
         self.config = MapStackConfig.from_config(search_cfg.get("map"))
         c = self.config
@@ -186,7 +219,7 @@ class MapStack:
         self.segments: SegmentObservation | None = None
         self.n_scans = 0
         self.timings_ms: dict[str, float] = {}
-        self._obstacle_jit = jax.jit(
+        self._obstacle_jit = kernels.get("obstacle_map") or jax.jit(
             lambda state, center: oq.obstacle_map(
                 self.octomap_spec, self.octomap.params, state, self.band_m, center, self.local_shape
             )
@@ -273,16 +306,16 @@ class MapStack:
             T = pano.camera_pose_world(self.camera, jnp.asarray(pos, jnp.float32), yaw)
         T = jnp.asarray(T, jnp.float32)
         mask = jnp.asarray(obs.panorama_mask, jnp.int32)
-        labels = pano.label_points(spec, T, pad, valid, mask, self.pano_params)
+        labels = self._label_points(spec, T, pad, valid, mask, self.pano_params)
         labels.block_until_ready()  # the paper's Table 3 times labelling on its own
         t_label = time.perf_counter()
         tm["label_points_ms"] = (t_label - t0) * 1e3
-        d_i = pano.segment_obstacle_distance(
+        d_i = self._segment_obstacle_distance(
             spec, self.pano_params, jnp.asarray(pos[:2], jnp.float32), jnp.float32(yaw), pad,
             valid, jnp.asarray(self._band_z),
         )  # fmt: skip
         cover, overlap = self.roadmap.segment_areas(spec, pos, yaw, pad, valid)
-        hist = pano.segment_class_histogram(spec, mask, self.n_classes)
+        hist = self._segment_class_histogram(spec, mask, self.n_classes)
         theta = pano.segment_directions_world(spec, jnp.float32(yaw))
         d_i, cover, overlap, hist, theta, labels = jax.device_get(
             (d_i, cover, overlap, hist, theta, labels)
@@ -299,7 +332,7 @@ class MapStack:
         tm["perception_ms"] = (t1 - t0) * 1e3
         if self.n_scans % max(1, self.config.scan_stride) == 0 and n > 0:
             origin = self.lidar_origin_world(pos, yaw)
-            self.octomap.insert(pts, origin, np.asarray(labels[:n], np.int32))
+            self._octomap_insert(self.octomap, pts, origin, np.asarray(labels[:n], np.int32))
         self.n_scans += 1
         t2 = time.perf_counter()
         tm["octomap_ms"] = (t2 - t1) * 1e3
@@ -309,7 +342,7 @@ class MapStack:
         self.roadmap.update(self.local, pos[:2])
         t4 = time.perf_counter()
         tm["roadmap_ms"] = (t4 - t3) * 1e3
-        self.esdf.update(self.local, pos[:2])
+        self._esdf_update(self.esdf, self.local, pos[:2])
         tm["esdf_ms"] = (time.perf_counter() - t4) * 1e3
         self._labels_cache = None
         return self.segments
@@ -344,7 +377,7 @@ class MapStack:
     def rebuild_esdf(self, robot_xy_m: np.ndarray) -> None:
         """Force a fresh projection and ESDF (dynamic obstacles, a blocked robot)."""
         self.refresh_local(robot_xy_m)
-        self.esdf.update(self.local, np.asarray(robot_xy_m, np.float64), force=True)
+        self._esdf_update(self.esdf, self.local, np.asarray(robot_xy_m, np.float64), force=True)
 
     # ------------------------------------------------------------------ queries
     def explored_fraction(self) -> float:
