@@ -1,0 +1,1089 @@
+"""Report: the paper's tables and figures from run and multirun folders.
+
+    python -m experiments.report outputs/first_search outputs/repeated --out outputs/report
+    python -m experiments.report multirun/2026-12-12/10-00-00 --out report --timing-skip 3
+
+Importable as :func:`build_report` ``(paths, out_dir) -> Report``. It walks the given folders
+and reads:
+
+- search runs (``experiments/search.py`` / :func:`get_jax.search.runner.run_from_config`):
+  ``episodes.jsonl``, ``summary.json``, ``decisions_<seed>_<k>.jsonl``, with the Hydra
+  ``.hydra/config.yaml`` where there is one (``run.seeds`` x ``run.episodes`` = the expected
+  episode count);
+- Hydra multirun folders (``multirun.yaml`` and job folders with ``.hydra/overrides.yaml``): the
+  jobs are grouped by the keys the sweep varies; jobs the sweep asked for but that left no folder
+  are reported;
+- ``experiments/dout_learning.py`` folders (``summary.json``, ``learning_curve.csv``,
+  ``calls_per_task.csv``).
+
+Outputs in ``out_dir`` (all written atomically, :mod:`get_jax.io`):
+
+- ``report.md``: every table below in Markdown, the plots, and a "Missing / partial" section;
+- ``table1_first_search.csv`` (paper Table 1): first-time search (episode index 0), one column
+  group per scene and method; path length and time mean / std, success rate, SPL;
+- ``table2_repeated_search.csv`` (Table 2): episodes with index >= 1 of repeated runs, split by
+  ``run.change_task`` into "same task" and "changed task";
+- ``table3_module_timing.csv`` (Table 3): mean wall time per module from the decisions' ``wall_ms``
+  (each module over the decisions that timed it; its first ``timing_skip`` values in each run
+  folder are left out, as they include compilation; ``model_ms`` is never left out);
+- ``ablation.csv`` / ``ablation_heatmap.png``: success and path per setting of the swept
+  evaluator weights (λ1 ``w_order``, λ2 ``w_safety``, λ3 ``w_revisit``, λ4 ``w_turn``);
+- ``learning.csv``, ``learning_curves.png``, ``calls_per_task.png``: DoUT learning folders;
+- ``bars_first_search.png``: path length and time per method and scene, error bars = std;
+- ``problems.csv``: every missing, partial or unreadable input, naming the file.
+
+Every table CSV has a ``status`` column (``ok``, ``partial: ...`` or ``missing: ...``): a cell
+without data is a row that says so, never a dropped row. Standard deviations are population
+std (``ddof=0``), as in ``runner.summarise``. Runs with the same scene, method and variant (the
+swept keys other than method / scene / seeds) are pooled.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import math
+import os
+import re
+import sys
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from get_jax.io import atomic_write_bytes, atomic_write_text
+
+__all__ = [
+    "METHOD_LABELS",
+    "SCENE_LABELS",
+    "TIMING_KEYS",
+    "Problem",
+    "Report",
+    "RunData",
+    "build_report",
+    "load_runs",
+    "main",
+]
+
+# Paper column order (Table 1): FAEL, TARE, EFP, Sem, GET.
+METHOD_LABELS = {
+    "frontier_tsp": "frontier_tsp (FAEL)",
+    "hierarchical_coverage": "hierarchical_coverage (TARE)",
+    "frontier_nearest": "frontier_nearest (EFP)",
+    "semantic_frontier": "semantic_frontier (Sem)",
+    "get": "GET",
+}
+SCENE_LABELS = {"campus": "Scene 1 (campus)", "buildings": "Scene 2 (buildings)"}
+# Table 3 columns: decisions' wall_ms key -> the paper's module name.
+TIMING_KEYS = {
+    "label_points_ms": "panorama labelling",
+    "segment_stats_ms": "semantic match",
+    "model_ms": "model response",
+    "trajectory_ms": "trajectory optimisation",
+    "esdf_ms": "ESDF",
+    "astar_ms": "A*",
+    "evaluator_ms": "evaluator",
+}
+EPISODE_KEYS = ("success", "path_length_m", "time_s", "spl", "method", "scene", "episode")
+# Override keys that say which cell a job belongs to, not a variant of the method.
+CELL_KEYS = {"method", "scene", "run.seeds", "run.episodes", "hydra.launcher.n_jobs"}
+WEIGHT_RE = re.compile(r"(^|\.)(evaluator\.|w_order|w_safety|w_revisit|w_turn|d_safe_m)")
+
+
+@dataclass
+class Problem:
+    """One missing, partial or unreadable input."""
+
+    path: str  # the file or folder
+    kind: str  # "missing" | "partial" | "bad file" | "no data"
+    message: str  # what is wrong, for a person
+
+
+@dataclass
+class RunData:
+    """One search run folder (a single run or one multirun job)."""
+
+    path: Path  # the run folder
+    episodes: list[dict[str, Any]] = field(default_factory=list)  # valid episodes.jsonl records
+    summary: dict[str, Any] | None = None  # summary.json (None: absent or unreadable)
+    config: dict[str, Any] | None = None  # .hydra/config.yaml (unresolved), if any
+    overrides: dict[str, str] = field(default_factory=dict)  # .hydra/overrides.yaml key -> value
+    swept: dict[str, str] = field(default_factory=dict)  # multirun: the swept keys' values
+    sweep: Path | None = None  # the multirun folder this job belongs to
+    expected_episodes: int | None = None  # run.seeds x run.episodes where known
+    status: str = "ok"  # "ok" or "partial: ..." / "missing: ..."
+
+    @property
+    def variant(self) -> str:
+        """The swept settings other than method / scene / seeds, as ``k=v,k=v`` ('' if none)."""
+        keys = sorted(k for k in self.swept if k not in CELL_KEYS)
+        return ",".join(f"{k}={self.swept[k]}" for k in keys)
+
+    @property
+    def weights(self) -> dict[str, str]:
+        """The swept evaluator weights (ablation sweeps)."""
+        return {k: v for k, v in self.swept.items() if WEIGHT_RE.search(k)}
+
+
+@dataclass
+class LearningData:
+    """One ``experiments/dout_learning.py`` folder."""
+
+    path: Path  # the folder
+    summary: dict[str, Any]  # summary.json
+    curve: list[dict[str, str]]  # learning_curve.csv rows
+    calls: list[dict[str, str]]  # calls_per_task.csv rows
+
+
+@dataclass
+class Report:
+    """What :func:`build_report` built."""
+
+    out_dir: Path  # where the files are
+    runs: list[RunData]  # search runs read
+    learning: list[LearningData]  # dout_learning folders read
+    tables: dict[str, list[dict[str, Any]]]  # table name -> rows (as in the CSVs)
+    problems: list[Problem]  # missing / partial / unreadable inputs
+    files: dict[str, Path]  # output name -> path
+    markdown: str  # report.md's text
+
+
+# ------------------------------------------------------------------------------- reading
+
+
+def _read_json(path: Path, problems: list[Problem]) -> Any:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        problems.append(Problem(str(path), "bad file", f"unreadable JSON: {e}"))
+        return None
+
+
+def _read_yaml(path: Path, problems: list[Problem]) -> Any:
+    try:
+        return yaml.safe_load(path.read_text())
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
+        problems.append(Problem(str(path), "bad file", f"unreadable YAML: {e}"))
+        return None
+
+
+def _read_csv(path: Path, problems: list[Problem]) -> list[dict[str, str]] | None:
+    try:
+        with path.open(newline="") as f:
+            return list(csv.DictReader(f))
+    except (OSError, UnicodeDecodeError, csv.Error) as e:
+        problems.append(Problem(str(path), "bad file", f"unreadable CSV: {e}"))
+        return None
+
+
+def _read_episodes(path: Path, problems: list[Problem]) -> list[dict[str, Any]]:
+    """Valid records of an episodes.jsonl; every bad line is reported with its number."""
+    try:
+        lines = path.read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as e:
+        problems.append(Problem(str(path), "bad file", f"cannot read: {e}"))
+        return []
+    out = []
+    for i, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError as e:
+            problems.append(Problem(f"{path}:{i}", "bad file", f"line {i}: unreadable JSON: {e}"))
+            continue
+        if not isinstance(rec, dict):
+            problems.append(Problem(f"{path}:{i}", "bad file", f"line {i}: not a JSON object"))
+            continue
+        lacking = [k for k in EPISODE_KEYS if k not in rec]
+        if lacking:
+            msg = f"line {i}: not an episode record (no {', '.join(lacking)})"
+            problems.append(Problem(f"{path}:{i}", "bad file", msg))
+            continue
+        out.append(rec)
+    return out
+
+
+def _parse_overrides(lines: Iterable[str]) -> dict[str, str]:
+    """``key -> value`` of Hydra override strings (values normalised by Hydra's parser)."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    parser = OverridesParser.create()
+    out = {}
+    for ov in parser.parse_overrides([str(x) for x in lines]):
+        if ov.is_sweep_override():
+            out[ov.key_or_group] = ",".join(ov.sweep_string_iterator())
+        else:
+            out[ov.key_or_group] = ov.get_value_element_as_str()
+    return out
+
+
+def _expected_jobs(multirun: dict[str, Any]) -> list[dict[str, str]] | None:
+    """The jobs a basic-sweeper multirun asked for (None where that cannot be worked out)."""
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    hyd = multirun.get("hydra") or {}
+    sweeper = hyd.get("sweeper") or {}
+    if "basic_sweeper" not in str(sweeper.get("_target_", "basic_sweeper")):
+        return None
+    args = [f"{k}={v}" for k, v in (sweeper.get("params") or {}).items()]
+    args += list((hyd.get("overrides") or {}).get("task") or [])
+    try:
+        parsed = OverridesParser.create().parse_overrides(args)
+        (batch,) = BasicSweeper.split_arguments(parsed, None)
+        return [_parse_overrides(job) for job in batch]
+    except Exception:  # noqa: BLE001 - any sweep syntax we cannot expand: no expectation
+        return None
+
+
+def _expected_episodes(config: dict[str, Any] | None) -> int | None:
+    run = (config or {}).get("run") or {}
+    try:
+        seeds = run.get("seeds") or [0]
+        return len(list(seeds)) * int(run.get("episodes", 1))
+    except (TypeError, ValueError):
+        return None
+
+
+def _is_learning(folder: Path, names: set[str]) -> bool:
+    return "learning_curve.csv" in names or "calls_per_task.csv" in names
+
+
+def _is_search(folder: Path, names: set[str]) -> bool:
+    if "episodes.jsonl" in names:
+        return True
+    if "summary.json" in names and not _is_learning(folder, names):
+        return True
+    return False
+
+
+def _load_run(folder: Path, problems: list[Problem]) -> RunData:
+    run = RunData(path=folder)
+    hydra_dir = folder / ".hydra"
+    if (hydra_dir / "config.yaml").is_file():
+        cfg = _read_yaml(hydra_dir / "config.yaml", problems)
+        run.config = cfg if isinstance(cfg, dict) else None
+        run.expected_episodes = _expected_episodes(run.config)
+    if (hydra_dir / "overrides.yaml").is_file():
+        ovs = _read_yaml(hydra_dir / "overrides.yaml", problems)
+        try:
+            run.overrides = _parse_overrides(ovs or [])
+        except Exception as e:  # noqa: BLE001 - Hydra's parser raises several kinds
+            problems.append(Problem(str(hydra_dir / "overrides.yaml"), "bad file", str(e)))
+    ep_path = folder / "episodes.jsonl"
+    if ep_path.is_file():
+        run.episodes = _read_episodes(ep_path, problems)
+    else:
+        run.status = "missing: no episodes.jsonl"
+        problems.append(Problem(str(folder), "missing", "no episodes.jsonl (the run left no data)"))
+    sm_path = folder / "summary.json"
+    if sm_path.is_file():
+        sm = _read_json(sm_path, problems)
+        if sm is not None and not (isinstance(sm, dict) and "method" in sm and "scene" in sm):
+            problems.append(Problem(str(sm_path), "bad file", "not a search summary (no method)"))
+            sm = None
+        run.summary = sm
+    elif ep_path.is_file():
+        run.status = "partial: no summary.json (unfinished run)"
+        problems.append(Problem(str(folder), "partial", "no summary.json: the run did not finish"))
+    n = len(run.episodes)
+    if run.expected_episodes is not None and ep_path.is_file() and n < run.expected_episodes:
+        run.status = f"partial: {n} of {run.expected_episodes} episodes"
+        msg = f"{n} of {run.expected_episodes} episodes (run.seeds x run.episodes)"
+        problems.append(Problem(str(folder), "partial", msg))
+    elif run.summary is not None and n < int(run.summary.get("episodes", n) or 0):
+        run.status = f"partial: {n} of {run.summary['episodes']} episodes readable"
+        msg = (
+            f"episodes.jsonl has {n} readable records, summary.json says {run.summary['episodes']}"
+        )
+        problems.append(Problem(str(folder), "partial", msg))
+    for rec in run.episodes:
+        dec = folder / f"decisions_{rec.get('seed', 0)}_{rec['episode']}.jsonl"
+        if not dec.is_file():
+            msg = f"no {dec.name} for episode seed {rec.get('seed')} / {rec['episode']}"
+            problems.append(Problem(str(folder), "partial", msg + " (Table 3 lacks it)"))
+    return run
+
+
+def _load_learning(folder: Path, problems: list[Problem]) -> LearningData | None:
+    sm = (
+        _read_json(folder / "summary.json", problems)
+        if (folder / "summary.json").is_file()
+        else None
+    )
+    if sm is not None and not (isinstance(sm, dict) and "curves" in sm):
+        problems.append(Problem(str(folder / "summary.json"), "bad file", "no 'curves' key"))
+        sm = None
+    curve = calls = None
+    if (folder / "learning_curve.csv").is_file():
+        curve = _read_csv(folder / "learning_curve.csv", problems)
+        need = {"variant", "decision", "cosine_similarity", "kendall_tau"}
+        if curve is not None and curve and not need <= set(curve[0]):
+            lacking = ", ".join(sorted(need - set(curve[0])))
+            problems.append(
+                Problem(str(folder / "learning_curve.csv"), "bad file", f"no {lacking}")
+            )
+            curve = None
+    else:
+        problems.append(Problem(str(folder), "partial", "no learning_curve.csv"))
+    if (folder / "calls_per_task.csv").is_file():
+        calls = _read_csv(folder / "calls_per_task.csv", problems)
+        if calls is not None and calls and "task" not in calls[0]:
+            problems.append(Problem(str(folder / "calls_per_task.csv"), "bad file", "no task"))
+            calls = None
+    else:
+        problems.append(Problem(str(folder), "partial", "no calls_per_task.csv"))
+    if not (folder / "summary.json").is_file():
+        problems.append(Problem(str(folder), "partial", "no summary.json: the run did not finish"))
+    if sm is None and curve is None and calls is None:
+        return None
+    return LearningData(folder, sm or {}, curve or [], calls or [])
+
+
+def _walk(root: Path) -> Iterable[tuple[Path, set[str], set[str]]]:
+    for dirpath, dirnames, filenames in os.walk(root):
+        dirnames[:] = sorted(
+            d for d in dirnames if not d.startswith(".") and d not in ("wandb", "__pycache__")
+        )
+        yield Path(dirpath), set(filenames), set(dirnames)
+
+
+def load_runs(
+    paths: Sequence[str | os.PathLike[str]],
+) -> tuple[list[RunData], list[LearningData], list[Problem]]:
+    """Find and read every search run, multirun job and DoUT learning folder under ``paths``."""
+    problems: list[Problem] = []
+    runs: list[RunData] = []
+    learning: list[LearningData] = []
+    seen: set[Path] = set()
+    for p in paths:
+        root = Path(p)
+        if not root.is_dir():
+            problems.append(Problem(str(root), "missing", "not a folder"))
+            continue
+        found = 0
+        for folder, files, _ in _walk(root):
+            folder = folder.resolve()
+            if folder in seen:
+                continue
+            if "multirun.yaml" in files:
+                seen.add(folder)
+                found += _load_multirun(folder, runs, learning, problems, seen)
+            elif _is_learning(folder, files):
+                seen.add(folder)
+                data = _load_learning(folder, problems)
+                if data is not None:
+                    learning.append(data)
+                    found += 1
+            elif _is_search(folder, files):
+                seen.add(folder)
+                runs.append(_load_run(folder, problems))
+                found += 1
+        if not found:
+            problems.append(Problem(str(root), "no data", "no run, multirun or learning folder"))
+    return runs, learning, problems
+
+
+def _load_multirun(
+    sweep: Path,
+    runs: list[RunData],
+    learning: list[LearningData],
+    problems: list[Problem],
+    seen: set[Path],
+) -> int:
+    mr = _read_yaml(sweep / "multirun.yaml", problems)
+    expected = _expected_jobs(mr) if isinstance(mr, dict) else None
+    jobs: list[RunData] = []
+    for folder, files, _dirs in _walk(sweep):
+        if folder == sweep or not (folder / ".hydra" / "overrides.yaml").is_file():
+            continue
+        seen.add(folder.resolve())
+        if _is_learning(folder, files):
+            data = _load_learning(folder, problems)
+            if data is not None:
+                learning.append(data)
+            continue
+        jobs.append(_load_run(folder, problems))
+    job_keys = [j.overrides for j in jobs]
+    if expected is not None:
+        swept = sorted({k for e in expected for k in e if len({x.get(k) for x in expected}) > 1})
+    else:
+        swept = sorted({k for o in job_keys for k in o if len({x.get(k) for x in job_keys}) > 1})
+    for j in jobs:
+        j.sweep = sweep
+        j.swept = {k: j.overrides.get(k, "") for k in swept}
+    if expected is not None:
+        have = [{k: o.get(k) for k in swept} for o in job_keys]
+        for e in expected:
+            want = {k: e.get(k) for k in swept}
+            if want not in have:
+                desc = ", ".join(f"{k}={v}" for k, v in want.items())
+                problems.append(Problem(str(sweep), "missing", f"job {desc}: no job folder"))
+                ghost = RunData(path=sweep / "<missing job>", overrides=e, sweep=sweep)
+                ghost.swept = want
+                ghost.status = "missing: no job folder"
+                jobs.append(ghost)
+    runs.extend(jobs)
+    return max(1, len(jobs))
+
+
+# ------------------------------------------------------------------------------- tables
+
+
+def _stats(xs: Iterable[Any]) -> tuple[float | None, float | None, int]:
+    a = np.asarray([float(x) for x in xs if x is not None and math.isfinite(float(x))], float)
+    if a.size == 0:
+        return None, None, 0
+    return float(a.mean()), float(a.std()), int(a.size)
+
+
+def _method_of(run: RunData) -> str | None:
+    for src in (run.summary or {}, run.overrides, *(run.episodes[:1])):
+        if src.get("method"):
+            return str(src["method"])
+    if run.config and isinstance(run.config.get("method"), dict):
+        return run.config["method"].get("name")
+    return None
+
+
+def _scene_of(run: RunData) -> str | None:
+    for src in (run.summary or {}, run.overrides, *(run.episodes[:1])):
+        if src.get("scene"):
+            return str(src["scene"])
+    if run.config and isinstance(run.config.get("scene"), dict):
+        return run.config["scene"].get("scene")
+    return None
+
+
+def _method_order(methods: Iterable[str]) -> list[str]:
+    order = list(METHOD_LABELS)
+    return sorted(set(methods), key=lambda m: (order.index(m) if m in order else len(order), m))
+
+
+def _scene_order(scenes: Iterable[str]) -> list[str]:
+    order = list(SCENE_LABELS)
+    return sorted(set(scenes), key=lambda s: (order.index(s) if s in order else len(order), s))
+
+
+def _label(method: str, variant: str) -> str:
+    base = METHOD_LABELS.get(method, method)
+    return f"{base} [{variant}]" if variant else base
+
+
+def _cells(runs: list[RunData]) -> dict[tuple[str, str, str], list[RunData]]:
+    """(scene, method, variant) -> runs; every seen scene x seen (method, variant) is a cell."""
+    by: dict[tuple[str, str, str], list[RunData]] = {}
+    mv: set[tuple[str, str]] = set()
+    scenes: set[str] = set()
+    for r in runs:
+        s, m = _scene_of(r), _method_of(r)
+        if s is None or m is None:
+            continue
+        by.setdefault((s, m, r.variant), []).append(r)
+        mv.add((m, r.variant))
+        scenes.add(s)
+    order = {m: i for i, m in enumerate(_method_order(m for m, _ in mv))}
+    out = {}
+    for s in _scene_order(scenes):
+        for m, v in sorted(mv, key=lambda x: (order[x[0]], x[1])):
+            out[(s, m, v)] = by.get((s, m, v), [])
+    return out
+
+
+def _cell_status(runs: list[RunData], n: int, what: str) -> str:
+    notes = sorted({r.status for r in runs if r.status != "ok"})
+    if n == 0:
+        return f"missing: no {what}" + (f" ({'; '.join(notes)})" if notes else "")
+    if notes:
+        return "partial: " + "; ".join(x.split(": ", 1)[-1] for x in notes)
+    return "ok"
+
+
+def table_first_search(runs: list[RunData]) -> list[dict[str, Any]]:
+    """Paper Table 1: one row per (scene, method, variant) over first-time (index 0) episodes."""
+    rows = []
+    for (scene, method, variant), rs in _cells(runs).items():
+        eps = [e for r in rs for e in r.episodes if int(e["episode"]) == 0]
+        pm, ps, _ = _stats(e["path_length_m"] for e in eps)
+        tm, ts, _ = _stats(e["time_s"] for e in eps)
+        expected = [r.expected_episodes for r in rs]
+        rows.append(
+            {
+                "scene": scene,
+                "method": method,
+                "variant": variant,
+                "episodes": len(eps),
+                "path_length_avg_m": pm,
+                "path_length_std_m": ps,
+                "time_avg_s": tm,
+                "time_std_s": ts,
+                "success_rate": float(np.mean([bool(e["success"]) for e in eps])) if eps else None,
+                "spl": _stats(e["spl"] for e in eps)[0],
+                "runs": len([r for r in rs if not r.status.startswith("missing: no job")]),
+                "expected_runs_episodes": sum(x for x in expected if x) if all(expected) else None,
+                "status": _cell_status(rs, len(eps), "first-time episodes"),
+            }
+        )
+    return rows
+
+
+def _is_repeated(run: RunData) -> bool:
+    """A run with ``run.episodes > 1`` (from its config, else from its records)."""
+    cfg_run = (run.config or {}).get("run") or {}
+    try:
+        if int(cfg_run.get("episodes", 1)) > 1:
+            return True
+    except (TypeError, ValueError):
+        pass
+    if "run.episodes" in run.overrides:
+        try:
+            return int(run.overrides["run.episodes"]) > 1
+        except ValueError:
+            pass
+    return any(int(e["episode"]) >= 1 for e in run.episodes)
+
+
+def table_repeated_search(runs: list[RunData]) -> list[dict[str, Any]]:
+    """Paper Table 2: episodes with index >= 1, split by ``change_task`` (same / changed)."""
+    rows = []
+    repeated = [r for r in runs if _is_repeated(r)]
+    for (scene, method, variant), rs in _cells(repeated).items():
+        row: dict[str, Any] = {"scene": scene, "method": method, "variant": variant}
+        notes = []
+        for part, changed in (("same", False), ("changed", True)):
+            eps = [
+                e
+                for r in rs
+                for e in r.episodes
+                if int(e["episode"]) >= 1 and bool(e.get("change_task", False)) == changed
+            ]
+            pm, ps, _ = _stats(e["path_length_m"] for e in eps)
+            tm, ts, _ = _stats(e["time_s"] for e in eps)
+            row.update(
+                {
+                    f"{part}_episodes": len(eps),
+                    f"{part}_path_length_avg_m": pm,
+                    f"{part}_path_length_std_m": ps,
+                    f"{part}_time_avg_s": tm,
+                    f"{part}_time_std_s": ts,
+                    f"{part}_success_rate": float(np.mean([bool(e["success"]) for e in eps]))
+                    if eps
+                    else None,
+                }
+            )
+            if not eps:
+                notes.append(f"no {part}-task repeated episodes")
+        st = _cell_status(rs, 1, "")
+        if notes:
+            st = (
+                ("missing: " if len(notes) == 2 else "partial: ")
+                + "; ".join(notes)
+                + ("" if st == "ok" else f"; {st.split(': ', 1)[-1]}")
+            )
+        row["status"] = st
+        rows.append(row)
+    return rows
+
+
+def _decision_rows(run: RunData, rec: dict[str, Any]) -> list[dict[str, Any]] | None:
+    path = run.path / f"decisions_{rec.get('seed', 0)}_{rec['episode']}.jsonl"
+    if not path.is_file():
+        return None
+    out = []
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError):
+        return None
+    for line in text.splitlines():
+        if line.strip():
+            try:
+                d = json.loads(line)
+            except json.JSONDecodeError:
+                return None
+            if isinstance(d, dict):
+                out.append(d)
+    return out
+
+
+def table_module_timing(runs: list[RunData], timing_skip: int = 3) -> list[dict[str, Any]]:
+    """Paper Table 3: mean ``wall_ms`` per module per (scene, method, variant).
+
+    A module's mean is over the decisions that timed it (``model_ms`` / ``evaluator_ms``: the
+    decisions that ran DoUT). The first ``timing_skip`` values of each module in each run folder
+    (one process: they include compilation) are left out, except ``model_ms`` (the proposer's
+    host-side latency, never compiled)."""
+    rows = []
+    for (scene, method, variant), rs in _cells(runs).items():
+        vals: dict[str, list[float]] = {k: [] for k in TIMING_KEYS}
+        n_dec, lacking = 0, 0
+        for r in rs:
+            seen = dict.fromkeys(TIMING_KEYS, 0)
+            for rec in r.episodes:
+                decs = _decision_rows(r, rec)
+                if decs is None:
+                    lacking += 1
+                    continue
+                for d in decs:
+                    w = d.get("wall_ms")
+                    if not isinstance(w, dict):
+                        continue
+                    n_dec += 1
+                    for k in TIMING_KEYS:
+                        if not isinstance(w.get(k), int | float):
+                            continue
+                        seen[k] += 1
+                        if k == "model_ms" or seen[k] > timing_skip:
+                            vals[k].append(float(w[k]))
+        row: dict[str, Any] = {"scene": scene, "method": method, "variant": variant}
+        for k in TIMING_KEYS:
+            row[k] = _stats(vals[k])[0]
+        row["decisions"] = n_dec
+        row["model_decisions"] = len(vals["model_ms"])
+        st = _cell_status(rs, n_dec, "decisions with wall_ms")
+        if lacking and n_dec:
+            st = f"partial: {lacking} episodes without a readable decisions file"
+        row["status"] = st
+        rows.append(row)
+    return rows
+
+
+def table_ablation(runs: list[RunData]) -> list[dict[str, Any]]:
+    """Success and path per setting of the swept evaluator weights (multiruns over weights)."""
+    groups: dict[tuple[str, str, str, tuple[tuple[str, str], ...]], list[RunData]] = {}
+    for r in runs:
+        if not r.weights:
+            continue
+        key = (
+            str(r.sweep),
+            _scene_of(r) or "?",
+            _method_of(r) or "?",
+            tuple(sorted(r.weights.items())),
+        )
+        groups.setdefault(key, []).append(r)
+    rows = []
+    for (sweep, scene, method, weights), rs in sorted(groups.items()):
+        eps = [e for r in rs for e in r.episodes]
+        pm, ps, _ = _stats(e["path_length_m"] for e in eps)
+        tm, _, _ = _stats(e["time_s"] for e in eps)
+        rows.append(
+            {
+                "sweep": sweep,
+                "scene": scene,
+                "method": method,
+                "setting": ",".join(f"{k}={v}" for k, v in weights),
+                **{k: v for k, v in weights},
+                "episodes": len(eps),
+                "success_rate": float(np.mean([bool(e["success"]) for e in eps])) if eps else None,
+                "path_length_avg_m": pm,
+                "path_length_std_m": ps,
+                "time_avg_s": tm,
+                "spl": _stats(e["spl"] for e in eps)[0],
+                "status": _cell_status(rs, len(eps), "episodes"),
+            }
+        )
+    return rows
+
+
+def table_learning(learning: list[LearningData]) -> list[dict[str, Any]]:
+    """DoUT learning folders: early / late similarity, calls and tasks to convergence."""
+    rows = []
+    for ld in learning:
+        curves = ld.summary.get("curves") or {}
+        conv = ld.summary.get("tasks_to_convergence") or {}
+        calls = ld.summary.get("calls_per_decision_last_fifth") or {}
+        variants = sorted(set(curves) | {r["variant"] for r in ld.curve})
+        for v in variants:
+            c = curves.get(v) or {}
+            rows.append(
+                {
+                    "folder": str(ld.path),
+                    "proposer": (ld.summary.get("proposer") or {}).get("name"),
+                    "variant": v,
+                    "cosine_first_fifth": c.get("cosine_first_fifth"),
+                    "cosine_last_fifth": c.get("cosine_last_fifth"),
+                    "tau_first_fifth": c.get("tau_first_fifth"),
+                    "tau_last_fifth": c.get("tau_last_fifth"),
+                    "calls_last_fifth": calls.get(f"dout_{v}"),
+                    "tasks_to_convergence": conv.get(f"dout_{v}"),
+                    "dot_calls_last_fifth": calls.get("dot"),
+                    "dot_tasks_to_convergence": conv.get("dot"),
+                    "status": "ok" if c else "partial: no summary.json curves",
+                }
+            )
+    return rows
+
+
+# ------------------------------------------------------------------------------- plots
+
+
+def _png(fig: Any) -> bytes:
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def _figure(*args: Any, **kw: Any) -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt.subplots(*args, **kw)
+
+
+def plot_bars(rows: list[dict[str, Any]]) -> bytes | None:
+    """Path length and time per method and scene (mean, error bar = std)."""
+    scenes = list(dict.fromkeys(r["scene"] for r in rows))
+    cols = list(dict.fromkeys(_label(r["method"], r["variant"]) for r in rows))
+    if not rows:
+        return None
+    fig, axes = _figure(1, 2, figsize=(max(6.0, 1.4 * len(scenes) * len(cols)), 3.6))
+    width = 0.8 / max(1, len(cols))
+    x = np.arange(len(scenes))
+    for ax, (key, unit) in zip(axes, (("path_length", "m"), ("time", "s")), strict=True):
+        for j, col in enumerate(cols):
+            mean, std = [], []
+            for s in scenes:
+                r = next(
+                    (
+                        r
+                        for r in rows
+                        if r["scene"] == s and _label(r["method"], r["variant"]) == col
+                    ),
+                    None,
+                )
+                mean.append(
+                    np.nan
+                    if r is None or r[f"{key}_avg_{unit}"] is None
+                    else r[f"{key}_avg_{unit}"]
+                )
+                std.append(
+                    0.0 if r is None or r[f"{key}_std_{unit}"] is None else r[f"{key}_std_{unit}"]
+                )
+            ax.bar(
+                x + (j - (len(cols) - 1) / 2) * width, mean, width, yerr=std, capsize=3, label=col
+            )
+        ax.set_xticks(x, [SCENE_LABELS.get(s, s) for s in scenes])
+        ax.set_ylabel(f"{key.replace('_', ' ')} ({unit})")
+        ax.set_title(f"first-time search: {key.replace('_', ' ')}")
+    axes[0].legend(fontsize=7)
+    return _png(fig)
+
+
+def _rolling(a: np.ndarray, n: int) -> np.ndarray:
+    out = np.full(a.shape, np.nan)
+    for i in range(len(a)):
+        w = a[max(0, i - n + 1) : i + 1]
+        w = w[np.isfinite(w)]
+        if w.size:
+            out[i] = w.mean()
+    return out
+
+
+def _num(x: Any) -> float:
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return float("nan")
+
+
+def plot_learning(
+    learning: list[LearningData], smooth: int = 10
+) -> tuple[bytes | None, bytes | None]:
+    """(learning curves PNG, calls per task PNG): cosine / Kendall's tau over decisions per
+    variant (rolling mean over ``smooth`` decisions), and model calls per task."""
+    curves = calls = None
+    if any(ld.curve for ld in learning):
+        fig, axes = _figure(1, 2, figsize=(9, 3.4))
+        for ld in learning:
+            for v in dict.fromkeys(r["variant"] for r in ld.curve):
+                rs = [r for r in ld.curve if r["variant"] == v]
+                t = np.array([_num(r["decision"]) for r in rs])
+                for ax, key in zip(axes, ("cosine_similarity", "kendall_tau"), strict=True):
+                    y = _rolling(np.array([_num(r[key]) for r in rs]), smooth)
+                    lbl = f"{v}" if len(learning) == 1 else f"{ld.path.name}: {v}"
+                    ax.plot(t, y, label=lbl)
+        for ax, key in zip(axes, ("cosine similarity", "Kendall's tau"), strict=True):
+            ax.set_xlabel("decision")
+            ax.set_ylabel(f"{key} (rolling mean)")
+        axes[0].legend(fontsize=7)
+        curves = _png(fig)
+    if any(ld.calls for ld in learning):
+        fig, ax = _figure(figsize=(5, 3.4))
+        for ld in learning:
+            cols = [c for c in ld.calls[0] if c != "task"] if ld.calls else []
+            t = np.array([_num(r["task"]) for r in ld.calls])
+            for c in cols:
+                lbl = c if len(learning) == 1 else f"{ld.path.name}: {c}"
+                ax.plot(t, [_num(r[c]) for r in ld.calls], marker="o", ms=3, label=lbl)
+        ax.set_xlabel("task")
+        ax.set_ylabel("model calls per decision")
+        ax.legend(fontsize=7)
+        calls = _png(fig)
+    return curves, calls
+
+
+def plot_ablation(rows: list[dict[str, Any]]) -> bytes | None:
+    """Heat map: one row per weight setting, columns success rate / mean path / time / SPL,
+    coloured per column (normalised), annotated with the values."""
+    if not rows:
+        return None
+    metrics = [("success_rate", "success"), ("path_length_avg_m", "path (m)"),
+               ("time_avg_s", "time (s)"), ("spl", "SPL")]  # fmt: skip
+    labels = [
+        (
+            f"{r['scene']}/{r['method']}: "
+            if len({(x["scene"], x["method"]) for x in rows}) > 1
+            else ""
+        )
+        + r["setting"]
+        for r in rows
+    ]
+    vals = np.array([[_num(r[k]) for k, _ in metrics] for r in rows])
+    norm = np.full(vals.shape, np.nan)
+    for j in range(vals.shape[1]):
+        col = vals[:, j]
+        ok = np.isfinite(col)
+        if ok.any():
+            lo, hi = np.min(col[ok]), np.max(col[ok])
+            norm[:, j] = (col - lo) / (hi - lo) if hi > lo else 0.5
+            if metrics[j][0] in ("path_length_avg_m", "time_avg_s"):
+                norm[:, j] = 1.0 - norm[:, j]  # shorter is better: same colour sense
+    fig, ax = _figure(figsize=(6.5, 0.9 + 0.35 * len(rows)))
+    ax.imshow(np.ma.masked_invalid(norm), cmap="viridis", vmin=0, vmax=1, aspect="auto")
+    for i in range(vals.shape[0]):
+        for j in range(vals.shape[1]):
+            txt = "–" if not np.isfinite(vals[i, j]) else f"{vals[i, j]:.2f}"
+            ax.text(j, i, txt, ha="center", va="center", fontsize=7, color="w")
+    ax.set_xticks(range(len(metrics)), [m for _, m in metrics])
+    ax.set_yticks(range(len(rows)), labels, fontsize=7)
+    ax.set_title("ablation of the evaluator weights (brighter = better)")
+    return _png(fig)
+
+
+# ------------------------------------------------------------------------------- output
+
+
+def _fmt(x: Any, digits: int = 2) -> str:
+    if x is None:
+        return "–"
+    if isinstance(x, bool):
+        return str(x)
+    if isinstance(x, float):
+        return "–" if not math.isfinite(x) else f"{x:.{digits}f}"
+    return str(x)
+
+
+def _md_table(header: list[str], rows: list[list[Any]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for r in rows:
+        lines.append("| " + " | ".join(_fmt(x).replace("|", "\\|") for x in r) + " |")
+    return "\n".join(lines)
+
+
+def _csv_text(rows: list[dict[str, Any]]) -> str:
+    buf = io.StringIO()
+    if rows:
+        cols = list(dict.fromkeys(k for r in rows for k in r))
+        w = csv.DictWriter(buf, fieldnames=cols)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: "" if r.get(k) is None else r.get(k) for k in cols})
+    return buf.getvalue()
+
+
+def _md_table1(rows: list[dict[str, Any]]) -> str:
+    if not rows:
+        return "_No search runs in the inputs._"
+    cols = [(r["scene"], _label(r["method"], r["variant"])) for r in rows]
+    header = ["", ""] + [f"{SCENE_LABELS.get(s, s)}: {m}" for s, m in cols]
+    spec = [
+        ("Path length (m)", "Avg", "path_length_avg_m"),
+        ("", "Std", "path_length_std_m"),
+        ("Time (s)", "Avg", "time_avg_s"),
+        ("", "Std", "time_std_s"),
+        ("Success rate", "", "success_rate"),
+        ("SPL", "", "spl"),
+        ("Episodes", "", "episodes"),
+        ("Status", "", "status"),
+    ]
+    return _md_table(header, [[a, b, *[r[k] for r in rows]] for a, b, k in spec])
+
+
+def _md_table2(rows: list[dict[str, Any]]) -> str:
+    if not rows:
+        return "_No search runs in the inputs._"
+    header = ["Scene", "Method"]
+    for part in ("Same task", "Changed task"):
+        header += [f"{part}: path avg (m)", "path std", "time avg (s)", "time std", "n"]
+    header.append("Status")
+    body = []
+    for r in rows:
+        line = [SCENE_LABELS.get(r["scene"], r["scene"]), _label(r["method"], r["variant"])]
+        for p in ("same", "changed"):
+            line += [r[f"{p}_path_length_avg_m"], r[f"{p}_path_length_std_m"],
+                     r[f"{p}_time_avg_s"], r[f"{p}_time_std_s"], r[f"{p}_episodes"]]  # fmt: skip
+        body.append([*line, r["status"]])
+    return _md_table(header, body)
+
+
+def _md_table3(rows: list[dict[str, Any]]) -> str:
+    if not rows:
+        return "_No search runs in the inputs._"
+    header = [
+        "Scene",
+        "Method",
+        *[f"{v} (ms)" for v in TIMING_KEYS.values()],
+        "decisions",
+        "Status",
+    ]
+    body = [
+        [
+            SCENE_LABELS.get(r["scene"], r["scene"]),
+            _label(r["method"], r["variant"]),
+            *[r[k] for k in TIMING_KEYS],
+            r["decisions"],
+            r["status"],
+        ]  # fmt: skip
+        for r in rows
+    ]
+    return _md_table(header, body)
+
+
+def _md_ablation(rows: list[dict[str, Any]]) -> str:
+    if not rows:
+        return "_No multirun over evaluator weights in the inputs._"
+    header = ["Scene", "Method", "Setting", "episodes", "success", "path avg (m)", "path std",
+              "time avg (s)", "SPL", "Status"]  # fmt: skip
+    body = [
+        [r["scene"], r["method"], r["setting"], r["episodes"], r["success_rate"],
+         r["path_length_avg_m"], r["path_length_std_m"], r["time_avg_s"], r["spl"], r["status"]]
+        for r in rows
+    ]  # fmt: skip
+    return _md_table(header, body)
+
+
+def _md_learning(rows: list[dict[str, Any]]) -> str:
+    if not rows:
+        return "_No DoUT learning folders in the inputs._"
+    header = ["Folder", "Proposer", "Variant", "cos first 1/5", "cos last 1/5", "tau first 1/5",
+              "tau last 1/5", "calls last 1/5", "tasks to conv.", "DoT calls", "DoT tasks",
+              "Status"]  # fmt: skip
+    body = [
+        [Path(r["folder"]).name, r["proposer"], r["variant"], r["cosine_first_fifth"],
+         r["cosine_last_fifth"], r["tau_first_fifth"], r["tau_last_fifth"],
+         r["calls_last_fifth"], r["tasks_to_convergence"], r["dot_calls_last_fifth"],
+         r["dot_tasks_to_convergence"], r["status"]]
+        for r in rows
+    ]  # fmt: skip
+    return _md_table(header, body)
+
+
+def build_report(
+    paths: Sequence[str | os.PathLike[str]],
+    out_dir: str | os.PathLike[str],
+    timing_skip: int = 3,
+) -> Report:
+    """Read ``paths`` (run, multirun and learning folders), write the tables, plots and
+    ``report.md`` into ``out_dir`` and return them. Missing, partial and unreadable inputs end up
+    in ``Report.problems`` (and the Markdown and ``problems.csv``); the rest still builds."""
+    out = Path(out_dir)
+    runs, learning, problems = load_runs(paths)
+    tables = {
+        "table1_first_search": table_first_search(runs),
+        "table2_repeated_search": table_repeated_search(runs),
+        "table3_module_timing": table_module_timing(runs, timing_skip),
+        "ablation": table_ablation(runs),
+        "learning": table_learning(learning),
+    }
+    for name, rows in tables.items():
+        for r in rows:
+            if str(r["status"]).startswith("missing"):
+                where = "/".join(str(r.get(k)) for k in ("scene", "method", "variant") if r.get(k))
+                problems.append(Problem(where or name, "no data", f"{name}: {r['status']}"))
+    files: dict[str, Path] = {}
+    for name, rows in tables.items():
+        files[name] = atomic_write_text(out / f"{name}.csv", _csv_text(rows))
+    plots = {
+        "bars_first_search": plot_bars(tables["table1_first_search"]),
+        "ablation_heatmap": plot_ablation(tables["ablation"]),
+    }
+    plots["learning_curves"], plots["calls_per_task"] = plot_learning(learning)
+    for name, png in plots.items():
+        if png is not None:
+            files[name] = atomic_write_bytes(out / f"{name}.png", png)
+    prob_rows = [{"path": p.path, "kind": p.kind, "message": p.message} for p in problems]
+    files["problems"] = atomic_write_text(
+        out / "problems.csv", _csv_text(prob_rows) or "path,kind,message\n"
+    )
+    md = [
+        "# GET report",
+        "",
+        "Inputs: " + ", ".join(f"`{p}`" for p in paths),
+        f"Search runs: {len(runs)}; DoUT learning folders: {len(learning)}. Std = population "
+        f"std over episodes; Table 3 leaves out each module's first {timing_skip} timings of "
+        "each run (compilation), except the model's.",
+        "",
+        "## Table 1: first-time search",
+        "",
+        _md_table1(tables["table1_first_search"]),
+        "",
+        "## Table 2: repeated search (episodes with index >= 1)",
+        "",
+        _md_table2(tables["table2_repeated_search"]),
+        "",
+        "## Table 3: mean time per module",
+        "",
+        _md_table3(tables["table3_module_timing"]),
+        "",
+        "## Ablation of the evaluator weights",
+        "",
+        _md_ablation(tables["ablation"]),
+        "",
+        "## DoUT learning",
+        "",
+        _md_learning(tables["learning"]),
+        "",
+        "## Plots",
+        "",
+    ]
+    md += [f"![{n}]({files[n].name})" for n in plots if n in files] or ["_No plots._"]
+    md += ["", "## Missing / partial", ""]
+    if problems:
+        md.append(
+            _md_table(["Path", "Kind", "Message"], [[p.path, p.kind, p.message] for p in problems])
+        )
+    else:
+        md.append("Nothing missing: every run is complete.")
+    text = "\n".join(md) + "\n"
+    files["report"] = atomic_write_text(out / "report.md", text)
+    return Report(out, runs, learning, tables, problems, files, text)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command line: ``python -m experiments.report <dirs...> --out <dir>``."""
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("paths", nargs="+", help="run, multirun or dout_learning folders")
+    ap.add_argument("--out", required=True, help="folder for report.md, CSVs and PNGs")
+    ap.add_argument("--timing-skip", type=int, default=3,
+                    help="decisions left out at the start of each episode in Table 3")  # fmt: skip
+    args = ap.parse_args(argv)
+    rep = build_report(args.paths, args.out, timing_skip=args.timing_skip)
+    print(f"report: {rep.files['report']}")
+    print(f"{len(rep.runs)} search runs, {len(rep.learning)} learning folders")
+    for p in rep.problems:
+        print(f"  {p.kind}: {p.path}: {p.message}", file=sys.stderr)
+    return 0 if (rep.runs or rep.learning) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
