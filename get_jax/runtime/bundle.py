@@ -1,0 +1,860 @@
+"""The export bundle: the per-cycle kernels serialised with ``jax.export``, plus the resolved
+config, the world rectangle, the task maps and a manifest (issue 8 §4).
+
+Layout of a bundle folder::
+
+  manifest.json                      versions, platforms, buckets, specs, kernel shapes, sha256s
+  config.json                        the resolved main-job config (a plain dict)
+  world.json                         {origin_xy_m, size_m, class_names, identify_range_m,
+                                      success_radius_m}
+  task_maps.json                     a copy of the task-map store (only if one was given)
+  kernels/<name>__<bucket>.jaxexport one serialised ``jax.export.Exported`` per kernel and bucket
+                                     (``<name>.jaxexport`` for kernels without point input)
+
+Exported kernels (their call signatures in :attr:`Bundle.kernels` equal the in-process
+functions they replace, so ``make_agent(..., kernels=bundle.kernels)`` runs on them; see
+``get_jax.search.mapstack``):
+
+- ``label_points`` (per ``search.map.point_buckets``) as ``perception.panorama.label_points``;
+- ``segment_obstacle_distance`` (per point bucket) as ``panorama.segment_obstacle_distance``;
+- ``segment_class_histogram`` as ``panorama.segment_class_histogram`` (K = the world's classes);
+- ``octomap_insert`` (per ``octomap.spec.buckets``, float64 inside, state pytree in and out) as
+  the unbound ``SemanticOctoMap.insert(octomap, points_world, origin_world, labels, valid)``;
+  the host ray set-up (``octomap.prepare_scan``, NumPy) runs in-process;
+- ``esdf_update`` (the ESDF window build) as the unbound ``EsdfMap.update(esdf_map, grid,
+  robot_xy_m, force)``; the rebuild test (``esdf.needs_rebuild``) runs in-process;
+- ``obstacle_map``: ``(octomap state, center_xy_m (2,)) -> Grid2D``, the map stack's local
+  obstacle window (octomap params and height band baked in from the config);
+- ``evaluate`` as ``dout.evaluator.evaluate(spec, params, inputs) -> Ranking`` (the advisory
+  evaluator's scoring and ranking, Eq. merge_criteria).
+
+Specs are baked into each exported function (a call with another spec raises ``ValueError``
+naming both); Params and inputs are arguments, so swept weights need no re-export. Point
+inputs must have a bucket's length (``jax.export`` rejects a symbolic dimension of 0, hence
+fixed buckets with a validity mask). The exported functions take and return flat tuples of
+arrays; the wrappers rebuild the pytrees from ``get_jax``'s own dataclasses, which is why the
+major.minor version of ``get_jax`` must match.
+
+Serialisation is for ``platforms`` (default cpu and cuda; cross-lowering for cuda works on a
+CPU-only machine). :func:`load_bundle` needs neither Hydra nor the experiment code, checks
+versions, every file's sha256 and the manifest's own checksum, and refuses anything off with a
+:class:`BundleError`. :func:`export_bundle` builds in a temporary folder beside ``out_dir`` and
+renames it into place: a reader never sees a half-written bundle.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import re
+import shutil
+import time
+import uuid
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import jaxlib
+import numpy as np
+from jax import export as jax_export
+
+import get_jax
+from get_jax.dout import evaluator as ev
+from get_jax.io import atomic_write_bytes
+from get_jax.mapping import esdf as esdf_mod
+from get_jax.mapping import octomap as om
+from get_jax.mapping import octomap_query as oq
+from get_jax.mapping.grid2d import Grid2D
+from get_jax.perception import panorama as pano
+
+FORMAT = "get_jax.bundle"
+FORMAT_VERSION = 1
+MANIFEST = "manifest.json"
+KERNEL_DIR = "kernels"
+KERNELS = (
+    "label_points",
+    "segment_obstacle_distance",
+    "segment_class_histogram",
+    "octomap_insert",
+    "esdf_update",
+    "obstacle_map",
+    "evaluate",
+)
+OCTOMAP_AUX = ("n_touched_blocks", "n_new_blocks", "n_pruned_blocks")
+DEFAULT_PLATFORMS = ("cpu", "cuda")
+_F32 = jnp.float32
+
+
+class BundleError(RuntimeError):
+    """A bundle that cannot be used: missing files, bad checksum, incompatible version,
+    platform not in the bundle, or an export that could not be written."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Bundle:
+    """A loaded bundle (:func:`load_bundle`)."""
+
+    path: Path  # the bundle folder
+    manifest: dict  # manifest.json
+    config: dict  # the resolved main-job config (config.json)
+    world: dict  # origin_xy_m [x, y], size_m [sx, sy], class_names, identify/success radii
+    task_maps_path: Path | None  # task_maps.json inside the bundle, or None
+    kernels: dict[str, Callable]  # name -> callable with the in-process signature (module doc)
+    platform: str = "cpu"  # the platform the kernels run on
+
+
+# ------------------------------------------------------------------------------ helpers
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _canonical(obj: Any) -> bytes:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":")).encode("utf-8")
+
+
+def manifest_checksum(manifest: Mapping[str, Any]) -> str:
+    """sha256 of the manifest's canonical JSON without its ``manifest_sha256`` entry."""
+    return _sha256(_canonical({k: v for k, v in manifest.items() if k != "manifest_sha256"}))
+
+
+def _major_minor(version: str) -> tuple[int, int]:
+    m = re.match(r"^(\d+)\.(\d+)", str(version))
+    if m is None:
+        raise BundleError(f"unreadable version {version!r}")
+    return int(m.group(1)), int(m.group(2))
+
+
+def _spec_to_dict(spec: Any) -> dict:
+    return {f.name: getattr(spec, f.name) for f in dataclasses.fields(spec)}
+
+
+def _spec_from_dict(cls: type, d: Mapping[str, Any]) -> Any:
+    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+
+
+def _aval_list(avals: Sequence[Any]) -> list[dict]:
+    return [{"shape": [int(s) for s in a.shape], "dtype": str(a.dtype)} for a in avals]
+
+
+def _sds(shape: Sequence[int], dtype: Any) -> jax.ShapeDtypeStruct:
+    return jax.ShapeDtypeStruct(tuple(int(s) for s in shape), jnp.dtype(dtype))
+
+
+def _leaf_sds(tree: Any) -> list[jax.ShapeDtypeStruct]:
+    return [_sds(np.shape(x), np.asarray(x).dtype) for x in jax.tree.leaves(tree)]
+
+
+def _f32_leaves(tree: Any) -> list[np.ndarray]:
+    return [np.asarray(x, np.float32) for x in jax.tree.leaves(tree)]
+
+
+def _file_name(kernel: str, bucket: int | None) -> str:
+    return (
+        f"{KERNEL_DIR}/{kernel}.jaxexport"
+        if bucket is None
+        else (f"{KERNEL_DIR}/{kernel}__{int(bucket)}.jaxexport")
+    )
+
+
+def _panorama_px(cfg: Mapping[str, Any]) -> tuple[int, int]:
+    """(W, H) of the panorama masks: the ``sensor.camera`` the masks come from when the config
+    has one, else ``perception.spec``."""
+    cam = ((cfg.get("sensor") or {}).get("camera")) or {}
+    if "width_px" in cam and "height_px" in cam:
+        return int(cam["width_px"]), int(cam["height_px"])
+    spec = cfg["perception"]["spec"]
+    return int(spec["width_px"]), int(spec["height_px"])
+
+
+def _plain_config(cfg: Any) -> dict:
+    """A plain, JSON-serialisable dict of the (resolved) config."""
+    try:  # a DictConfig from Hydra; omegaconf is only needed on the export side
+        from omegaconf import DictConfig, OmegaConf
+
+        if isinstance(cfg, DictConfig):
+            cfg = OmegaConf.to_container(cfg, resolve=True)
+    except ImportError:  # pragma: no cover
+        pass
+    if not isinstance(cfg, Mapping):
+        raise BundleError(f"cfg must be a mapping (the resolved config), got {type(cfg).__name__}")
+    try:
+        return json.loads(json.dumps(cfg))
+    except (TypeError, ValueError) as exc:
+        raise BundleError(f"the config is not JSON-serialisable: {exc}") from exc
+
+
+def check_world(world: Mapping[str, Any]) -> dict:
+    """The world rectangle as a plain dict, or ValueError naming the bad entry."""
+    w = dict(world)
+    missing = [k for k in ("origin_xy_m", "size_m", "class_names") if k not in w]
+    if missing:
+        raise ValueError(f"world lacks {missing}; needs origin_xy_m, size_m, class_names")
+    origin = [float(x) for x in np.asarray(w["origin_xy_m"], np.float64).reshape(-1)]
+    size = [float(x) for x in np.asarray(w["size_m"], np.float64).reshape(-1)]
+    if len(origin) != 2 or not all(math.isfinite(x) for x in origin):
+        raise ValueError(f"world.origin_xy_m must be 2 finite numbers, got {w['origin_xy_m']!r}")
+    if len(size) != 2 or not all(math.isfinite(x) and x > 0 for x in size):
+        raise ValueError(f"world.size_m must be 2 positive numbers, got {w['size_m']!r}")
+    names = [str(n) for n in w["class_names"]]
+    if not names or len(set(names)) != len(names):
+        raise ValueError(f"world.class_names must be distinct and non-empty, got {names}")
+    out = {"origin_xy_m": origin, "size_m": size, "class_names": names}
+    for k in ("identify_range_m", "success_radius_m"):
+        v = w.get(k)
+        if v is not None and not (math.isfinite(float(v)) and float(v) > 0):
+            raise ValueError(f"world.{k} must be a positive number or None, got {v!r}")
+        out[k] = None if v is None else float(v)
+    extra = sorted(set(w) - set(out))
+    if extra:
+        raise ValueError(f"unknown world keys {extra}")
+    return out
+
+
+def world_from_config(cfg: Mapping[str, Any]) -> dict:
+    """The world rectangle of the config's simulated scene (the sim's worlds start at the
+    origin): ``scene.size_x_m``/``size_y_m``, ``scene.class_names``, the detector's
+    identification range and the scene's success radius."""
+    scene = cfg["scene"]
+    det = (cfg.get("sensor") or {}).get("detector") or {}
+    return check_world(
+        {
+            "origin_xy_m": [0.0, 0.0],
+            "size_m": [float(scene["size_x_m"]), float(scene["size_y_m"])],
+            "class_names": list(scene["class_names"]),
+            "identify_range_m": det.get("identify_range_m"),
+            "success_radius_m": scene.get("success_radius_m"),
+        }
+    )
+
+
+# ------------------------------------------------------------------------------ export
+
+
+@dataclasses.dataclass(frozen=True)
+class _KernelExport:
+    name: str
+    bucket: int | None
+    fn: Callable  # flat arrays -> tuple of arrays
+    args: list[jax.ShapeDtypeStruct]
+    x64: bool = False
+
+
+def _kernel_exports(maps: Any, evaluator: ev.Evaluator, pano_spec: pano.PanoramaSpec) -> list:
+    """What to export, built from a :class:`~get_jax.search.mapstack.MapStack` (its specs and
+    params are exactly the runtime's)."""
+    out: list[_KernelExport] = []
+    pp = maps.pano_params
+    pdef = jax.tree.structure(pp)
+    n_pp = pdef.num_leaves
+    pp_sds = [_sds((), _F32)] * n_pp
+    h, w = pano_spec.height_px, pano_spec.width_px
+    for p in maps.config.point_buckets:
+
+        def label(T, pts, valid, mask, *leaves):
+            params = jax.tree.unflatten(pdef, leaves)
+            return (pano.label_points_kernel(pano_spec, T, pts, valid, mask, params),)
+
+        def obstacle(*args):
+            params = jax.tree.unflatten(pdef, args[:n_pp])
+            pos, yaw, pts, valid, band = args[n_pp:]
+            d = pano.segment_obstacle_distance_kernel(pano_spec, params, pos, yaw, pts, valid, band)
+            return (d,)
+
+        pts = [_sds((p, 3), _F32), _sds((p,), jnp.bool_)]
+        out.append(
+            _KernelExport(
+                "label_points", p, label,
+                [_sds((4, 4), _F32), *pts, _sds((h, w), jnp.int32), *pp_sds],
+            )
+        )  # fmt: skip
+        out.append(
+            _KernelExport(
+                "segment_obstacle_distance", p, obstacle,
+                [*pp_sds, _sds((2,), _F32), _sds((), _F32), *pts, _sds((2,), _F32)],
+            )
+        )  # fmt: skip
+    k = maps.n_classes
+    out.append(
+        _KernelExport(
+            "segment_class_histogram",
+            None,
+            lambda mask: (pano.segment_class_histogram_kernel(pano_spec, mask, k),),
+            [_sds((h, w), jnp.int32)],
+        )
+    )
+    # octomap insertion (float64 inside, as the in-process shell)
+    ospec = maps.octomap_spec
+    params64 = om._params_f64(maps.octomap.params)
+    odef = jax.tree.structure(params64)
+    with jax.enable_x64(True):
+        state_sds = jax.eval_shape(lambda: om.init_state(ospec, maps.octomap.params))
+    sdef = jax.tree.structure(state_sds)
+    o_sds = _leaf_sds(params64)
+    s_sds = [_sds(x.shape, x.dtype) for x in jax.tree.leaves(state_sds)]
+    n_o, n_s = len(o_sds), len(s_sds)
+    for b in ospec.buckets:
+
+        def insert(*args):
+            params = jax.tree.unflatten(odef, args[:n_o])
+            state = jax.tree.unflatten(sdef, args[n_o : n_o + n_s])
+            rays = om.PreparedRays(*args[n_o + n_s :])
+            new_state, aux = om.insert_rays_kernel(ospec, params, state, rays)
+            return (*jax.tree.leaves(new_state), *(aux[a] for a in OCTOMAP_AUX))
+
+        r_sds = [
+            _sds((3,), jnp.int32),
+            _sds((3,), jnp.int32),
+            _sds((b, 7), jnp.float64),
+            _sds((b, 8), jnp.int32),
+        ]
+        out.append(_KernelExport("octomap_insert", b, insert, [*o_sds, *s_sds, *r_sds], True))
+    # the local obstacle window (the map stack's projection; params and band baked in)
+    oparams, band, shape = maps.octomap.params, maps.band_m, maps.local_shape
+
+    def project(*args):
+        state = jax.tree.unflatten(sdef, args[:n_s])
+        g = oq.obstacle_map(ospec, oparams, state, band, args[n_s], shape)
+        return (g.values, g.origin_xy_m)
+
+    out.append(_KernelExport("obstacle_map", None, project, [*s_sds, _sds((2,), _F32)]))
+    # the ESDF window build
+    espec, eparams = maps.esdf.spec, maps.esdf.params
+    edef = jax.tree.structure(eparams)
+    n_e = edef.num_leaves
+
+    def esdf_build(*args):
+        params = jax.tree.unflatten(edef, args[:n_e])
+        values, origin, center = args[n_e:]
+        grid = Grid2D(values, origin, espec.resolution_m)
+        return tuple(jax.tree.leaves(esdf_mod.build_esdf(espec, params, grid, center)))
+
+    out.append(
+        _KernelExport(
+            "esdf_update", None, esdf_build,
+            [_sds((), _F32)] * n_e
+            + [_sds(espec.size_cells, jnp.int8), _sds((2,), _F32), _sds((2,), _F32)],
+        )
+    )  # fmt: skip
+    # the advisory evaluator
+    espec_ev = evaluator.spec
+    n = espec_ev.num_segments
+    vdef = jax.tree.structure(evaluator.params)
+    n_v = vdef.num_leaves
+    idef, i_sds = _advisory_inputs_def(n)
+
+    def evaluate(*args):
+        params = jax.tree.unflatten(vdef, args[:n_v])
+        inputs = jax.tree.unflatten(idef, args[n_v:])
+        return tuple(jax.tree.leaves(ev.rank_kernel(espec_ev, params, inputs)))
+
+    out.append(_KernelExport("evaluate", None, evaluate, [_sds((), _F32)] * n_v + i_sds))
+    return out
+
+
+def _advisory_inputs_def(n: int) -> tuple[Any, list[jax.ShapeDtypeStruct]]:
+    ex = ev.AdvisoryInputs(
+        order=_sds((n,), jnp.int32),
+        obstacle_distance_m=_sds((n,), _F32),
+        cover_area_m2=_sds((n,), _F32),
+        overlap_area_m2=_sds((n,), _F32),
+        segment_yaw_rad=_sds((n,), _F32),
+        prev_heading_rad=_sds((), _F32),
+    )
+    return jax.tree.structure(ex), jax.tree.leaves(ex)
+
+
+def _write_json(path: Path, obj: Any) -> bytes:
+    data = (json.dumps(obj, indent=2, sort_keys=True) + "\n").encode("utf-8")
+    atomic_write_bytes(path, data)
+    return data
+
+
+def export_bundle(
+    cfg: Mapping,
+    out_dir: Path,
+    world: Mapping,
+    task_maps_path: Path | None = None,
+    platforms: Sequence[str] = DEFAULT_PLATFORMS,
+    *,
+    overwrite: bool = False,
+    panorama_px: tuple[int, int] | None = None,
+) -> Path:
+    """Export the runtime's per-cycle kernels and the config into the bundle folder ``out_dir``.
+
+    Args:
+      cfg: the resolved main-job config (``configs/config.yaml`` composed; DictConfig or dict).
+      out_dir: the bundle folder to create (its parent is created if needed).
+      world: ``{origin_xy_m: [x, y], size_m: [sx, sy], class_names: [...], identify_range_m,
+        success_radius_m}`` (world metres; see :func:`world_from_config`).
+      task_maps_path: a task-map store (``task_maps.json``) to copy in, or None.
+      platforms: ``jax.export`` lowering platforms (``cpu``, ``cuda``, ``rocm``, ``tpu``).
+      overwrite: replace an existing ``out_dir`` (else BundleError).
+      panorama_px: (W, H) of the panorama masks (default: ``sensor.camera``, else
+        ``perception.spec``).
+
+    Returns the bundle folder. Raises BundleError (existing folder, missing task maps, an export
+    failure) or ValueError (bad world); nothing is left behind on failure.
+    """
+    from get_jax.search.mapstack import MapStack  # export side only
+
+    t_start = time.perf_counter()
+    out_dir = Path(out_dir)
+    cfg = _plain_config(cfg)
+    world = check_world(world)
+    platforms = tuple(str(p) for p in platforms)
+    if not platforms or len(set(platforms)) != len(platforms):
+        raise BundleError(f"platforms must be distinct and non-empty, got {platforms}")
+    if out_dir.exists() and not overwrite:
+        raise BundleError(f"{out_dir} exists; pass overwrite=True to replace it")
+    if task_maps_path is not None and not Path(task_maps_path).is_file():
+        raise BundleError(f"task maps {task_maps_path} not found")
+    maps = MapStack(cfg, world["class_names"], world["origin_xy_m"], world["size_m"])
+    w_px, h_px = panorama_px if panorama_px is not None else _panorama_px(cfg)
+    pano_spec = pano.PanoramaSpec(width_px=w_px, height_px=h_px, n_segments=maps.n_segments)
+    evaluator = ev.Evaluator.from_config(dict(cfg["evaluator"]))
+    if evaluator.spec.num_segments != pano_spec.n_segments:
+        raise BundleError(
+            f"evaluator.num_segments {evaluator.spec.num_segments} != perception n_segments "
+            f"{pano_spec.n_segments}"
+        )
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out_dir.parent / f".{out_dir.name}.tmp-{uuid.uuid4().hex[:8]}"
+    tmp.mkdir()
+    try:
+        files: dict[str, str] = {}
+        kernels: dict[str, dict] = {}
+        ccv = set()
+        for k in _kernel_exports(maps, evaluator, pano_spec):
+            try:
+                with jax.enable_x64(k.x64):
+                    exp = jax_export.export(jax.jit(k.fn), platforms=platforms)(*k.args)
+            except Exception as exc:  # noqa: BLE001 - re-raised with the kernel's name
+                raise BundleError(f"exporting {k.name} (bucket {k.bucket}) failed: {exc}") from exc
+            data = bytes(exp.serialize())
+            rel = _file_name(k.name, k.bucket)
+            atomic_write_bytes(tmp / rel, data)
+            files[rel] = _sha256(data)
+            ccv.add(int(exp.calling_convention_version))
+            kernels[Path(rel).stem] = {
+                "kernel": k.name,
+                "bucket": k.bucket,
+                "file": rel,
+                "x64": k.x64,
+                "platforms": list(exp.platforms),
+                "calling_convention_version": int(exp.calling_convention_version),
+                "in": _aval_list(exp.in_avals),
+                "out": _aval_list(exp.out_avals),
+            }
+        files["config.json"] = _sha256(_write_json(tmp / "config.json", cfg))
+        files["world.json"] = _sha256(_write_json(tmp / "world.json", world))
+        if task_maps_path is not None:
+            data = Path(task_maps_path).read_bytes()
+            atomic_write_bytes(tmp / "task_maps.json", data)
+            files["task_maps.json"] = _sha256(data)
+        manifest = {
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "get_jax_version": get_jax.__version__,
+            "jax_version": jax.__version__,
+            "jaxlib_version": jaxlib.__version__,
+            "calling_convention_versions": sorted(ccv),
+            "platforms": list(platforms),
+            "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "export_s": None,
+            "point_buckets": [int(b) for b in maps.config.point_buckets],
+            "octomap_buckets": [int(b) for b in maps.octomap_spec.buckets],
+            "specs": {
+                "panorama": _spec_to_dict(pano_spec),
+                "octomap": _spec_to_dict(maps.octomap_spec),
+                "esdf": _spec_to_dict(maps.esdf.spec),
+                "evaluator": _spec_to_dict(evaluator.spec),
+            },
+            "n_classes": maps.n_classes,
+            "band_m": list(maps.band_m),
+            "local_shape": list(maps.local_shape),
+            "kernels": kernels,
+            "files": files,
+        }
+        manifest["export_s"] = round(time.perf_counter() - t_start, 3)
+        manifest["manifest_sha256"] = manifest_checksum(manifest)
+        _write_json(tmp / MANIFEST, manifest)
+        _move_into_place(tmp, out_dir, overwrite)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out_dir
+
+
+def _move_into_place(tmp: Path, out_dir: Path, overwrite: bool) -> None:
+    old = None
+    if out_dir.exists():
+        if not overwrite:
+            raise BundleError(f"{out_dir} appeared while exporting; not replaced")
+        old = out_dir.parent / f".{out_dir.name}.old-{uuid.uuid4().hex[:8]}"
+        os.rename(out_dir, old)
+    try:
+        os.rename(tmp, out_dir)
+    except BaseException:
+        if old is not None:
+            os.rename(old, out_dir)
+        raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+    try:
+        fd = os.open(out_dir.parent, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+    except OSError:
+        pass
+
+
+# ------------------------------------------------------------------------------ load
+
+
+def _platform_device(platform: str | None) -> tuple[str, Any]:
+    """(bundle platform name, a jax device of it in this process)."""
+    if platform is None:
+        backend = jax.default_backend()
+        candidates = ("cuda", "rocm") if backend == "gpu" else (backend,)
+    else:
+        candidates = (str(platform),)
+    for name in candidates:
+        try:
+            devices = jax.devices(name)
+        except RuntimeError:
+            continue
+        if devices:
+            return name, devices[0]
+    return candidates[0], None
+
+
+class _Kernels:
+    """The exported functions of one bundle, by (kernel, bucket), jitted once each."""
+
+    def __init__(self, manifest: Mapping, exported: dict[tuple[str, int | None], Any], device):
+        self.manifest = manifest
+        self.device = device
+        self._fns = {key: jax.jit(e.call) for key, e in exported.items()}
+        self._exported = exported
+        specs = manifest["specs"]
+        self.pano_spec = _spec_from_dict(pano.PanoramaSpec, specs["panorama"])
+        self.octomap_spec = _spec_from_dict(om.OctoMapSpec, specs["octomap"])
+        self.esdf_spec = _spec_from_dict(esdf_mod.EsdfSpec, specs["esdf"])
+        self.evaluator_spec = _spec_from_dict(ev.EvaluatorSpec, specs["evaluator"])
+        self.n_classes = int(manifest["n_classes"])
+        with jax.enable_x64(True):
+            state = jax.eval_shape(lambda: om.init_state(self.octomap_spec))
+        self._state_def = jax.tree.structure(state)
+        self._n_state = self._state_def.num_leaves
+        self._window_def = jax.tree.structure(
+            jax.eval_shape(lambda: esdf_mod.empty_window(self.esdf_spec, esdf_mod.EsdfParams()))
+        )
+        n = self.evaluator_spec.num_segments
+        idef, i_sds = _advisory_inputs_def(n)
+        p_sds = ev.EvaluatorParams(*[_sds((), _F32)] * 5)
+        self._ranking_def = jax.tree.structure(
+            jax.eval_shape(
+                lambda p, i: ev.rank_kernel(self.evaluator_spec, p, i),
+                p_sds,
+                jax.tree.unflatten(idef, i_sds),
+            )
+        )
+
+    # -------------------------------------------------------------- plumbing
+    def buckets(self, name: str) -> list[int]:
+        return sorted(b for (k, b) in self._fns if k == name and b is not None)
+
+    def _fn(self, name: str, bucket: int | None) -> Callable:
+        fn = self._fns.get((name, bucket))
+        if fn is None:
+            raise ValueError(
+                f"bundle kernel {name}: no export for {bucket} points; the bundle has buckets "
+                f"{self.buckets(name)} (pad the input to one of them, or re-export)"
+            )
+        return fn
+
+    def _call(self, name: str, bucket: int | None, args: Sequence[Any], x64: bool = False):
+        fn = self._fn(name, bucket)
+        exp = self._exported[(name, bucket)]
+        arrs = []
+        for i, (a, aval) in enumerate(zip(args, exp.in_avals, strict=True)):
+            # device arrays stay where they are (the octomap state is large); host data is cast
+            x = a if isinstance(a, jax.Array) else np.asarray(a)
+            if tuple(x.shape) != tuple(aval.shape):
+                raise ValueError(
+                    f"bundle kernel {name}: argument {i} has shape {tuple(x.shape)}, "
+                    f"the export needs {tuple(aval.shape)}"
+                )
+            if x.dtype != aval.dtype:
+                x = x.astype(aval.dtype)
+            arrs.append(x)
+        with jax.enable_x64(x64), jax.default_device(self.device):
+            return fn(*arrs)
+
+    def _check(self, name: str, what: str, got: Any, want: Any) -> None:
+        if got != want:
+            raise ValueError(f"bundle kernel {name}: {what} {got} differs from the bundle's {want}")
+
+    # -------------------------------------------------------------- the kernels
+    def label_points(self, spec, T_world_camera, points_world, valid, mask, params=None):
+        self._check("label_points", "PanoramaSpec", spec, self.pano_spec)
+        params = pano.PanoramaParams() if params is None else params
+        pts = np.asarray(points_world, np.float32)
+        if pts.ndim != 2 or pts.shape[1] != 3:
+            raise ValueError(f"points_world must have shape (P, 3), got {pts.shape}")
+        valid = np.ones(pts.shape[0], bool) if valid is None else np.asarray(valid, bool)
+        mask = np.asarray(mask)
+        if not np.issubdtype(mask.dtype, np.integer):
+            raise TypeError(f"mask must hold integer class ids, got {mask.dtype}")
+        (labels,) = self._call(
+            "label_points", pts.shape[0],
+            [T_world_camera, pts, valid, mask, *_f32_leaves(params)],
+        )  # fmt: skip
+        return labels
+
+    def segment_obstacle_distance(self, spec, params, position_xy, yaw_rad, points_world, valid,
+                                  z_band):  # fmt: skip
+        self._check("segment_obstacle_distance", "PanoramaSpec", spec, self.pano_spec)
+        pts = np.asarray(points_world, np.float32)
+        if pts.ndim != 2 or pts.shape[1] != 3:
+            raise ValueError(f"points_world must have shape (P, 3), got {pts.shape}")
+        valid = np.ones(pts.shape[0], bool) if valid is None else np.asarray(valid, bool)
+        pos = np.asarray(position_xy, np.float32)[:2]
+        (d,) = self._call(
+            "segment_obstacle_distance", pts.shape[0],
+            [*_f32_leaves(params), pos, yaw_rad, pts, valid, z_band],
+        )  # fmt: skip
+        return d
+
+    def segment_class_histogram(self, spec, mask, n_classes, elevation_band_rad=None,
+                                normalize=True):  # fmt: skip
+        name = "segment_class_histogram"
+        self._check(name, "PanoramaSpec", spec, self.pano_spec)
+        self._check(name, "n_classes", int(n_classes), self.n_classes)
+        self._check(name, "elevation_band_rad", elevation_band_rad, None)
+        self._check(name, "normalize", bool(normalize), True)
+        mask = np.asarray(mask)
+        if not np.issubdtype(mask.dtype, np.integer):
+            raise TypeError(f"mask must hold integer class ids, got {mask.dtype}")
+        (hist,) = self._call(name, None, [mask])
+        return hist
+
+    def octomap_insert(self, octomap, points_world, origin_world, labels=None, valid=None):
+        name = "octomap_insert"
+        spec = octomap.spec
+        self._check(name, "OctoMapSpec", spec, self.octomap_spec)
+        rays, info = om.prepare_scan(spec, octomap.params, points_world, origin_world, labels,
+                                     valid)  # fmt: skip
+        args = [
+            *jax.tree.leaves(om._params_f64(octomap.params)),
+            *jax.tree.leaves(octomap.state),
+            *jax.tree.leaves(rays),
+        ]
+        out = self._call(name, info.bucket, args, x64=True)
+        new_state = jax.tree.unflatten(self._state_def, out[: self._n_state])
+        aux = dict(zip(OCTOMAP_AUX, out[self._n_state :], strict=True))
+        err = int(new_state.error)
+        if err:
+            reasons = []
+            if err & om.ERR_CAPACITY:
+                reasons.append(
+                    f"block pool exhausted ({spec.capacity_blocks} blocks): raise capacity_blocks"
+                )
+            if err & om.ERR_BLOCKS_PER_SCAN:
+                reasons.append(
+                    f"scan touched {int(aux['n_touched_blocks'])} blocks, more than "
+                    f"max_blocks_per_scan={spec.max_blocks_per_scan}"
+                )
+            octomap.state = new_state
+            exc = om.OctoMapError("scan not integrated: " + "; ".join(reasons))
+            exc.state = new_state
+            raise exc
+        octomap.state = new_state
+        octomap.last_aux = {k: int(v) for k, v in aux.items()}
+        return info
+
+    def obstacle_map(self, state, center_xy_m) -> Grid2D:
+        values, origin = self._call(
+            "obstacle_map", None, [*jax.tree.leaves(state), np.asarray(center_xy_m, np.float32)]
+        )
+        return Grid2D(
+            values=values, origin_xy_m=origin, resolution_m=self.octomap_spec.resolution_m
+        )
+
+    def esdf_update(self, esdf_map, grid, robot_xy_m, force=False):
+        name = "esdf_update"
+        self._check(name, "EsdfSpec", esdf_map.spec, self.esdf_spec)
+        robot = np.asarray(robot_xy_m, dtype=np.float64)
+        if robot.shape != (2,):
+            raise ValueError(f"robot_xy_m must have shape (2,), got {robot.shape}")
+        if not np.all(np.isfinite(robot)):
+            raise ValueError(f"robot_xy_m must be finite, got {robot.tolist()}")
+        if not np.all(np.isfinite(np.asarray(grid.origin_xy_m))):
+            raise ValueError("grid.origin_xy_m must be finite")
+        if not math.isclose(grid.resolution_m, self.esdf_spec.resolution_m, rel_tol=1e-6):
+            raise ValueError(
+                f"grid resolution {grid.resolution_m} m != EsdfSpec.resolution_m "
+                f"{self.esdf_spec.resolution_m} m"
+            )
+        values = np.asarray(grid.values)
+        if values.dtype != np.int8:
+            raise TypeError(f"bundle kernel {name}: grid values must be int8, got {values.dtype}")
+        if not bool(esdf_mod.needs_rebuild(esdf_map.params, esdf_map.window, robot, force)):
+            return esdf_map.window, False
+        out = self._call(
+            name, None,
+            [*_f32_leaves(esdf_map.params), values, np.asarray(grid.origin_xy_m, np.float32),
+             robot.astype(np.float32)],
+        )  # fmt: skip
+        esdf_map.window = jax.tree.unflatten(self._window_def, out)
+        return esdf_map.window, True
+
+    def evaluate(self, spec, params, inputs):
+        self._check("evaluate", "EvaluatorSpec", spec, self.evaluator_spec)
+        out = self._call("evaluate", None, [*jax.tree.leaves(params), *jax.tree.leaves(inputs)])
+        return jax.tree.unflatten(self._ranking_def, out)
+
+    def as_dict(self) -> dict[str, Callable]:
+        return {name: getattr(self, name) for name in KERNELS}
+
+
+def _read_json(path: Path, what: str) -> Any:
+    try:
+        return json.loads(path.read_bytes())
+    except FileNotFoundError:
+        raise BundleError(f"bundle {path.parent}: missing {what} {path.name}") from None
+    except (OSError, ValueError) as exc:
+        raise BundleError(f"bundle {path.parent}: unreadable {path.name}: {exc}") from exc
+
+
+def verify_bundle(path: Path) -> dict:
+    """The bundle's manifest after every check except the platform's (BundleError on failure):
+    format, manifest checksum, get_jax major.minor, jax serialisation (calling convention)
+    version, and each listed file's presence and sha256."""
+    path = Path(path)
+    if not path.is_dir():
+        raise BundleError(f"bundle {path} not found (not a folder)")
+    manifest = _read_json(path / MANIFEST, "manifest")
+    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
+        raise BundleError(f"bundle {path}: {MANIFEST} is not a {FORMAT} manifest")
+    if manifest.get("manifest_sha256") != manifest_checksum(manifest):
+        raise BundleError(f"bundle {path}: bad checksum of {MANIFEST} (it was edited or damaged)")
+    if manifest.get("format_version") != FORMAT_VERSION:
+        raise BundleError(
+            f"bundle {path}: format version {manifest.get('format_version')}, this get_jax reads "
+            f"{FORMAT_VERSION}"
+        )
+    theirs, ours = manifest.get("get_jax_version", "?"), get_jax.__version__
+    if _major_minor(theirs) != _major_minor(ours):
+        raise BundleError(
+            f"bundle {path}: made by get_jax {theirs}, this is get_jax {ours}; major.minor must "
+            "match: re-export the bundle with this version (get-export)"
+        )
+    lo = jax_export.minimum_supported_calling_convention_version
+    hi = jax_export.maximum_supported_calling_convention_version
+    for v in manifest.get("calling_convention_versions", []):
+        if not lo <= int(v) <= hi:
+            raise BundleError(
+                f"bundle {path}: jax.export serialisation (calling convention) version {v} is "
+                f"not supported by this jax {jax.__version__} (supports {lo}..{hi}; the bundle "
+                f"was made with jax {manifest.get('jax_version')}): re-export it"
+            )
+    files = manifest.get("files")
+    if not isinstance(files, dict) or MANIFEST in files:
+        raise BundleError(f"bundle {path}: {MANIFEST} lists no files")
+    missing = sorted(rel for rel in files if not (path / rel).is_file())
+    if missing:
+        raise BundleError(f"bundle {path}: missing files {missing}")
+    for rel, digest in sorted(files.items()):
+        if _sha256((path / rel).read_bytes()) != digest:
+            raise BundleError(f"bundle {path}: bad checksum of {rel} (changed since export)")
+    return manifest
+
+
+def load_bundle(path: Path, platform: str | None = None) -> Bundle:
+    """Load a bundle for ``platform`` (``cpu``, ``cuda``, ...; None: this process's default
+    backend). Needs neither Hydra nor the experiment code.
+
+    Raises BundleError: missing folder or files, bad checksum (of any file or the manifest),
+    incompatible get_jax major.minor or jax serialisation version, a platform the bundle was not
+    exported for or that this process lacks.
+    """
+    path = Path(path)
+    manifest = verify_bundle(path)
+    name, device = _platform_device(platform)
+    if name not in manifest["platforms"]:
+        raise BundleError(
+            f"bundle {path}: platform {name!r} is not in the bundle (exported for "
+            f"{manifest['platforms']}): re-export with platforms including {name!r}"
+        )
+    if device is None:
+        raise BundleError(f"bundle {path}: platform {name!r} has no device in this process")
+    exported: dict[tuple[str, int | None], Any] = {}
+    for entry in manifest["kernels"].values():
+        try:
+            exp = jax_export.deserialize(bytearray((path / entry["file"]).read_bytes()))
+        except Exception as exc:  # noqa: BLE001 - any deserialisation failure is the bundle's
+            raise BundleError(f"bundle {path}: cannot deserialise {entry['file']}: {exc}") from exc
+        if name not in exp.platforms:
+            raise BundleError(f"bundle {path}: {entry['file']} lacks platform {name!r}")
+        b = entry["bucket"]
+        exported[(entry["kernel"], None if b is None else int(b))] = exp
+    absent = sorted(set(KERNELS) - {k for k, _ in exported})
+    if absent:
+        raise BundleError(f"bundle {path}: the manifest lacks kernels {absent}")
+    kernels = _Kernels(manifest, exported, device)
+    config = _read_json(path / "config.json", "config")
+    world = _read_json(path / "world.json", "world")
+    tm = path / "task_maps.json"
+    return Bundle(
+        path=path,
+        manifest=manifest,
+        config=config,
+        world=world,
+        task_maps_path=tm if "task_maps.json" in manifest["files"] else None,
+        kernels=kernels.as_dict(),
+        platform=name,
+    )
+
+
+def summary(manifest: Mapping[str, Any]) -> str:
+    """A few lines describing a bundle's manifest (for ``get-export``)."""
+    ks: dict[str, list] = {}
+    for e in manifest["kernels"].values():
+        ks.setdefault(e["kernel"], []).append(e["bucket"])
+    lines = [
+        f"get_jax {manifest['get_jax_version']}, jax {manifest['jax_version']}, platforms "
+        f"{', '.join(manifest['platforms'])}, calling convention "
+        f"{manifest['calling_convention_versions']}",
+        f"point buckets {manifest['point_buckets']}, octomap buckets "
+        f"{manifest['octomap_buckets']}, {len(manifest['files'])} files, exported in "
+        f"{manifest['export_s']} s",
+    ]
+    for k, bs in ks.items():
+        b = sorted(x for x in bs if x is not None)
+        lines.append(f"  {k}: {'buckets ' + str(b) if b else 'one export'}")
+    lines.append(f"manifest sha256 {manifest['manifest_sha256']}")
+    return "\n".join(lines)
+
+
+__all__ = [
+    "Bundle",
+    "BundleError",
+    "KERNELS",
+    "check_world",
+    "export_bundle",
+    "load_bundle",
+    "manifest_checksum",
+    "summary",
+    "verify_bundle",
+    "world_from_config",
+]
