@@ -1,0 +1,275 @@
+"""SearchRuntime on a real small world: non-blocking steps with a hanging model, the watchdog,
+shutdown, bad input, and the synchronous mode against ``SearchAgent.act``."""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from get_jax.dout.factory import make_proposer
+from get_jax.mapping.grid2d import FREE, OCCUPIED, UNKNOWN
+from get_jax.memory.store import TaskMapStore
+from get_jax.runtime.loop import (
+    RuntimeConfig,
+    SearchRuntime,
+    decision_summary,
+    trajectory_still_safe,
+)
+from get_jax.search.runner import build_agent, build_episode, search_task
+from get_jax.types import Command, Detection
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+FAST = [
+    "scene=small",
+    "sensor.lidar.points_per_scan=8000",
+    "sensor.camera.width_px=360",
+    "sensor.camera.height_px=180",
+    "run.png=false",
+]
+N_STEPS = 6
+
+
+def _cfg() -> dict:
+    with initialize_config_dir(config_dir=str(CONFIGS), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=FAST)
+    return OmegaConf.to_container(cfg, resolve=True)
+
+
+def _store(cfg: dict) -> TaskMapStore:
+    return TaskMapStore.from_config({**cfg["memory"], "path": None})
+
+
+class Clock:
+    """A settable clock in sensor time."""
+
+    def __init__(self, t: float = 0.0):
+        self.t = t
+
+    def __call__(self) -> float:
+        return self.t
+
+
+class GatedProposer:
+    """Wraps a proposer; its first call blocks until ``release`` is set (at most 10 s)."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.name = inner.name
+        self.entered = threading.Event()
+        self.release = threading.Event()
+        self.finished = threading.Event()
+        self.calls = 0
+
+    def propose(self, task, observation, memory, deadline=None):
+        self.calls += 1
+        if self.calls == 1:
+            self.entered.set()
+            self.release.wait(10.0)
+            self.finished.set()
+        return self.inner.propose(task, observation, memory, deadline)
+
+
+def _wait(pred, timeout_s: float = 180.0) -> bool:
+    t0 = time.monotonic()
+    while not pred():
+        if time.monotonic() - t0 > timeout_s:
+            return False
+        time.sleep(0.02)
+    return True
+
+
+@pytest.fixture(scope="module")
+def live():
+    """A live episode of the plain agent: its observations, commands and records."""
+    cfg = _cfg()
+    ep = build_episode(cfg, seed=0)
+    agent = build_agent(cfg, ep, _store(cfg))
+    obs = ep.reset(0)
+    task = search_task(ep.info.task)
+    agent.reset(task)
+    observations, commands = [], []
+    for _ in range(N_STEPS):
+        cmd = agent.act(obs)
+        observations.append(obs)
+        commands.append(cmd)
+        obs = ep.step(cmd, llm=agent.last_llm)
+    observations.append(obs)  # one more, never decided on by the live agent
+    return {"cfg": cfg, "ep": ep, "task": task, "obs": observations, "cmds": commands,
+            "records": list(agent.records)}  # fmt: skip
+
+
+def _world(ep) -> dict:
+    w = ep.scene.world
+    return {
+        "origin_xy_m": w.origin_xy_m,
+        "size_m": w.size_m,
+        "class_names": ep.scene.class_names,
+        "identify_range_m": float(ep.detector.identify_range_m),
+        "success_radius_m": float(ep.scene.spec.success_radius_m),
+    }
+
+
+def test_synchronous_mode_equals_agent_act_and_rejects_bad_input(live):
+    cfg, ep = live["cfg"], live["ep"]
+    rt = SearchRuntime.from_config(cfg, _world(ep), live["task"], store=_store(cfg),
+                                   runtime={"synchronous": True})  # fmt: skip
+    obs = live["obs"]
+    o1 = obs[1]
+    nan_pose = dataclasses.replace(o1, pose=dataclasses.replace(o1.pose, yaw_rad=float("nan")))
+    bad = [
+        ("not an Observation", "hello"),
+        ("pose not finite", nan_pose),
+        ("time_s not finite", dataclasses.replace(o1, time_s=float("inf"))),
+        ("points_world must be", dataclasses.replace(o1, points_world=np.zeros((5, 2)))),
+        ("panorama_mask must be", dataclasses.replace(o1, panorama_mask=o1.panorama_mask[:-1])),
+        ("panorama_mask class ids", dataclasses.replace(o1, panorama_mask=o1.panorama_mask + 99)),
+        ("panorama_rgb must be", dataclasses.replace(o1, panorama_rgb=o1.panorama_rgb[..., 0])),
+        ("T_world_camera", dataclasses.replace(o1, T_world_camera=np.full((4, 4), np.nan))),
+    ]
+    n_rejected = 0
+    try:
+        for k in range(N_STEPS):
+            o = obs[k]
+            if k == 2:  # masked, not rejected: NaN points and a NaN detection are dropped
+                pts = np.concatenate([o.points_world, np.full((7, 3), np.nan, np.float32)])
+                det = Detection("vehicle", np.array([np.nan, 0.0, 0.0]), 3.0)
+                o = dataclasses.replace(o, points_world=pts, detections=o.detections + (det,))
+            cmd = rt.step(o)
+            ref = live["cmds"][k]
+            assert decision_summary(live["records"][k], ref) == rt.decisions[-1]
+            assert cmd.reason == ref.reason and cmd.stop == ref.stop
+            if ref.trajectory_xy_m is not None:
+                np.testing.assert_array_equal(cmd.trajectory_xy_m, ref.trajectory_xy_m)
+            if k == 1:  # bad input between decisions: rejected, the last command kept
+                n_scans = rt.agent.maps.n_scans
+                for why, b in bad:
+                    assert rt.step(b) is cmd
+                    n_rejected += 1
+                    assert rt.status()["last_reject"].startswith(why), rt.status()["last_reject"]
+                assert rt.step(obs[0]) is cmd  # time went backwards
+                assert rt.status()["last_reject"].startswith("time went backwards")
+                assert rt.step(obs[1]) is cmd  # the same time again
+                assert rt.status()["last_reject"].startswith("duplicate time")
+                n_rejected += 2
+                assert rt.agent.maps.n_scans == n_scans  # no map update
+        st = rt.status()
+        assert st["counters"]["rejected"] == n_rejected
+        assert st["counters"]["decisions"] == N_STEPS
+        assert st["counters"]["nonfinite_points"] == 7 and st["counters"]["bad_detections"] == 1
+        assert st["mode"] == "running" and st["synchronous"]
+        assert any(d["ranking"] is not None for d in rt.decisions)  # a reasoning decision
+    finally:
+        rt.close()
+    assert rt.step(obs[N_STEPS]).stop and rt.status()["mode"] == "closed"
+
+
+def test_hanging_model_does_not_block_step_and_shutdown_does_not_hang(live):
+    cfg, ep, obs = live["cfg"], live["ep"], live["obs"]
+    gate = GatedProposer(make_proposer(cfg["proposer"]))
+    clock = Clock(obs[0].time_s)
+    rt = SearchRuntime.from_config(
+        cfg, _world(ep), live["task"], store=_store(cfg), proposer=gate, clock=clock,
+        runtime=RuntimeConfig(decision_timeout_s=8.0, sensor_timeout_s=1e6,
+                              shutdown_timeout_s=0.3),
+    )  # fmt: skip
+    try:
+        cmd = rt.step(obs[0])
+        assert cmd.stop and cmd.reason.startswith("starting")
+        assert gate.entered.wait(180.0), "the first decision never reached the model"
+        for k in (1, 2):  # the model hangs: steps return at once, the newest observation wins
+            clock.t = obs[k].time_s
+            cmd = rt.step(obs[k])
+            assert not gate.finished.is_set()
+            assert cmd.stop and cmd.reason.startswith("starting")
+        st = rt.status()
+        assert st["counters"]["dropped_stale"] == 1 and st["counters"]["decisions"] == 0
+        assert st["decision_in_flight_s"] is not None and st["mode"] == "starting"
+        clock.t = obs[0].time_s + 9.0  # past decision_timeout_s
+        cmd = rt.current_command()
+        assert cmd.stop and "decision_stalled" in cmd.reason
+        st = rt.status()
+        assert st["mode"] == "watchdog_stop" and st["watchdog"]["state"] == "decision_stalled"
+        shut = rt.close()  # the model is still hanging
+        assert not gate.finished.is_set()
+        assert shut["abandoned"] and not shut["joined"]
+        assert rt.close() == shut and rt.status()["shutdown"] == shut  # idempotent
+        assert rt.step(obs[3]).reason == "closed"
+    finally:
+        gate.release.set()
+        rt.close()
+    rt._thread.join(30.0)
+    assert not rt._thread.is_alive()  # the worker ends once the model returns
+    assert rt.decisions == []  # its late result was discarded
+
+
+def test_watchdog_stops_when_sensors_stall_and_close_joins(live):
+    cfg, ep, obs = live["cfg"], live["ep"], live["obs"]
+    clock = Clock(obs[0].time_s)
+    with SearchRuntime.from_config(
+        cfg, _world(ep), live["task"], store=_store(cfg), clock=clock,
+        runtime={"sensor_timeout_s": 1.0, "decision_timeout_s": 600.0},
+    ) as rt:  # fmt: skip
+        rt.step(obs[0])
+        assert _wait(lambda: rt.counters["decisions"] == 1)
+        cmd = rt.current_command()
+        assert rt.decisions[0] == decision_summary(live["records"][0], live["cmds"][0])
+        assert cmd.trajectory_xy_m is not None and rt.status()["mode"] == "running"
+        traj_end = cmd.t0_s + cmd.dt_s * (len(cmd.trajectory_xy_m) - 1)
+        # sensors stall while the trajectory still runs: kept only if it is safe
+        clock.t = obs[0].time_s + 1.5
+        assert clock.t < traj_end
+        ok, _ = trajectory_still_safe(cmd, clock.t, rt._grid)
+        kept = rt.current_command()
+        assert kept.stop != ok and "sensor_stale" in kept.reason
+        if ok:
+            np.testing.assert_array_equal(kept.trajectory_xy_m, cmd.trajectory_xy_m)
+        # ... and past its end: stop
+        clock.t = traj_end + 0.5
+        stop = rt.current_command()
+        assert stop.stop and stop.reason == "watchdog stop (sensor_stale): trajectory ended"
+        st = rt.status()
+        assert st["mode"] == "watchdog_stop" and st["watchdog"]["state"] == "sensor_stale"
+        assert st["counters"]["watchdog_stop"] >= 1
+        # a fresh observation clears it (its decision is still running: the old command)
+        clock.t = obs[1].time_s
+        rt.step(obs[1])
+        assert rt.status()["watchdog"]["state"] == "ok"
+        assert _wait(lambda: rt.counters["decisions"] == 2)
+    shut = rt.status()["shutdown"]
+    assert shut["joined"] and not shut["abandoned"]
+    assert not rt._thread.is_alive()
+
+
+def test_trajectory_still_safe_rules():
+    values = np.full((20, 20), FREE, np.int8)
+    grid = (values, np.zeros(2), 0.5)  # cells [ix, iy], centre (i + 0.5) * 0.5 m
+    traj = np.stack([np.linspace(1.0, 8.0, 15), np.full(15, 2.0)], -1)
+    cmd = Command(time_s=0.0, trajectory_xy_m=traj, t0_s=1.0, dt_s=0.5)  # ends at 8 s
+    assert trajectory_still_safe(cmd, 2.0, grid) == (True, "")
+    assert trajectory_still_safe(cmd, 8.0, grid) == (False, "trajectory ended")
+    ahead = values.copy()
+    ahead[14, 4] = OCCUPIED  # x = 7.25 m, y = 2.25 m: on the path, still ahead at 5 s
+    assert trajectory_still_safe(cmd, 5.0, (ahead, np.zeros(2), 0.5)) == (False, "not known-free")
+    behind = values.copy()
+    behind[2, 4] = UNKNOWN  # x = 1.25 m: already passed at 5 s
+    assert trajectory_still_safe(cmd, 5.0, (behind, np.zeros(2), 0.5)) == (True, "")
+    far = Command(time_s=0.0, trajectory_xy_m=traj + [0.0, 9.0], t0_s=1.0, dt_s=0.5)
+    assert trajectory_still_safe(far, 2.0, grid) == (False, "leaves the map window")
+    assert trajectory_still_safe(Command(0.0, v_mps=-0.3), 0.0, grid)[0] is False
+    assert trajectory_still_safe(cmd, 2.0, None) == (False, "no map")
+
+
+def test_runtime_config_is_checked():
+    with pytest.raises(ValueError, match="unknown runtime keys"):
+        RuntimeConfig.from_config({"sensor_timeout": 1.0})
+    with pytest.raises(ValueError, match="sensor_timeout_s"):
+        RuntimeConfig(sensor_timeout_s=float("nan"))
+    with pytest.raises(ValueError, match="decision_budget_s"):
+        RuntimeConfig(decision_budget_s=0.0)
