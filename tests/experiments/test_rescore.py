@@ -1,0 +1,184 @@
+"""experiments/rescore.py: recorded decisions re-scored under many weights in one batched call,
+checked against a NumPy port of the Evaluator (float64 scores, lexsort tie rule)."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from experiments import rescore as rs
+from get_jax.dout.evaluator import (
+    Evaluator,
+    EvaluatorParams,
+    numpy_reference_ranking,
+    numpy_reference_scores,
+    order_from_propositions,
+)
+from get_jax.dout.sequence import synthetic_sequence
+
+T_PER_RUN = 12
+
+
+def _write_run(run_dir: Path, seed: int, weights=rs.PAPER_WEIGHTS) -> dict[str, np.ndarray]:
+    """A fake recorded GET run: a synthetic sequence plus decision records whose D* comes from
+    the real Evaluator under ``weights``; some records are non-reasoning (no dout)."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    seq = synthetic_sequence(seed=seed, num_tasks=1, decisions_per_task=T_PER_RUN)
+    rng = np.random.default_rng(seed)
+    ev = Evaluator(params=EvaluatorParams.create(*weights))
+    lines, used, executed = [], [], []
+    for t in range(seq.num_decisions):
+        d = rng.permutation(11).tolist()
+        s = seq.segments(t)
+        inputs = ev.make_inputs(d, s.obstacle_distance_m, s.cover_area_m2, s.overlap_area_m2,
+                                s.segment_yaw_rad, s.prev_heading_rad)  # fmt: skip
+        e = ev.evaluate(inputs)
+        found = t % 4 != 3
+        seg = int(e.ranking[t % 2]) if found else None  # sometimes the 2nd-ranked segment
+        rec = {
+            "decision": 2 * t,
+            "mode": "reasoning",
+            "dout": {"used_order": d, "propositions": d, "evaluation": e.to_dict()},
+            "local_target": {"found": found, "segment": seg},
+        }
+        lines.append(json.dumps({"decision": 2 * t + 1, "mode": "approach"}))
+        lines.append(json.dumps(rec))
+        used.append(d)
+        executed.append(-1 if seg is None else seg)
+    seq.save(run_dir / f"sequence_{seed}_0.npz")
+    (run_dir / f"decisions_{seed}_0.jsonl").write_text("\n".join(lines) + "\n")
+    return {"used": np.asarray(used), "executed": np.asarray(executed)}
+
+
+def _numpy_metrics(dec: rs.RecordedDecisions, w: np.ndarray, d_safe: float = 1.0) -> np.ndarray:
+    """The module's metrics for one weight vector, from the NumPy port."""
+    x = dict(
+        order=dec.order,
+        obstacle_distance_m=dec.obstacle_distance_m,
+        cover_area_m2=dec.cover_area_m2,
+        overlap_area_m2=dec.overlap_area_m2,
+        segment_yaw_rad=dec.segment_yaw_rad,
+        prev_heading_rad=dec.prev_heading_rad,
+    )
+
+    def top(weights):
+        s = numpy_reference_scores(tuple(weights), d_safe, **x)
+        return s, numpy_reference_ranking(s, dec.order)
+
+    s_w, r_w = top(w)
+    _, r_ref = top(rs.PAPER_WEIGHTS)
+    chosen, ref_top = r_w[:, 0], r_ref[:, 0]
+    t = np.arange(len(chosen))
+    c_s = np.maximum(0.0, d_safe - dec.obstacle_distance_m.astype(np.float64)) ** 2
+    cover = dec.cover_area_m2.astype(np.float64)
+    c_r = np.where(cover > 0, dec.overlap_area_m2 / np.where(cover > 0, cover, 1.0), 0.0)
+    c_d = 1.0 - np.cos(dec.segment_yaw_rad - dec.prev_heading_rad[:, None])
+    ranks = [dec.order[t, chosen]]
+    for c in (c_s, c_r, c_d):
+        ranks.append(np.sum(c < c[t, chosen][:, None], axis=1))
+    pos_ref = np.argmax(r_w == ref_top[:, None], axis=1)
+    has = dec.executed >= 0
+    return np.array(
+        [
+            np.mean(chosen != ref_top),
+            np.mean(chosen == dec.recorded_top),
+            np.mean(chosen[has] == dec.executed[has]),
+            *[np.mean(r) for r in ranks],
+            np.mean(pos_ref),
+        ]
+    )
+
+
+def test_metrics_match_numpy_port_and_reference_reproduces_records(tmp_path: Path) -> None:
+    truth = [_write_run(tmp_path / "sweep" / str(i), seed=i) for i in range(2)]
+    dec = rs.load_decisions([tmp_path / "sweep"])
+    assert dec.num_decisions == 2 * T_PER_RUN and dec.num_segments == 11
+    assert len(dec.sources) == 2
+    np.testing.assert_array_equal(
+        dec.order, order_from_propositions(np.concatenate([t["used"] for t in truth]))
+    )
+    np.testing.assert_array_equal(dec.executed, np.concatenate([t["executed"] for t in truth]))
+
+    weights, kinds = rs.weight_vectors(64, seed=3)
+    assert kinds[:5] == ["paper", "off_order", "off_safety", "off_revisit", "off_turn"]
+    np.testing.assert_array_equal(weights[0], rs.PAPER_WEIGHTS)
+    assert weights[2, 1] == 0 and weights[2, 0] == 2.5
+    res = rs.rescore(dec, weights, kinds)
+    assert res.chunks == 1 and res.metrics.shape == (64, len(rs.METRICS))
+    paper = dict(zip(rs.METRICS, res.metrics[0], strict=True))
+    assert paper["changed_vs_reference"] == 0.0
+    assert paper["agree_recorded"] == 1.0  # the recorded D*_0 reproduced bit for bit
+    assert paper["reference_choice_rank"] == 0.0
+    for i in range(64):
+        np.testing.assert_allclose(
+            res.metrics[i], _numpy_metrics(dec, weights[i]), atol=1e-6, err_msg=kinds[i]
+        )
+
+
+def test_chunked_calls_give_the_same_metrics(tmp_path: Path) -> None:
+    _write_run(tmp_path / "run", seed=5)
+    dec = rs.load_decisions([tmp_path / "run"])
+    weights, kinds = rs.weight_vectors(23, seed=1)
+    whole = rs.rescore(dec, weights, kinds)
+    chunked = rs.rescore(dec, weights, kinds, max_elements=7 * dec.num_decisions * 11)
+    assert chunked.chunks == 4 and chunked.chunk_weights == 7  # 23 -> 4 x 7, last one padded
+    np.testing.assert_array_equal(whole.metrics, chunked.metrics)
+
+
+def test_cli_writes_csv_and_json(tmp_path: Path) -> None:
+    _write_run(tmp_path / "a", seed=0)
+    _write_run(tmp_path / "b", seed=1, weights=(2.5, 0.0, 3.0, 1.5))  # recorded without C_s
+    (tmp_path / "a" / ".hydra").mkdir()
+    (tmp_path / "a" / ".hydra" / "config.yaml").write_text(
+        "evaluator:\n  w_order: 2.5\n  w_safety: 10.0\n  w_revisit: 3.0\n  w_turn: 1.5\n"
+    )
+    out = tmp_path / "out"
+    argv = [str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(out), "--weights", "200"]
+    assert rs.main(argv) == 0
+    rows = list(csv.DictReader((out / "rescore.csv").open()))
+    assert len(rows) == 200 and rows[0]["kind"] == "paper" and rows[5]["kind"] == "dirichlet"
+    assert set(rows[0]) == {"index", "kind", *rs.WEIGHT_NAMES, *rs.METRICS}
+    doc = json.loads((out / "rescore.json").read_text())
+    assert doc["format_version"] == 1 and doc["num_weights"] == 200
+    assert doc["num_decisions"] == 2 * T_PER_RUN
+    assert [r["kind"] for r in doc["named"]] == [
+        "paper", "off_order", "off_safety", "off_revisit", "off_turn",
+    ]  # fmt: skip
+    assert set(doc["metrics"]) == set(rs.METRICS) and set(doc["summary"]) == set(rs.METRICS)
+    assert doc["sources"][0]["recorded_weights"]["w_safety"] == 10.0
+    assert doc["sources"][1]["recorded_weights"] is None
+    assert doc["timing"]["chunks"] == 1 and doc["timing"]["batched_call_ms"] > 0
+    # run b was recorded with C_s off: the off_safety row reproduces its half of the records
+    off_safety = doc["named"][2]
+    assert off_safety["agree_recorded"] >= 0.5
+
+
+def test_grid_sampler_covers_zero_and_twice_the_reference() -> None:
+    w, kinds = rs.weight_vectors(sampler="grid", levels=3)
+    assert len(w) == 5 + 3**4 and kinds[-1] == "grid"
+    assert np.allclose(w[-1], 2 * np.asarray(rs.PAPER_WEIGHTS)) and (w[5] == 0).all()
+
+
+def test_bad_inputs_are_named(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match="no sequence_"):
+        rs.load_decisions([tmp_path])
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        rs.load_decisions([tmp_path / "missing"])
+    _write_run(tmp_path / "r", seed=0)
+    dec_file = tmp_path / "r" / "decisions_0_0.jsonl"
+    lines = dec_file.read_text().splitlines()
+    dec_file.write_text("\n".join(lines[:-2]) + "\n")  # one reasoning record fewer
+    with pytest.raises(ValueError, match="do not belong together"):
+        rs.load_decisions([tmp_path / "r"])
+    dec_file.unlink()
+    with pytest.raises(FileNotFoundError, match="no decision records"):
+        rs.load_decisions([tmp_path / "r"])
+    with pytest.raises(ValueError, match="sampler"):
+        rs.weight_vectors(10, sampler="sobol")
+    with pytest.raises(ValueError, match="reference"):
+        rs.weight_vectors(10, reference=(1.0, float("nan"), 0.0, 0.0))
+    assert rs.main([str(tmp_path / "missing"), "--out", str(tmp_path / "o")]) == 2
