@@ -13,14 +13,16 @@ format_learning: 0.5     # error-rate factor per mandatory feedback received (le
 error_kinds: [no_braces, commas, drop_item, duplicate, out_of_range]
 chars_per_token: 4.0
 prompt: dout_v1
-# Commonsense relevance of visible classes per target; "{instance_prefix}" is replaced by the
-# task instance's prefix in lower case ("A-105" -> "a").
+relevance_floor: 0.02     # relevance spread below this (pixel fraction x relevance) is no preference
+# Commonsense relevance of visible classes per target (keys are the scenes' class names, case
+# does not matter); "{instance_prefix}" is replaced by the task instance's prefix in lower case
+# ("A-105" -> "a"); a key with "*" is a pattern for the classes no plain key names.
 relevance:
   vehicle: {vehicle: 1.0, parking: 0.9, road: 0.5, building: 0.05}
   classroom:
-    "building_sign_{instance_prefix}": 1.0
+    "sign_building_{instance_prefix}": 1.0   # the target's building sign
     door_sign: 0.8
     door: 0.7
     corridor: 0.6
-    building_sign: 0.2
-    building: 0.2
+    walkway: 0.2
+    "sign_building_*": -0.3                  # another building's sign: the target is elsewhere

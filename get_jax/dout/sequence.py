@@ -55,15 +55,15 @@ ARRAY_KEYS = (
 )
 
 CAMPUS_CLASSES = ("road", "sidewalk", "building", "vegetation", "vehicle", "parking", "person")
-BUILDINGS_CLASSES = (
+BUILDINGS_CLASSES = (  # the class names of configs/scene/buildings.yaml the proposer reads
     "corridor",
     "wall",
     "door",
     "door_sign",
-    "building_sign_a",
-    "building_sign_b",
-    "building_sign_c",
-    "building_sign_d",
+    "sign_building_A",
+    "sign_building_B",
+    "sign_building_C",
+    "sign_building_D",
     "stairs",
 )
 

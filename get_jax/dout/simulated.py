@@ -7,7 +7,10 @@ It ranks segments from what the panorama shows, with an LLM's typical weaknesses
   class k in D_i) and a relevance table per target (``relevance`` in config, e.g. vehicle ->
   parking, vehicle, road; classroom -> building sign, corridor, door). A relevance key may hold
   ``{instance_prefix}``, replaced by the task instance's prefix in lower case ("A-105" -> "a"), so
-  the "Building A" sign class ``building_sign_a`` is relevant to classroom A-105.
+  the "Building A" sign class ``sign_building_A`` is relevant to classroom A-105. A key with
+  ``*`` is a pattern (``fnmatch``, case-insensitive) for the classes no plain key names, e.g.
+  ``sign_building_*: -0.3``: another building's sign points away from the target. Negative
+  relevance is allowed.
 - **Poor distance sense.** It sees ``d~_i = d_i * exp(distance_noise * eps)`` (log-normal, so
   "how far" is only roughly known) through the feature ``near_i = exp(-d~_i / 1 m)``.
 - **No exploration history.** It never sees S_cover / S_overlap (the Evaluator's C_r).
@@ -16,8 +19,11 @@ It ranks segments from what the panorama shows, with an LLM's typical weaknesses
   index).
 
 Its score of segment ``i`` is ``s_i = w . z_i + noise`` over per-decision standardised features
-``z = (rel, near, turn)`` with ``turn_i = 1 - cos(2 pi (i - c) / N)`` (it knows the segment
-geometry from the prompt); it lists segments by ascending ``s``. Initial weights ``w0`` rank by
+``z = (rel, near, turn)`` (relevance is centred and divided by ``max(std, relevance_floor)``:
+a panorama where every direction shows about the same relevant pixel fraction gives no
+preference, instead of magnifying small differences into a strong one) with
+``turn_i = 1 - cos(2 pi (i - c) / N)`` (it knows the segment geometry from the prompt); it
+lists segments by ascending ``s``. Initial weights ``w0`` rank by
 relevance with a slight preference for the heading.
 
 Initial weights ``w0`` slightly favour turning (an LLM tends to propose course corrections and
@@ -37,6 +43,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import fnmatch
 import time
 from collections.abc import Mapping
 from typing import Any
@@ -50,12 +57,12 @@ from get_jax.dout.protocol import FeedbackMemory, ProposerObservation, ProposerR
 DEFAULT_RELEVANCE: dict[str, dict[str, float]] = {
     "vehicle": {"vehicle": 1.0, "parking": 0.9, "road": 0.5, "building": 0.05},
     "classroom": {
-        "building_sign_{instance_prefix}": 1.0,
+        "sign_building_{instance_prefix}": 1.0,
         "door_sign": 0.8,
         "door": 0.7,
         "corridor": 0.6,
-        "building_sign": 0.2,
-        "building": 0.2,
+        "sign_building_*": -0.3,
+        "walkway": 0.2,
     },
 }
 
@@ -76,6 +83,9 @@ class SimulatedProposerConfig:
     format_learning: float = 0.5  # error rate multiplier per mandatory feedback received
     error_kinds: tuple[str, ...] = ERROR_KINDS
     relevance: Mapping[str, Mapping[str, float]] | None = None  # target -> class -> relevance
+    relevance_floor: float = (
+        0.02  # relevance spread (pixel fraction x relevance) below this is noise
+    )
     prompt: str = "dout_v1"  # prompt template name (for tokens and the cassette key)
     chars_per_token: float = 4.0  # token estimate of the prompt and reply
 
@@ -126,13 +136,26 @@ class SimulatedProposer:
         table = self.relevance.get(task.target, {})
         prefix = (task.instance or "").split("-")[0].strip().lower()
         resolved: dict[str, float] = {}
+        patterns: list[tuple[str, float]] = []
         for key, val in table.items():
             if "{instance_prefix}" in key:
                 if not prefix:
                     continue
                 key = key.replace("{instance_prefix}", prefix)
-            resolved[key.lower()] = max(float(val), resolved.get(key.lower(), 0.0))
-        return np.array([resolved.get(c.lower(), 0.0) for c in class_names], np.float64)
+            key = key.lower()
+            if "*" in key or "?" in key:
+                patterns.append((key, float(val)))
+            else:
+                resolved[key] = max(float(val), resolved.get(key, -np.inf))
+        out = []
+        for c in class_names:
+            c = c.lower()
+            if c in resolved:
+                out.append(resolved[c])
+                continue
+            hits = [v for pat, v in patterns if fnmatch.fnmatchcase(c, pat)]
+            out.append(max(hits) if hits else 0.0)
+        return np.array(out, np.float64)
 
     def features(self, task: Task, obs: ProposerObservation, noise: bool = True) -> np.ndarray:
         """(N, 3) standardised (rel, near, turn) as this proposer perceives them (draws distance
@@ -157,7 +180,8 @@ class SimulatedProposer:
             near = np.zeros(n)
         c = (n - 1) / 2
         turn = 1.0 - np.cos(2 * np.pi * (np.arange(n) - c) / n)
-        return np.stack([_standardise(rel), _standardise(near), _standardise(turn)], axis=1)
+        rel = (rel - rel.mean()) / max(float(rel.std()), self.config.relevance_floor)
+        return np.stack([rel, _standardise(near), _standardise(turn)], axis=1)
 
     def ranking(self, task: Task, obs: ProposerObservation) -> list[int]:
         """The current rule's noise-free list D for ``obs`` (draws no random numbers; for probes

@@ -1,6 +1,7 @@
 from pathlib import Path
 
 import numpy as np
+import pytest
 from omegaconf import OmegaConf
 
 from get_jax.dout.evaluator import Evaluator
@@ -59,9 +60,44 @@ def test_relevance_table_drives_the_first_choice():
     assert "{D8;" in r.text
     rel = p.relevance_vector(
         Task("classroom", "Find classroom A-105.", "A-105"),
-        ("building_sign_a", "building_sign_b", "door"),
+        ("sign_building_A", "sign_building_B", "door", "wall"),
     )
-    assert rel.tolist() == [1.0, 0.0, 0.7]
+    assert rel.tolist() == [1.0, -0.3, 0.7, 0.0]  # another building's sign is a pattern match
+
+
+def test_near_uniform_relevance_gives_no_preference():
+    """Relevance differences below relevance_floor are not magnified into a strong choice."""
+    p = SimulatedProposer(SimulatedProposerConfig(score_noise=0.0, format_error_rate=0.0))
+    from get_jax.dout.protocol import ProposerObservation
+
+    names = ("road", "vehicle")
+    hist = np.zeros((11, 2), np.float32)
+    hist[:, 0] = 1.0
+    hist[3, 1] = 0.001  # one vehicle pixel in a thousand
+    obs = ProposerObservation(11, class_histogram=hist, class_names=names)
+    z = p.features(Task("vehicle", "Find the target vehicle."), obs, noise=False)
+    assert np.abs(z[:, 0]).max() < 0.5
+    hist[3, 1] = 0.3
+    z = p.features(Task("vehicle", "Find the target vehicle."), obs, noise=False)
+    assert z[3, 0] > 3.0
+
+
+@pytest.mark.parametrize("scene", ["campus", "buildings"])
+def test_every_relevance_key_names_a_class_of_its_scene(scene):
+    """The default relevance table speaks the scenes' class names (a misspelt key is silently
+    irrelevant, so check it against configs/scene/<scene>.yaml)."""
+    import fnmatch
+
+    import yaml
+
+    root = Path(__file__).resolve().parents[2] / "configs"
+    spec = yaml.safe_load((root / "scene" / f"{scene}.yaml").read_text())
+    classes = [c.lower() for c in spec["class_names"]]
+    prop = yaml.safe_load((root / "proposer" / "simulated.yaml").read_text())
+    target = {"vehicle": "vehicle", "door": "classroom"}[spec["target_class"]]
+    for key in prop["relevance"][target]:
+        key = key.replace("{instance_prefix}", "a").lower()
+        assert any(fnmatch.fnmatchcase(c, key) for c in classes), (scene, key)
 
 
 def test_learning_on_rises_and_settles_learning_off_does_not():
