@@ -497,11 +497,11 @@ def _cells(runs: list[RunData]) -> dict[tuple[str, str, str], list[RunData]]:
 
 
 def _cell_status(runs: list[RunData], n: int, what: str) -> str:
-    notes = sorted({r.status for r in runs if r.status != "ok"})
+    notes = sorted({r.status.split(": ", 1)[-1] for r in runs if r.status != "ok"})
     if n == 0:
         return f"missing: no {what}" + (f" ({'; '.join(notes)})" if notes else "")
     if notes:
-        return "partial: " + "; ".join(x.split(": ", 1)[-1] for x in notes)
+        return "partial: " + "; ".join(notes)
     return "ok"
 
 
@@ -670,7 +670,7 @@ def table_ablation(runs: list[RunData]) -> list[dict[str, Any]]:
     for (sweep, scene, method, weights), rs in sorted(groups.items()):
         eps = [e for r in rs for e in r.episodes]
         pm, ps, _ = _stats(e["path_length_m"] for e in eps)
-        tm, _, _ = _stats(e["time_s"] for e in eps)
+        tm, ts, _ = _stats(e["time_s"] for e in eps)
         rows.append(
             {
                 "sweep": sweep,
@@ -683,6 +683,7 @@ def table_ablation(runs: list[RunData]) -> list[dict[str, Any]]:
                 "path_length_avg_m": pm,
                 "path_length_std_m": ps,
                 "time_avg_s": tm,
+                "time_std_s": ts,
                 "spl": _stats(e["spl"] for e in eps)[0],
                 "status": _cell_status(rs, len(eps), "episodes"),
             }
@@ -776,6 +777,7 @@ def plot_bars(rows: list[dict[str, Any]]) -> bytes | None:
         ax.set_ylabel(f"{key.replace('_', ' ')} ({unit})")
         ax.set_title(f"first-time search: {key.replace('_', ' ')}")
     axes[0].legend(fontsize=7)
+    fig.tight_layout()
     return _png(fig)
 
 

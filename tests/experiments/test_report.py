@@ -1,0 +1,196 @@
+"""experiments/report.py on small real results (tests/experiments/conftest.py): the tables'
+numbers against a direct computation from the JSONL files, missing / partial runs reported, bad
+files named, the command line."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from experiments.report import TIMING_KEYS, build_report
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _episodes(folder: Path) -> list[dict]:
+    return [json.loads(x) for x in (folder / "episodes.jsonl").read_text().splitlines()]
+
+
+def _row(rows: list[dict], **match) -> dict:
+    (row,) = [r for r in rows if all(r[k] == v for k, v in match.items())]
+    return row
+
+
+def _check(row: dict, eps: list[dict], prefix: str = "") -> None:
+    path = np.array([e["path_length_m"] for e in eps])
+    time = np.array([e["time_s"] for e in eps])
+    assert row[f"{prefix}episodes"] == len(eps) > 0
+    assert row[f"{prefix}path_length_avg_m"] == pytest.approx(path.mean())
+    assert row[f"{prefix}path_length_std_m"] == pytest.approx(path.std())
+    assert row[f"{prefix}time_avg_s"] == pytest.approx(time.mean())
+    assert row[f"{prefix}time_std_s"] == pytest.approx(time.std())
+    assert row[f"{prefix}success_rate"] == pytest.approx(np.mean([e["success"] for e in eps]))
+
+
+def _copy(results: Path, tmp_path: Path) -> Path:
+    dst = tmp_path / "results"
+    shutil.copytree(results, dst)
+    return dst
+
+
+def test_tables_match_a_direct_computation_from_the_jsonl(results: Path, tmp_path: Path) -> None:
+    rep = build_report([results], tmp_path / "out")
+    assert not rep.problems, rep.problems
+    t1 = rep.tables["table1_first_search"]
+    get_same = _episodes(results / "single" / "get_same")
+    fn = _episodes(results / "single" / "fn_changed")
+    assert len(get_same) == len(fn) == 2
+    # Table 1: episode index 0 only, per method; the sweep's jobs are their own variants.
+    _check(_row(t1, method="get", variant=""), [e for e in get_same if e["episode"] == 0])
+    _check(_row(t1, method="frontier_nearest", variant=""), [fn[0]])
+    for job, w in (("0", "0"), ("1", "1.5")):
+        row = _row(t1, method="get", variant=f"evaluator.w_turn={w}")
+        _check(row, _episodes(results / "ablation" / job))
+        assert row["spl"] == pytest.approx(_episodes(results / "ablation" / job)[0]["spl"])
+    assert {r["status"] for r in t1} == {"ok"}
+    # Table 2: index >= 1, same task (GET) and changed task (frontier_nearest, run.change_task).
+    t2 = rep.tables["table2_repeated_search"]
+    assert {(r["method"], r["variant"]) for r in t2} == {("get", ""), ("frontier_nearest", "")}
+    _check(_row(t2, method="get"), [get_same[1]], "same_")
+    assert _row(t2, method="get")["changed_episodes"] == 0
+    _check(_row(t2, method="frontier_nearest"), [fn[1]], "changed_")
+    assert _row(t2, method="frontier_nearest")["status"].startswith("partial: no same-task")
+    # Table 3: each module's mean over the decisions that timed it, first 3 values of the run
+    # left out (compilation) except the model's.
+    t3 = rep.tables["table3_module_timing"]
+    folder = results / "single" / "get_same"
+    decs = [
+        json.loads(x)["wall_ms"]
+        for k in (0, 1)
+        for x in (folder / f"decisions_0_{k}.jsonl").read_text().splitlines()
+    ]
+    row = _row(t3, method="get", variant="")
+    assert row["decisions"] == len(decs) == sum(e["decisions"] for e in get_same)
+    for key in TIMING_KEYS:
+        vals = [d[key] for d in decs if key in d]
+        vals = vals if key == "model_ms" else vals[3:]
+        if vals:
+            assert row[key] == pytest.approx(np.mean(vals)), key
+        else:
+            assert row[key] is None, key
+    assert row["label_points_ms"] is not None and row["model_ms"] is not None
+    # The CSV holds the same numbers; the Markdown shows them.
+    with (tmp_path / "out" / "table1_first_search.csv").open() as f:
+        csv_rows = list(csv.DictReader(f))
+    assert len(csv_rows) == len(t1) and "status" in csv_rows[0]
+    got = {(r["method"], r["variant"]): float(r["path_length_avg_m"]) for r in csv_rows}
+    assert got == pytest.approx({(r["method"], r["variant"]): r["path_length_avg_m"] for r in t1})
+    md = (tmp_path / "out" / "report.md").read_text()
+    assert f"{_row(t1, method='get', variant='')['path_length_avg_m']:.2f}" in md
+    assert "Nothing missing" in md
+
+
+def test_ablation_learning_tables_and_plots(results: Path, tmp_path: Path) -> None:
+    rep = build_report([results / "ablation", results / "learning"], tmp_path / "out")
+    ab = rep.tables["ablation"]
+    assert [r["setting"] for r in ab] == ["evaluator.w_turn=0", "evaluator.w_turn=1.5"]
+    for r, job in zip(ab, ("0", "1"), strict=True):
+        _check(r, _episodes(results / "ablation" / job))
+    learn = rep.tables["learning"]
+    summary = json.loads((results / "learning" / "summary.json").read_text())
+    on = _row(learn, variant="learning_on")
+    assert on["tau_last_fifth"] == summary["curves"]["learning_on"]["tau_last_fifth"]
+    assert on["tasks_to_convergence"] == summary["tasks_to_convergence"]["dout_learning_on"]
+    for name in ("bars_first_search", "ablation_heatmap", "learning_curves", "calls_per_task"):
+        assert rep.files[name].read_bytes()[:4] == b"\x89PNG", name
+    assert not list((tmp_path / "out").glob(".*.tmp"))  # atomic writes left no temporaries
+
+
+def test_missing_and_partial_runs_are_reported(results: Path, tmp_path: Path) -> None:
+    res = _copy(results, tmp_path)
+    job1 = res / "ablation" / "1"
+    for p in job1.iterdir():  # the job ran but left no results
+        if p.is_file():
+            p.unlink()
+    shutil.rmtree(res / "ablation" / "0")  # the sweep asked for it; no folder at all
+    lines = (res / "single" / "get_same" / "episodes.jsonl").read_text().splitlines()
+    (res / "single" / "get_same" / "episodes.jsonl").write_text(lines[0] + "\n")
+    (res / "single" / "fn_changed" / "summary.json").unlink()  # unfinished run
+    rep = build_report([res], tmp_path / "out")
+    probs = {(p.kind, p.path): p.message for p in rep.problems}
+    assert "no episodes.jsonl" in probs[("missing", str(job1.resolve()))]
+    assert "evaluator.w_turn=0" in probs[("missing", str((res / "ablation").resolve()))]
+    get_same = str((res / "single" / "get_same").resolve())
+    assert "1 readable records, summary.json says 2" in probs[("partial", get_same)]
+    fn = str((res / "single" / "fn_changed").resolve())
+    assert "did not finish" in probs[("partial", fn)]
+    ab = {r["setting"]: r for r in rep.tables["ablation"]}
+    assert ab["evaluator.w_turn=1.5"]["status"].startswith("missing")
+    assert ab["evaluator.w_turn=0"]["status"] == "missing: no episodes (no job folder)"
+    t1 = rep.tables["table1_first_search"]
+    assert _row(t1, method="get", variant="")["status"].startswith("partial")
+    assert _row(t1, variant="evaluator.w_turn=1.5")["episodes"] == 0
+    md = rep.markdown.split("## Missing / partial")[1]
+    assert str(job1.resolve()) in md and "no job folder" in md
+    text = (tmp_path / "out" / "problems.csv").read_text()
+    assert "no job folder" in text and "did not finish" in text
+
+
+def test_a_method_scene_cell_without_data_is_a_row_that_says_so(results: Path, tmp_path: Path):
+    res = _copy(results, tmp_path)
+    fn = res / "single" / "fn_changed"
+    for name in ("episodes.jsonl", "summary.json"):  # pretend this run was in the campus
+        (fn / name).write_text((fn / name).read_text().replace('"small"', '"campus"'))
+    rep = build_report([res / "single"], tmp_path / "out")
+    t1 = rep.tables["table1_first_search"]
+    assert {(r["scene"], r["method"]) for r in t1} == {
+        (s, m) for s in ("campus", "small") for m in ("get", "frontier_nearest")
+    }
+    empty = _row(t1, scene="campus", method="get")
+    assert empty["episodes"] == 0 and empty["path_length_avg_m"] is None
+    assert empty["status"] == "missing: no first-time episodes"
+    assert any(p.kind == "no data" and p.path == "campus/get" for p in rep.problems)
+
+
+def test_bad_files_are_named_and_the_rest_still_builds(results: Path, tmp_path: Path) -> None:
+    res = _copy(results, tmp_path)
+    bad_summary = res / "single" / "get_same" / "summary.json"
+    bad_summary.write_text("{not json")
+    eps = res / "single" / "fn_changed" / "episodes.jsonl"
+    eps.write_text(eps.read_text() + "garbage\n" + json.dumps({"success": True}) + "\n")
+    bad_yaml = res / "ablation" / "multirun.yaml"
+    bad_yaml.write_text("hydra: [unclosed\n")
+    bad_csv_dir = res / "learning"
+    (bad_csv_dir / "learning_curve.csv").write_text("a,b\n1,2\n")
+    rep = build_report([res], tmp_path / "out")
+    msgs = {p.path: p.message for p in rep.problems if p.kind == "bad file"}
+    assert "unreadable JSON" in msgs[str(bad_summary)]
+    assert msgs[f"{eps}:3"].startswith("line 3: unreadable JSON")
+    assert "not an episode record" in msgs[f"{eps}:4"]
+    assert "unreadable YAML" in msgs[str(bad_yaml)]
+    assert "no cosine_similarity" in msgs[str(bad_csv_dir / "learning_curve.csv")]
+    t1 = rep.tables["table1_first_search"]
+    assert _row(t1, method="frontier_nearest", variant="")["episodes"] == 1
+    assert _row(t1, method="get", variant="")["episodes"] == 1  # episodes.jsonl still read
+    # the sweep's jobs are still read (their variants now come from the jobs' overrides)
+    assert len(rep.tables["ablation"]) == 2
+    assert str(bad_summary) in rep.markdown
+
+
+def test_command_line(results: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "experiments.report", str(results / "single"), "--out", str(out)]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert f"report: {out / 'report.md'}" in proc.stdout
+    assert (out / "table2_repeated_search.csv").is_file()
+    cmd = [sys.executable, "-m", "experiments.report", str(tmp_path / "nowhere"), "--out", str(out)]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1 and "nowhere: not a folder" in proc.stderr
