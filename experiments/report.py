@@ -14,7 +14,8 @@ and reads:
   jobs are grouped by the keys the sweep varies; jobs the sweep asked for but that left no folder
   are reported;
 - ``experiments/dout_learning.py`` folders (``summary.json``, ``learning_curve.csv``,
-  ``calls_per_task.csv``).
+  ``calls_per_task.csv``), also as multirun jobs (the swept proposer profile is kept);
+- ``experiments/rescore.py`` outputs (``rescore.json`` format_version 1, ``rescore.csv``).
 
 Outputs in ``out_dir`` (all written atomically, :mod:`get_jax.io`):
 
@@ -29,13 +30,19 @@ Outputs in ``out_dir`` (all written atomically, :mod:`get_jax.io`):
 - ``ablation.csv`` / ``ablation_heatmap.png``: success and path per setting of the swept
   evaluator weights (λ1 ``w_order``, λ2 ``w_safety``, λ3 ``w_revisit``, λ4 ``w_turn``);
 - ``learning.csv``, ``learning_curves.png``, ``calls_per_task.png``: DoUT learning folders;
+- ``rescore.csv`` / ``rescore_weights.png``: re-scored decisions: the paper and term-off weight
+  rows and the range over all W vectors; the change of the chosen direction against each
+  term's relative weight;
 - ``bars_first_search.png``: path length and time per method and scene, error bars = std;
 - ``problems.csv``: every missing, partial or unreadable input, naming the file.
 
 Every table CSV has a ``status`` column (``ok``, ``partial: ...`` or ``missing: ...``): a cell
 without data is a row that says so, never a dropped row. Standard deviations are population
 std (``ddof=0``), as in ``runner.summarise``. Runs with the same scene, method and variant (the
-swept keys other than method / scene / seeds) are pooled.
+swept keys other than method / scene / seeds) are pooled. Table 1 takes the first episode
+(index 0) of every run, counting one first-time episode per seed and start once (runs with
+``run.episodes == 1`` first): a first-time search of a repeated run is the same search as the
+first-search run of that seed.
 """
 
 from __future__ import annotations
@@ -62,8 +69,10 @@ __all__ = [
     "METHOD_LABELS",
     "SCENE_LABELS",
     "TIMING_KEYS",
+    "LearningData",
     "Problem",
     "Report",
+    "RescoreData",
     "RunData",
     "build_report",
     "load_runs",
@@ -138,6 +147,21 @@ class LearningData:
     summary: dict[str, Any]  # summary.json
     curve: list[dict[str, str]]  # learning_curve.csv rows
     calls: list[dict[str, str]]  # calls_per_task.csv rows
+    swept: dict[str, str] = field(default_factory=dict)  # multirun job: the swept keys' values
+
+    @property
+    def label(self) -> str:
+        """The swept setting (``k=v,...``) or the folder name."""
+        return ",".join(f"{k}={v}" for k, v in sorted(self.swept.items())) or self.path.name
+
+
+@dataclass
+class RescoreData:
+    """One ``experiments/rescore.py`` output folder."""
+
+    path: Path  # the folder
+    meta: dict[str, Any]  # rescore.json
+    rows: list[dict[str, str]]  # rescore.csv rows (one per weight vector)
 
 
 @dataclass
@@ -147,6 +171,7 @@ class Report:
     out_dir: Path  # where the files are
     runs: list[RunData]  # search runs read
     learning: list[LearningData]  # dout_learning folders read
+    rescore: list[RescoreData]  # rescore folders read
     tables: dict[str, list[dict[str, Any]]]  # table name -> rows (as in the CSVs)
     problems: list[Problem]  # missing / partial / unreadable inputs
     files: dict[str, Path]  # output name -> path
@@ -346,6 +371,34 @@ def _load_learning(folder: Path, problems: list[Problem]) -> LearningData | None
     return LearningData(folder, sm or {}, curve or [], calls or [])
 
 
+RESCORE_NEEDS = ("kind", "w_order", "w_safety", "w_revisit", "w_turn", "changed_vs_reference")
+
+
+def _load_rescore(folder: Path, problems: list[Problem]) -> RescoreData | None:
+    meta = _read_json(folder / "rescore.json", problems)
+    if meta is None:
+        return None
+    if not isinstance(meta, dict) or meta.get("format_version") != 1:
+        got = meta.get("format_version") if isinstance(meta, dict) else type(meta).__name__
+        msg = f"not a rescore.json of format_version 1 (got {got!r})"
+        problems.append(Problem(str(folder / "rescore.json"), "bad file", msg))
+        return None
+    rows: list[dict[str, str]] = []
+    if (folder / "rescore.csv").is_file():
+        rows = _read_csv(folder / "rescore.csv", problems) or []
+        if rows and not set(RESCORE_NEEDS) <= set(rows[0]):
+            lacking = ", ".join(k for k in RESCORE_NEEDS if k not in rows[0])
+            problems.append(Problem(str(folder / "rescore.csv"), "bad file", f"no {lacking}"))
+            rows = []
+    else:
+        problems.append(Problem(str(folder), "partial", "no rescore.csv (only the named rows)"))
+    n = meta.get("num_weights")
+    if rows and isinstance(n, int) and len(rows) != n:
+        msg = f"rescore.csv has {len(rows)} rows, rescore.json says {n} weight vectors"
+        problems.append(Problem(str(folder), "partial", msg))
+    return RescoreData(folder, meta, rows)
+
+
 def _walk(root: Path) -> Iterable[tuple[Path, set[str], set[str]]]:
     for dirpath, dirnames, filenames in os.walk(root):
         dirnames[:] = sorted(
@@ -356,11 +409,13 @@ def _walk(root: Path) -> Iterable[tuple[Path, set[str], set[str]]]:
 
 def load_runs(
     paths: Sequence[str | os.PathLike[str]],
-) -> tuple[list[RunData], list[LearningData], list[Problem]]:
-    """Find and read every search run, multirun job and DoUT learning folder under ``paths``."""
+) -> tuple[list[RunData], list[LearningData], list[RescoreData], list[Problem]]:
+    """Find and read every search run, multirun job, DoUT learning and rescore folder under
+    ``paths``: ``(runs, learning, rescore, problems)``."""
     problems: list[Problem] = []
     runs: list[RunData] = []
     learning: list[LearningData] = []
+    rescore: list[RescoreData] = []
     seen: set[Path] = set()
     for p in paths:
         root = Path(p)
@@ -372,7 +427,13 @@ def load_runs(
             folder = folder.resolve()
             if folder in seen:
                 continue
-            if "multirun.yaml" in files:
+            if "rescore.json" in files:
+                seen.add(folder)
+                rs = _load_rescore(folder, problems)
+                if rs is not None:
+                    rescore.append(rs)
+                found += 1
+            elif "multirun.yaml" in files:
                 seen.add(folder)
                 found += _load_multirun(folder, runs, learning, problems, seen)
             elif _is_learning(folder, files):
@@ -386,8 +447,9 @@ def load_runs(
                 runs.append(_load_run(folder, problems))
                 found += 1
         if not found:
-            problems.append(Problem(str(root), "no data", "no run, multirun or learning folder"))
-    return runs, learning, problems
+            msg = "no run, multirun, learning or rescore folder"
+            problems.append(Problem(str(root), "no data", msg))
+    return runs, learning, rescore, problems
 
 
 def _load_multirun(
@@ -397,9 +459,12 @@ def _load_multirun(
     problems: list[Problem],
     seen: set[Path],
 ) -> int:
+    """Read a multirun folder's jobs (search or learning); a job the sweep asked for without a
+    folder is reported (and, for search sweeps, kept as an empty "missing" run)."""
     mr = _read_yaml(sweep / "multirun.yaml", problems)
     expected = _expected_jobs(mr) if isinstance(mr, dict) else None
     jobs: list[RunData] = []
+    learn_jobs: list[tuple[LearningData, dict[str, str]]] = []
     for folder, files, _dirs in _walk(sweep):
         if folder == sweep or not (folder / ".hydra" / "overrides.yaml").is_file():
             continue
@@ -407,30 +472,38 @@ def _load_multirun(
         if _is_learning(folder, files):
             data = _load_learning(folder, problems)
             if data is not None:
-                learning.append(data)
+                ovs = _read_yaml(folder / ".hydra" / "overrides.yaml", problems) or []
+                try:
+                    learn_jobs.append((data, _parse_overrides(ovs)))
+                except Exception:  # noqa: BLE001 - unparsable overrides: no setting shown
+                    learn_jobs.append((data, {}))
             continue
         jobs.append(_load_run(folder, problems))
-    job_keys = [j.overrides for j in jobs]
-    if expected is not None:
-        swept = sorted({k for e in expected for k in e if len({x.get(k) for x in expected}) > 1})
-    else:
-        swept = sorted({k for o in job_keys for k in o if len({x.get(k) for x in job_keys}) > 1})
+    all_keys = [j.overrides for j in jobs] + [o for _, o in learn_jobs]
+    src = expected if expected is not None else all_keys
+    swept = sorted({k for e in src for k in e if len({x.get(k) for x in src}) > 1})
     for j in jobs:
         j.sweep = sweep
         j.swept = {k: j.overrides.get(k, "") for k in swept}
+    for data, o in learn_jobs:
+        data.swept = {k: o.get(k, "") for k in swept}
+        learning.append(data)
     if expected is not None:
-        have = [{k: o.get(k) for k in swept} for o in job_keys]
+        have = [{k: o.get(k) for k in swept} for o in all_keys]
         for e in expected:
             want = {k: e.get(k) for k in swept}
-            if want not in have:
-                desc = ", ".join(f"{k}={v}" for k, v in want.items())
-                problems.append(Problem(str(sweep), "missing", f"job {desc}: no job folder"))
-                ghost = RunData(path=sweep / "<missing job>", overrides=e, sweep=sweep)
-                ghost.swept = want
-                ghost.status = "missing: no job folder"
-                jobs.append(ghost)
+            if want in have:
+                continue
+            desc = ", ".join(f"{k}={v}" for k, v in want.items())
+            problems.append(Problem(str(sweep), "missing", f"job {desc}: no job folder"))
+            if learn_jobs and not jobs:
+                continue
+            ghost = RunData(path=sweep / "<missing job>", overrides=e, sweep=sweep)
+            ghost.swept = want
+            ghost.status = "missing: no job folder"
+            jobs.append(ghost)
     runs.extend(jobs)
-    return max(1, len(jobs))
+    return max(1, len(jobs) + len(learn_jobs))
 
 
 # ------------------------------------------------------------------------------- tables
@@ -509,7 +582,18 @@ def table_first_search(runs: list[RunData]) -> list[dict[str, Any]]:
     """Paper Table 1: one row per (scene, method, variant) over first-time (index 0) episodes."""
     rows = []
     for (scene, method, variant), rs in _cells(runs).items():
-        eps = [e for r in rs for e in r.episodes if int(e["episode"]) == 0]
+        eps, keys, dup = [], set(), 0
+        for r in sorted(rs, key=_is_repeated):  # first-search runs first
+            for e in r.episodes:
+                if int(e["episode"]) != 0:
+                    continue
+                start = tuple(round(float(x), 3) for x in e.get("start_pose") or ())
+                key = (e.get("seed"), e.get("task"), start)
+                if key in keys:
+                    dup += 1
+                    continue
+                keys.add(key)
+                eps.append(e)
         pm, ps, _ = _stats(e["path_length_m"] for e in eps)
         tm, ts, _ = _stats(e["time_s"] for e in eps)
         expected = [r.expected_episodes for r in rs]
@@ -527,6 +611,7 @@ def table_first_search(runs: list[RunData]) -> list[dict[str, Any]]:
                 "spl": _stats(e["spl"] for e in eps)[0],
                 "runs": len([r for r in rs if not r.status.startswith("missing: no job")]),
                 "expected_runs_episodes": sum(x for x in expected if x) if all(expected) else None,
+                "duplicates_left_out": dup,
                 "status": _cell_status(rs, len(eps), "first-time episodes"),
             }
         )
@@ -704,6 +789,7 @@ def table_learning(learning: list[LearningData]) -> list[dict[str, Any]]:
             rows.append(
                 {
                     "folder": str(ld.path),
+                    "setting": ld.label,
                     "proposer": (ld.summary.get("proposer") or {}).get("name"),
                     "variant": v,
                     "cosine_first_fifth": c.get("cosine_first_fifth"),
@@ -717,6 +803,33 @@ def table_learning(learning: list[LearningData]) -> list[dict[str, Any]]:
                     "status": "ok" if c else "partial: no summary.json curves",
                 }
             )
+    return rows
+
+
+RESCORE_METRICS = ("changed_vs_reference", "agree_recorded", "agree_executed",
+                   "mean_rank_order", "mean_rank_safety", "mean_rank_revisit", "mean_rank_turn",
+                   "reference_choice_rank")  # fmt: skip
+WEIGHTS = ("w_order", "w_safety", "w_revisit", "w_turn")
+
+
+def table_rescore(rescore: list[RescoreData]) -> list[dict[str, Any]]:
+    """Re-scored decisions: the paper and term-off rows of each rescore folder, then the
+    min / mean / max of every metric over all its weight vectors."""
+    rows = []
+    for rd in rescore:
+        base = {"folder": str(rd.path), "decisions": rd.meta.get("num_decisions"),
+                "weights": rd.meta.get("num_weights")}  # fmt: skip
+        for named in rd.meta.get("named") or []:
+            row = {**base, "kind": named.get("kind")}
+            row.update({k: named.get(k) for k in (*WEIGHTS, *RESCORE_METRICS)})
+            rows.append({**row, "status": "ok"})
+        summ = rd.meta.get("summary") or {}
+        for stat in ("min", "mean", "max"):
+            row = {**base, "kind": f"{stat} over all weights", **dict.fromkeys(WEIGHTS)}
+            row.update({k: (summ.get(k) or {}).get(stat) for k in RESCORE_METRICS})
+            rows.append({**row, "status": "ok" if summ else "partial: no summary"})
+        if not rd.meta.get("named") and not summ:
+            rows.append({**base, "kind": None, "status": "missing: no named rows or summary"})
     return rows
 
 
@@ -812,7 +925,7 @@ def plot_learning(
                 t = np.array([_num(r["decision"]) for r in rs])
                 for ax, key in zip(axes, ("cosine_similarity", "kendall_tau"), strict=True):
                     y = _rolling(np.array([_num(r[key]) for r in rs]), smooth)
-                    lbl = f"{v}" if len(learning) == 1 else f"{ld.path.name}: {v}"
+                    lbl = f"{v}" if len(learning) == 1 else f"{ld.label}: {v}"
                     ax.plot(t, y, label=lbl)
         for ax, key in zip(axes, ("cosine similarity", "Kendall's tau"), strict=True):
             ax.set_xlabel("decision")
@@ -825,13 +938,34 @@ def plot_learning(
             cols = [c for c in ld.calls[0] if c != "task"] if ld.calls else []
             t = np.array([_num(r["task"]) for r in ld.calls])
             for c in cols:
-                lbl = c if len(learning) == 1 else f"{ld.path.name}: {c}"
+                lbl = c if len(learning) == 1 else f"{ld.label}: {c}"
                 ax.plot(t, [_num(r[c]) for r in ld.calls], marker="o", ms=3, label=lbl)
         ax.set_xlabel("task")
         ax.set_ylabel("model calls per decision")
         ax.legend(fontsize=7)
         calls = _png(fig)
     return curves, calls
+
+
+def plot_rescore(rescore: list[RescoreData]) -> bytes | None:
+    """``changed_vs_reference`` of every weight vector against each term's relative weight
+    (w_i / sum w): which criterion moves the chosen direction."""
+    pts = [r for rd in rescore for r in rd.rows]
+    if not pts:
+        return None
+    w = np.array([[_num(r[k]) for k in WEIGHTS] for r in pts])
+    rel = w / np.maximum(w.sum(axis=1, keepdims=True), 1e-12)
+    y = np.array([_num(r["changed_vs_reference"]) for r in pts])
+    named = np.array([r.get("kind") not in ("dirichlet", "grid") for r in pts])
+    fig, axes = _figure(1, 4, figsize=(12, 3.0), sharey=True)
+    for j, ax in enumerate(axes):
+        ax.scatter(rel[~named, j], y[~named], s=3, alpha=0.3, label="sampled")
+        ax.scatter(rel[named, j], y[named], s=25, c="r", marker="x", label="paper / term off")
+        ax.set_xlabel(f"{WEIGHTS[j]} / sum")
+    axes[0].set_ylabel("changed vs paper weights")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    return _png(fig)
 
 
 def plot_ablation(rows: list[dict[str, Any]]) -> bytes | None:
@@ -974,14 +1108,28 @@ def _md_ablation(rows: list[dict[str, Any]]) -> str:
     return _md_table(header, body)
 
 
+def _md_rescore(rows: list[dict[str, Any]]) -> str:
+    if not rows:
+        return "_No rescore outputs in the inputs._"
+    header = ["Folder", "Kind", *WEIGHTS, "changed vs paper", "agree recorded",
+              "agree executed", "ref. choice rank", "decisions", "Status"]  # fmt: skip
+    body = [
+        [Path(r["folder"]).name, r["kind"], *[r.get(k) for k in WEIGHTS],
+         r.get("changed_vs_reference"), r.get("agree_recorded"), r.get("agree_executed"),
+         r.get("reference_choice_rank"), r["decisions"], r["status"]]
+        for r in rows
+    ]  # fmt: skip
+    return _md_table(header, body)
+
+
 def _md_learning(rows: list[dict[str, Any]]) -> str:
     if not rows:
         return "_No DoUT learning folders in the inputs._"
-    header = ["Folder", "Proposer", "Variant", "cos first 1/5", "cos last 1/5", "tau first 1/5",
+    header = ["Setting", "Proposer", "Variant", "cos first 1/5", "cos last 1/5", "tau first 1/5",
               "tau last 1/5", "calls last 1/5", "tasks to conv.", "DoT calls", "DoT tasks",
               "Status"]  # fmt: skip
     body = [
-        [Path(r["folder"]).name, r["proposer"], r["variant"], r["cosine_first_fifth"],
+        [r["setting"], r["proposer"], r["variant"], r["cosine_first_fifth"],
          r["cosine_last_fifth"], r["tau_first_fifth"], r["tau_last_fifth"],
          r["calls_last_fifth"], r["tasks_to_convergence"], r["dot_calls_last_fifth"],
          r["dot_tasks_to_convergence"], r["status"]]
@@ -999,13 +1147,14 @@ def build_report(
     ``report.md`` into ``out_dir`` and return them. Missing, partial and unreadable inputs end up
     in ``Report.problems`` (and the Markdown and ``problems.csv``); the rest still builds."""
     out = Path(out_dir)
-    runs, learning, problems = load_runs(paths)
+    runs, learning, rescore, problems = load_runs(paths)
     tables = {
         "table1_first_search": table_first_search(runs),
         "table2_repeated_search": table_repeated_search(runs),
         "table3_module_timing": table_module_timing(runs, timing_skip),
         "ablation": table_ablation(runs),
         "learning": table_learning(learning),
+        "rescore": table_rescore(rescore),
     }
     for name, rows in tables.items():
         for r in rows:
@@ -1020,6 +1169,7 @@ def build_report(
         "ablation_heatmap": plot_ablation(tables["ablation"]),
     }
     plots["learning_curves"], plots["calls_per_task"] = plot_learning(learning)
+    plots["rescore_weights"] = plot_rescore(rescore)
     for name, png in plots.items():
         if png is not None:
             files[name] = atomic_write_bytes(out / f"{name}.png", png)
@@ -1031,7 +1181,8 @@ def build_report(
         "# GET report",
         "",
         "Inputs: " + ", ".join(f"`{p}`" for p in paths),
-        f"Search runs: {len(runs)}; DoUT learning folders: {len(learning)}. Std = population "
+        f"Search runs: {len(runs)}; DoUT learning folders: {len(learning)}; rescore folders: "
+        f"{len(rescore)}. Std = population "
         f"std over episodes; Table 3 leaves out each module's first {timing_skip} timings of "
         "each run (compilation), except the model's.",
         "",
@@ -1055,6 +1206,10 @@ def build_report(
         "",
         _md_learning(tables["learning"]),
         "",
+        "## Re-scored decisions (weight vectors without new episodes)",
+        "",
+        _md_rescore(tables["rescore"]),
+        "",
         "## Plots",
         "",
     ]
@@ -1068,7 +1223,7 @@ def build_report(
         md.append("Nothing missing: every run is complete.")
     text = "\n".join(md) + "\n"
     files["report"] = atomic_write_text(out / "report.md", text)
-    return Report(out, runs, learning, tables, problems, files, text)
+    return Report(out, runs, learning, rescore, tables, problems, files, text)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -1081,10 +1236,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     rep = build_report(args.paths, args.out, timing_skip=args.timing_skip)
     print(f"report: {rep.files['report']}")
-    print(f"{len(rep.runs)} search runs, {len(rep.learning)} learning folders")
+    print(f"{len(rep.runs)} search runs, {len(rep.learning)} learning folders, "
+          f"{len(rep.rescore)} rescore folders")  # fmt: skip
     for p in rep.problems:
         print(f"  {p.kind}: {p.path}: {p.message}", file=sys.stderr)
-    return 0 if (rep.runs or rep.learning) else 1
+    return 0 if (rep.runs or rep.learning or rep.rescore) else 1
 
 
 if __name__ == "__main__":

@@ -8,7 +8,8 @@
 - ``ablation``: a Hydra multirun folder over ``evaluator.w_turn=0,1.5`` (GET, 1 episode each),
   laid out as Hydra's basic sweeper writes it (``multirun.yaml``, job folders ``0/``, ``1/`` with
   ``.hydra/{config,overrides}.yaml``), each job's outputs produced by the real runner;
-- ``learning``: an ``experiments/dout_learning.py`` folder (4 tasks x 3 decisions).
+- ``learning``: an ``experiments/dout_learning.py`` folder (4 tasks x 3 decisions);
+- ``rescore``: ``experiments/rescore.py`` over the GET runs' recorded decisions (200 weights).
 
 Episodes run on the small scene with fast sensors (tests/search/search_cfg.py) and a short time
 budget, in this process: about 30-60 s on the 2-core machine, compile included.
@@ -95,6 +96,10 @@ def make_results(root: Path) -> Path:
         )
     (root / "learning").mkdir(parents=True)
     run_learning(OmegaConf.to_container(lcfg, resolve=True))
+    from experiments.rescore import main as rescore_main
+
+    gets = [str(root / "single" / "get_same"), str(sweep)]
+    assert rescore_main([*gets, "--out", str(root / "rescore"), "--weights", "200"]) == 0
     return root
 
 

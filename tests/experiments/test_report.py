@@ -113,6 +113,56 @@ def test_ablation_learning_tables_and_plots(results: Path, tmp_path: Path) -> No
     assert not list((tmp_path / "out").glob(".*.tmp"))  # atomic writes left no temporaries
 
 
+def test_rescore_table_and_plot(results: Path, tmp_path: Path) -> None:
+    rep = build_report([results / "rescore"], tmp_path / "out")
+    assert not rep.problems, rep.problems
+    meta = json.loads((results / "rescore" / "rescore.json").read_text())
+    rows = rep.tables["rescore"]
+    assert [r["kind"] for r in rows[:5]] == [n["kind"] for n in meta["named"]]
+    paper = rows[0]
+    assert (paper["w_order"], paper["w_safety"], paper["w_revisit"], paper["w_turn"]) == (
+        2.5, 10.0, 3.0, 1.5,
+    )  # fmt: skip
+    assert paper["changed_vs_reference"] == meta["named"][0]["changed_vs_reference"]
+    mean = _row(rows, kind="mean over all weights")
+    with (results / "rescore" / "rescore.csv").open() as f:
+        changed = [float(r["changed_vs_reference"]) for r in csv.DictReader(f)]
+    assert len(changed) == 200 and mean["changed_vs_reference"] == pytest.approx(np.mean(changed))
+    assert rep.files["rescore_weights"].read_bytes()[:4] == b"\x89PNG"
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / "rescore.json").write_text(json.dumps({"format_version": 99}))
+    rep = build_report([tmp_path / "bad"], tmp_path / "out2")
+    (prob,) = rep.problems
+    assert prob.path == str(tmp_path / "bad" / "rescore.json") and "format_version" in prob.message
+
+
+def test_learning_multirun_keeps_the_swept_profile(results: Path, tmp_path: Path) -> None:
+    sweep = tmp_path / "proposer_learning"
+    for i, noise in enumerate(("0.05", "0.3")):  # a dout_learning multirun's layout
+        job = sweep / str(i)
+        shutil.copytree(results / "learning", job)
+        (job / ".hydra").mkdir()
+        (job / ".hydra" / "overrides.yaml").write_text(
+            f"- +experiment=proposer_learning\n- proposer.score_noise={noise}\n"
+        )
+    (sweep / "multirun.yaml").write_text(
+        "hydra:\n  sweeper:\n    params:\n      proposer.score_noise: 0.05,0.3\n"
+        "  overrides:\n    task: [+experiment=proposer_learning]\n"
+    )
+    rep = build_report([sweep], tmp_path / "out")
+    assert not rep.problems and not rep.runs, rep.problems
+    settings = {(r["setting"], r["variant"]) for r in rep.tables["learning"]}
+    assert settings == {
+        (f"proposer.score_noise={n}", v) for n in ("0.05", "0.3")
+        for v in ("learning_on", "learning_off")
+    }  # fmt: skip
+    assert "proposer.score_noise=0.3" in rep.markdown
+    shutil.rmtree(sweep / "1")
+    rep = build_report([sweep], tmp_path / "out")
+    (prob,) = rep.problems
+    assert prob.kind == "missing" and "proposer.score_noise=0.3: no job folder" in prob.message
+
+
 def test_missing_and_partial_runs_are_reported(results: Path, tmp_path: Path) -> None:
     res = _copy(results, tmp_path)
     job1 = res / "ablation" / "1"
