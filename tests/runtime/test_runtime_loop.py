@@ -36,9 +36,9 @@ FAST = [
 N_STEPS = 6
 
 
-def _cfg() -> dict:
+def _cfg(extra: tuple[str, ...] = ()) -> dict:
     with initialize_config_dir(config_dir=str(CONFIGS), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=FAST)
+        cfg = compose(config_name="config", overrides=FAST + list(extra))
     return OmegaConf.to_container(cfg, resolve=True)
 
 
@@ -273,3 +273,40 @@ def test_runtime_config_is_checked():
         RuntimeConfig(sensor_timeout_s=float("nan"))
     with pytest.raises(ValueError, match="decision_budget_s"):
         RuntimeConfig(decision_budget_s=0.0)
+
+
+def test_from_bundle_decides_as_the_in_process_runtime(tmp_path):
+    from get_jax.mapping import octomap as om
+    from get_jax.runtime import bundle as B
+
+    # two point buckets and two octomap buckets keep the export small (as tests/runtime/test_bundle)
+    cfg = _cfg(("search.map.point_buckets=[4096,8192]", "octomap.spec.buckets=[4096,16384]"))
+    world = B.world_from_config(cfg)
+    bdir = B.export_bundle(cfg, tmp_path / "bundle", world, platforms=("cpu",))
+    ep = build_episode(cfg, seed=0)
+    obs = ep.reset(0)
+    task = search_task(ep.info.task)
+    sync = {"synchronous": True}
+    with (
+        SearchRuntime.from_config(cfg, world, task, runtime=sync) as a,
+        SearchRuntime.from_bundle(bdir, task, runtime=sync) as b,
+    ):
+        assert b.agent.maps._octomap_insert is not om.SemanticOctoMap.insert  # exported kernels
+        for _ in range(3):
+            ca = a.step(obs)
+            cb = b.step(obs)
+            assert cb.reason == ca.reason
+            obs = ep.step(ca, llm=a.agent.last_llm)
+        assert b.decisions == a.decisions
+        assert b.agent.store.path is None  # the bundle is never written to
+
+
+def test_from_bundle_refuses_a_bad_bundle(tmp_path, live):
+    from get_jax.runtime.bundle import BundleError
+
+    with pytest.raises(BundleError):
+        SearchRuntime.from_bundle(tmp_path / "no_bundle", live["task"])
+    (tmp_path / "fake").mkdir()
+    (tmp_path / "fake" / "manifest.json").write_text("{}")
+    with pytest.raises(BundleError):
+        SearchRuntime.from_bundle(tmp_path / "fake", live["task"])
