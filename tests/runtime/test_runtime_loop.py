@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import threading
 import time
+import types
 from pathlib import Path
 
 import numpy as np
@@ -18,12 +19,14 @@ from get_jax.mapping.grid2d import FREE, OCCUPIED, UNKNOWN
 from get_jax.memory.store import TaskMapStore
 from get_jax.runtime.loop import (
     RuntimeConfig,
+    RuntimeStateError,
     SearchRuntime,
     decision_summary,
     trajectory_still_safe,
 )
 from get_jax.search.runner import build_agent, build_episode, search_task
-from get_jax.types import Command, Detection
+from get_jax.search.strategy import SearchTask
+from get_jax.types import Command, Detection, Observation, Pose
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 FAST = [
@@ -177,9 +180,11 @@ def test_hanging_model_does_not_block_step_and_shutdown_does_not_hang(live):
     rt = SearchRuntime.from_config(
         cfg, _world(ep), live["task"], store=_store(cfg), proposer=gate, clock=clock,
         runtime=RuntimeConfig(decision_timeout_s=8.0, sensor_timeout_s=1e6,
-                              shutdown_timeout_s=0.3),
+                              shutdown_timeout_s=0.3, decision_budget_s=2.0),
     )  # fmt: skip
     try:
+        assert rt.agent.strategy.reasoning.loop_config.decision_budget_s == 2.0  # the override
+        assert rt.status()["decision_budget_s"] == 2.0
         cmd = rt.step(obs[0])
         assert cmd.stop and cmd.reason.startswith("starting")
         assert gate.entered.wait(180.0), "the first decision never reached the model"
@@ -310,3 +315,91 @@ def test_from_bundle_refuses_a_bad_bundle(tmp_path, live):
     (tmp_path / "fake" / "manifest.json").write_text("{}")
     with pytest.raises(BundleError):
         SearchRuntime.from_bundle(tmp_path / "fake", live["task"])
+
+
+# ---------------------------------------------------------------- a stand-in agent (no maps)
+
+
+class FakeAgent:
+    """Just enough of SearchAgent for the runtime: ``act`` is the given function."""
+
+    def __init__(self, act):
+        self.strategy = types.SimpleNamespace(reasoning=None)
+        self.maps = types.SimpleNamespace(class_names=("a", "b"), local=None)
+        self.records: list[dict] = []
+        self.tasks: list[SearchTask] = []
+        self.last_mode = ""
+        self._act = act
+
+    def reset(self, task):
+        self.tasks.append(task)
+
+    def act(self, obs):
+        return self._act(self, obs)
+
+
+def _tiny(t: float) -> Observation:
+    return Observation(t, Pose(np.zeros(3), 0.0), np.zeros((0, 3), np.float32),
+                       np.zeros((2, 4, 3), np.uint8), np.zeros((2, 4), np.int32))  # fmt: skip
+
+
+def _hold(agent, obs):
+    agent.records.append({"decision": len(agent.records), "time_s": obs.time_s,
+                          "pose": [0.0, 0.0, 0.0], "mode": "coverage"})  # fmt: skip
+    return Command(time_s=obs.time_s, stop=True, reason="coverage:no goal")
+
+
+def _boom(agent, obs):
+    raise FloatingPointError("kernel exploded")
+
+
+TASK = SearchTask("vehicle", "vehicle-1")
+
+
+def test_a_failing_decision_puts_the_runtime_in_fault_mode():
+    clock = Clock(0.0)
+    rt = SearchRuntime.from_agent(FakeAgent(_boom), TASK, clock=clock)
+    rt.step(_tiny(0.0))
+    assert _wait(lambda: rt.status()["mode"] == "fault", 10.0)
+    st = rt.status()
+    assert st["error"] == "FloatingPointError: kernel exploded" and st["counters"]["errors"] == 1
+    cmd = rt.step(_tiny(0.5))
+    assert cmd.stop and cmd.reason.startswith("watchdog stop (fault)")
+    assert rt.status()["last_reject"].startswith("runtime fault")
+    assert rt.close()["joined"]
+    sync = SearchRuntime.from_agent(FakeAgent(_boom), TASK, runtime={"synchronous": True})
+    with pytest.raises(FloatingPointError, match="kernel exploded"):
+        sync.step(_tiny(0.0))
+    assert sync.status()["mode"] == "fault"
+
+
+def test_reset_waits_for_the_running_decision():
+    entered, release = threading.Event(), threading.Event()
+
+    def slow(agent, obs):
+        entered.set()
+        release.wait(10.0)
+        return _hold(agent, obs)
+
+    agent = FakeAgent(slow)
+    clock = Clock(0.0)
+    rt = SearchRuntime.from_agent(agent, TASK, clock=clock)
+    try:
+        rt.step(_tiny(5.0))
+        assert entered.wait(10.0)
+        with pytest.raises(RuntimeStateError, match="stalled"):
+            rt.reset(SearchTask("vehicle", "vehicle-2"), timeout_s=0.1)
+        release.set()
+        assert _wait(lambda: rt.counters["decisions"] == 1, 10.0)
+        task2 = SearchTask("vehicle", "vehicle-2")
+        rt.reset(task2)
+        assert agent.tasks[-1] is task2 and rt.task is task2
+        assert rt.status()["mode"] == "starting"
+        assert rt.step(_tiny(0.0)).reason.startswith("starting")  # the new episode's clock
+        assert _wait(lambda: rt.counters["decisions"] == 2, 10.0)
+        assert rt.current_command().reason == "coverage:no goal"
+    finally:
+        release.set()
+        rt.close()
+    with pytest.raises(RuntimeStateError, match="closed"):
+        rt.reset(task2)
