@@ -356,6 +356,7 @@ class SearchRuntime:
         self._closed = False
         self._thread: threading.Thread | None = None
         self._shutdown: dict[str, Any] | None = None
+        self._episode = 0  # reset() count: an observation taken before a reset is not decided
         self._reset_state()
         self.agent.reset(task)
         self.task = task
@@ -479,16 +480,21 @@ class SearchRuntime:
                     return
                 obs, self._pending = self._pending, None
                 self._in_flight_since = self._now()
+                episode = self._episode
+            err, stale = None, False
             try:
                 with self._agent_lock:
-                    cmd, summary, grid = self._decide(obs)
-                err = None
+                    stale = episode != self._episode  # reset() ran in between: not this task's
+                    if not stale:
+                        cmd, summary, grid = self._decide(obs)
             except BaseException as e:  # noqa: BLE001 - recorded; the runtime goes to fault
                 err = e
             with self._cond:
                 self._in_flight_since = None
                 if self._closing:
                     return  # a late result after close() is discarded
+                if stale:
+                    continue
                 if err is not None:
                     self._error = f"{type(err).__name__}: {err}"
                     self.counters["errors"] += 1
@@ -635,6 +641,7 @@ class SearchRuntime:
             with self._cond:
                 decisions, counters, error = self.decisions, self.counters, self._error
                 self._reset_state()
+                self._episode += 1
                 self._error = error
                 self.counters = counters
                 self.decisions = decisions
