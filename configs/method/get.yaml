@@ -17,3 +17,9 @@ update_task_map: true  # after a success, record the target in the task map and 
 commit_distance_m: 1.0  # keep the current local target until this close, then decide again
 stall_window_decisions: 8  # reasoning decisions over which exploration progress is measured
 stall_min_gain_m2: 25.0  # less explored area gained than this over the window = stall -> coverage
+# semantic context of target-class detections ("" = off): in the buildings scene a door nearest
+# to another building's sign is not approached; scenes without sign_building_* classes are
+# unaffected (no region matches)
+candidate_context_pattern: "sign_building_{instance_prefix}"
+candidate_context_min_cells: 10  # smaller labelled regions are segmentation noise
+candidate_context_radius_m: 60.0

@@ -29,3 +29,8 @@ identify_class: vehicle
 time_budget_s: 1500.0
 success_radius_m: 3.0
 min_start_distance_m: 60.0
+# The target vehicle is named by its appearance (make, colour), which a 360-degree camera resolves
+# at a distance: a 4.5 m car spans about 90 px of a 2448 px panorama at 20 m. Every other vehicle
+# is reported as "a vehicle" up to the detector's detect_range_m. With the detector's generic 8 m
+# (a number plate) a campus of ~300 parked cars is an exhaustive car-by-car search.
+identify_range_m: 20.0

@@ -26,8 +26,8 @@ agent:  # get_jax.search.agent.AgentConfig
   approach_on_identified: true  # plan to the target once the detector identifies it
   approach_candidates: true  # drive towards unidentified detections of the target class
   candidate_max_range_m: 40.0  # candidates farther than this are ignored
-  candidate_visit_radius_m: 5.0  # a candidate within this of a visited point is done
-  candidate_checked_range_m: 6.5  # unidentified detections this close are checked (identify 8 m)
+  candidate_visit_radius_m: 15.0  # a candidate within this of a visited point is done (capped at 0.75 x identify range)
+  candidate_checked_range_m: 16.0  # unidentified detections this close are checked (capped at 0.8 x identify range)
   candidate_static_m: 1.0  # a detection seen at the same place (within this) twice is static
   candidate_max_decisions: 25  # a candidate pursued this long is given up
   success_radius_m: 3.0  # stop within this of an identified target (the scene's, if given)

@@ -23,6 +23,7 @@ Per-decision records (``SearchAgent.records``) are plain JSON-serialisable dicts
 from __future__ import annotations
 
 import dataclasses
+import fnmatch
 import math
 import time
 from collections.abc import Mapping
@@ -91,6 +92,13 @@ class GetConfig:
     commit_distance_m: float = 1.0  # keep the local target until this close (0: decide every cycle)
     stall_window_decisions: int = 8  # reasoning decisions over which exploration progress is read
     stall_min_gain_m2: float = 25.0  # explored area gained over the window below this = stall
+    # Semantic context of candidates: a detection of the target class whose nearest context
+    # region (the semantic octomap's regions of the classes matching the pattern with
+    # "{instance_prefix}" -> "*") names another instance prefix is not approached, e.g. a door
+    # nearest to building C's sign when the task is classroom A-105. "" switches this off.
+    candidate_context_pattern: str = ""
+    candidate_context_min_cells: int = 10  # context regions smaller than this are label noise
+    candidate_context_radius_m: float = 60.0  # context regions farther than this are ignored
 
     @staticmethod
     def from_config(cfg: Mapping[str, Any]) -> GetConfig:
@@ -136,6 +144,36 @@ class GetStrategy:
         if not self.coverage.start(ctx, trigger, legs):
             return None
         return self.coverage.decide(ctx)
+
+    def _context_regions(self, ctx: StepContext) -> list[tuple[bool, np.ndarray]]:
+        """(is the target's context, centroid (2,)) of the context regions (cached per scan)."""
+        key = ctx.maps.n_scans
+        if getattr(self, "_context_key", None) == key:
+            return self._context_cache
+        pat = self.config.candidate_context_pattern
+        prefix = (self.task.instance_name or "").split("-")[0].strip().lower()
+        own = pat.replace("{instance_prefix}", prefix).lower()
+        glob = pat.replace("{instance_prefix}", "*").lower()
+        out: list[tuple[bool, np.ndarray]] = []
+        for name in ctx.maps.class_names:
+            if not fnmatch.fnmatchcase(name.lower(), glob):
+                continue
+            for r in ctx.maps.labelled_regions(name, self.config.candidate_context_min_cells):
+                out.append((name.lower() == own, np.asarray(r.centroid_xy_m, np.float64)))
+        self._context_key, self._context_cache = key, out
+        return out
+
+    def accept_candidate(self, ctx: StepContext, xy_m: np.ndarray) -> bool:
+        """False when the candidate's nearest context region (``candidate_context_pattern``)
+        within ``candidate_context_radius_m`` belongs to another instance prefix."""
+        if not self.config.candidate_context_pattern or not self.task.instance_name:
+            return True
+        best, best_d = True, self.config.candidate_context_radius_m
+        for own, c in self._context_regions(ctx):
+            d = float(np.hypot(*(c - np.asarray(xy_m)[:2])))
+            if d < best_d:
+                best, best_d = own, d
+        return best
 
     def suppress_candidates(self, ctx: StepContext) -> bool:
         """While a task-map tour runs the agent does not chase other detections (a semantic-map
@@ -288,10 +326,13 @@ class SearchAgent:
         d2 = np.sum((self.visited - np.asarray(p)[:2]) ** 2, axis=1)
         return bool(d2.min() <= radius_m * radius_m)
 
-    def _candidate(self, obs: Observation, xy: np.ndarray) -> np.ndarray | None:
+    def _candidate(
+        self, obs: Observation, xy: np.ndarray, ctx: StepContext | None = None
+    ) -> np.ndarray | None:
         """The nearest unvisited, *static* detection of the target class (seen at the same place,
         within ``candidate_static_m``, in the previous observation too: moving vehicles are not
-        chased); a candidate pursued for ``candidate_max_decisions`` is given up."""
+        chased), that the strategy accepts (``accept_candidate``, e.g. GET's semantic context); a
+        candidate pursued for ``candidate_max_decisions`` is given up."""
         c = self.config
         r_vis = c.candidate_visit_radius_m
         dets = [
@@ -314,6 +355,7 @@ class SearchAgent:
             else:
                 return self.candidate_xy_m
         best, best_r = None, math.inf
+        accept = getattr(self.strategy, "accept_candidate", None)
         for p in dets:
             r = float(np.hypot(*(p - xy)))
             if r > c.candidate_max_range_m or r >= best_r:
@@ -321,6 +363,8 @@ class SearchAgent:
             if not any(np.hypot(*(p - q)) <= c.candidate_static_m for q in prev):
                 continue
             if self._is_visited(p, r_vis):
+                continue
+            if accept is not None and ctx is not None and not accept(ctx, p):
                 continue
             best, best_r = p, r
         self.candidate_age = 0
@@ -385,7 +429,7 @@ class SearchAgent:
         else:
             suppress = getattr(self.strategy, "suppress_candidates", None)
             use = c.approach_candidates and not (suppress is not None and suppress(ctx))
-            cand = self._candidate(obs, xy) if use else None
+            cand = self._candidate(obs, xy, ctx) if use else None
             if cand is not None:
                 decision = Decision(mode=APPROACH, goal_xy_m=cand, final_goal=True,
                                     record={"approach": "candidate"})  # fmt: skip

@@ -308,6 +308,8 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
         "time_s": _stats([r["time_s"] for r in records]),
         "time_success_s": _stats([r["time_s"] for r in ok]),
         "collisions": int(sum(r["collisions"] for r in records)),
+        "collisions_static": int(sum(r.get("collisions_static", 0) for r in records)),
+        "collisions_moving": int(sum(r.get("collisions_moving", 0) for r in records)),
         "model_calls": _stats([r["model_calls"] for r in records]),
         "sim_speed_x": _stats([r["sim_speed_x"] for r in records]),
         "failure_causes": {

@@ -89,7 +89,8 @@ class EpisodeInfo:
     shortest_path_m: float  # geodesic start -> success disc, for SPL
     time_s: float = 0.0
     path_length_m: float = 0.0
-    collisions: int = 0
+    collisions: int = 0  # contact episodes, static + moving
+    collisions_static: int = 0  # of which with static geometry (blocked steps, not drive-through)
     n_steps: int = 0
     target_seen: bool = False  # in view at some observation (identified or not)
     target_identified: bool = False
@@ -117,6 +118,8 @@ class EpisodeInfo:
             "shortest_path_m": self.shortest_path_m,
             "spl": self.spl_term(),
             "collisions": self.collisions,
+            "collisions_static": self.collisions_static,
+            "collisions_moving": self.collisions - self.collisions_static,
             "n_steps": self.n_steps,
             "target_seen": self.target_seen,
             "first_seen_s": self.first_seen_s,
@@ -287,6 +290,7 @@ class Episode:
         inf = self.info
         inf.path_length_m += length
         inf.collisions += coll
+        inf.collisions_static += self.robot.last_static_collisions
         inf.n_steps += 1
         inf.path_xy_m.extend(trace)
         obs = self._observe()

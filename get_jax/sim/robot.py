@@ -12,7 +12,9 @@ error ``(e_x, e_y)`` in the robot frame; a reference more than ``REACQUIRE_M`` a
 Collisions: the robot is a disc of ``radius_m``; a step that would overlap a static obstacle
 (an interval in the robot's height band; conservative at the grid resolution) or a moving agent
 is not taken, the robot stops (it may still turn in place), and one collision is counted per
-contact episode, which ends once the robot is ``CONTACT_RELEASE_M`` clear again.
+contact episode, which ends once the robot is ``CONTACT_RELEASE_M`` clear again. A contact is
+*static* when the blocked step overlaps static geometry (``Robot.last_static_collisions`` counts
+them per ``advance``), else it is with a moving agent. The robot never enters an obstacle.
 """
 
 from __future__ import annotations
@@ -158,6 +160,7 @@ class Robot:
         self.spec = spec
         self.scene = scene
         self.clearance_m = scene.clearance_map(spec.height_m)
+        self.last_static_collisions = 0  # static contacts of the last advance() call
 
     def static_clearance(self, xy: np.ndarray) -> float:
         """A lower bound of the distance from ``xy`` to static obstacles (the cell centre's
@@ -187,6 +190,7 @@ class Robot:
         dt = duration_s / n
         length = 0.0
         collisions = 0
+        self.last_static_collisions = 0  # of this call's collisions, contacts with static geometry
         trace = []
         st = dataclasses.replace(state)
         for k in range(n):
@@ -206,6 +210,8 @@ class Robot:
             else:
                 if not st.in_contact:
                     collisions += 1
+                    if self.static_clearance(nxt) < sp.radius_m:
+                        self.last_static_collisions += 1
                 st.in_contact = True
                 st.yaw_rad = _wrap(st.yaw_rad + w * dt)  # turning in place is always safe
                 st.v_mps, st.omega_radps = 0.0, w

@@ -32,6 +32,7 @@ def test_first_episode_finds_the_target(two_episodes):
     assert r0["decisions"] > 5 and r0["time_s"] <= 300.0
     assert sum(r0["time_per_mode_s"].values()) == pytest.approx(r0["time_s"], rel=1e-6)
     assert isinstance(r0["collisions"], int)
+    assert r0["collisions_static"] + r0["collisions_moving"] == r0["collisions"]
     assert r0["explored_history"] and all(0 <= f <= 1 for _, f in r0["explored_history"])
     # progress lines carry simulated time, distance and decisions
     assert lines and {"time_s", "path_length_m", "decisions"} <= set(lines[-1])

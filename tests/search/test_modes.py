@@ -203,3 +203,37 @@ def test_no_progress_stall_and_explored_threshold_trigger_coverage():
     d = g2.decide(ctx(maps2))
     assert d.mode == COVERAGE and g2.coverage.trigger == "explored_fraction"
     assert g2.coverage.legs_left == 2  # the threshold trigger tours every region
+
+
+class SignMaps(StubMaps):
+    """Building-sign regions per class (min_cells filters the small, noisy ones)."""
+
+    class_names = ("door", "sign_building_A", "sign_building_C", "wall")
+
+    def __init__(self, signs):
+        super().__init__()
+        self.signs = signs  # class -> [(centroid, n_cells)]
+
+    def labelled_regions(self, cls, min_cells=4):
+        return [
+            types.SimpleNamespace(centroid_xy_m=c, n_cells=n)
+            for c, n in self.signs.get(cls, [])
+            if n >= min_cells
+        ]
+
+
+def test_get_skips_candidates_nearest_to_another_buildings_sign():
+    cfg = GetConfig(candidate_context_pattern="sign_building_{instance_prefix}")
+    s = GetStrategy(cfg, None, None, CoverageSearch(TSPConfig()), None)
+    s.reset(SearchTask(target_class="door", instance_name="A-105", size_m=8.0), SignMaps({}))
+    maps = SignMaps({
+        "sign_building_A": [((0.0, 0.0), 30)],
+        "sign_building_C": [((100.0, 0.0), 30), ((20.0, 0.0), 3)],  # 3 cells: noise
+    })  # fmt: skip
+    c = ctx(maps)
+    assert s.accept_candidate(c, np.array([15.0, 0.0]))  # nearest big sign is A's
+    assert not s.accept_candidate(c, np.array([85.0, 0.0]))  # nearest is C's
+    assert s.accept_candidate(c, np.array([500.0, 0.0]))  # no sign within the radius
+    off = GetStrategy(GetConfig(), None, None, CoverageSearch(TSPConfig()), None)
+    off.reset(SearchTask(target_class="door", instance_name="A-105", size_m=8.0), maps)
+    assert off.accept_candidate(c, np.array([85.0, 0.0]))  # pattern "" switches it off

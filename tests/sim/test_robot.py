@@ -27,9 +27,11 @@ def _run(robot, cmd, seconds, start=(10.0, 20.0, 0.0)):
     poses = []
     t = 0.0
     coll = 0
+    robot.static_total = 0
     for _ in range(int(seconds / 0.5)):
         st, _, c, trace = robot.advance(st, cmd, t, 0.5)
         coll += c
+        robot.static_total += robot.last_static_collisions
         t += 0.5
         poses.extend(trace)
     return st, np.array(poses), coll
@@ -67,6 +69,7 @@ def test_collision_with_a_wall_is_detected_and_stops():
     robot = Robot(RobotSpec(radius_m=0.35), _scene())
     st, poses, coll = _run(robot, Command(time_s=0.0, v_mps=1.0), 30.0, start=(20.0, 20.0, 0.0))
     assert coll == 1  # one contact, however long the robot pushes
+    assert robot.static_total == 1  # with static geometry
     assert st.x_m < 30.0 - 0.35 + 1e-6 and st.x_m > 29.0  # stopped at the wall, not through
     assert np.all(poses[:, 0] < 30.0)
 
@@ -86,6 +89,7 @@ def test_collision_with_a_moving_agent():
     robot = Robot(RobotSpec(), _scene(agents))
     _, _, coll = _run(robot, Command(time_s=0.0, stop=True), 60.0, start=(15.0, 20.0, 0.0))
     assert coll >= 1
+    assert robot.static_total == 0  # every contact was with the moving agent
 
 
 @pytest.mark.parametrize(
