@@ -33,7 +33,8 @@ callables with the same signatures (the robot runtime passes ``get_jax.runtime.b
 ``label_points``, ``segment_obstacle_distance``, ``segment_class_histogram`` (as in
 ``perception.panorama``), ``octomap_insert`` (as the unbound ``SemanticOctoMap.insert``),
 ``esdf_update`` (as the unbound ``EsdfMap.update``) and ``obstacle_map`` (``(octomap state,
-center_xy_m (2,) float32) -> Grid2D``, the local window of step 4).
+center_xy_m (2,) float32) -> Grid2D``, the local window of step 4). Keys of
+:data:`OTHER_KERNELS` (a bundle's advisory ``evaluate``) are accepted and left to their users.
 
 Grids are indexed ``[ix, iy]`` (axis 0 = world x); a cell's centre is
 ``origin_xy_m + (index + 0.5) * resolution_m``.
@@ -103,6 +104,7 @@ KERNEL_NAMES = (
     "esdf_update",
     "obstacle_map",
 )
+OTHER_KERNELS = ("evaluate",)  # bundle kernels the map stack does not run
 
 
 def _bucket(n: int, buckets: Sequence[int]) -> int:
@@ -137,7 +139,7 @@ class MapStack:
         kernels: Mapping[str, Callable] | None = None,
     ):
         kernels = dict(kernels or {})
-        unknown = sorted(set(kernels) - set(KERNEL_NAMES))
+        unknown = sorted(set(kernels) - set(KERNEL_NAMES) - set(OTHER_KERNELS))
         if unknown:
             raise ValueError(f"unknown MapStack kernels {unknown}; expected {list(KERNEL_NAMES)}")
         self._label_points = kernels.get("label_points", pano.label_points)

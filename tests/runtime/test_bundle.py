@@ -1,0 +1,364 @@
+"""The jax.export bundle (get_jax.runtime.bundle): exported kernels equal the in-process ones
+bit for bit, an agent on the bundle's kernels decides as the default one, the loader runs
+without Hydra, and damaged or incompatible bundles are refused."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from get_jax.dout import evaluator as ev
+from get_jax.mapping import esdf as esdf_mod
+from get_jax.mapping import octomap as om
+from get_jax.mapping import octomap_query as oq
+from get_jax.mapping.grid2d import Grid2D
+from get_jax.perception import panorama as pano
+from get_jax.runtime import bundle as B
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "tests" / "search"))
+from search_cfg import compose_search  # noqa: E402
+
+# two point buckets and two octomap buckets keep the export and the compiles small
+SMALL = ["search.map.point_buckets=[4096,8192]", "octomap.spec.buckets=[4096,16384]"]
+BUCKETS = (4096, 8192)
+OCTO_BUCKETS = (4096, 16384)
+
+
+@pytest.fixture(scope="module")
+def cfg() -> dict:
+    return compose_search(SMALL)
+
+
+@pytest.fixture(scope="module")
+def bundle_dir(cfg, tmp_path_factory) -> Path:
+    world = B.world_from_config(cfg)
+    return B.export_bundle(cfg, tmp_path_factory.mktemp("b") / "bundle", world)
+
+
+@pytest.fixture(scope="module")
+def bundle(bundle_dir) -> B.Bundle:
+    return B.load_bundle(bundle_dir)
+
+
+@pytest.fixture(scope="module")
+def maps(cfg):
+    from get_jax.search.mapstack import MapStack
+
+    w = B.world_from_config(cfg)
+    return MapStack(cfg, w["class_names"], w["origin_xy_m"], w["size_m"])
+
+
+def _rewrite_manifest(path: Path, checksum: bool = True, **changes) -> None:
+    m = json.loads((path / B.MANIFEST).read_text())
+    m.update(changes)
+    if checksum:
+        m["manifest_sha256"] = B.manifest_checksum(m)
+    (path / B.MANIFEST).write_text(json.dumps(m))
+
+
+def test_manifest_lists_versions_platforms_shapes_and_checksums(bundle, bundle_dir, cfg):
+    m = bundle.manifest
+    assert m["platforms"] == ["cpu", "cuda"] and m["point_buckets"] == list(BUCKETS)
+    assert m["octomap_buckets"] == list(OCTO_BUCKETS)
+    assert m["jax_version"] == jax.__version__ and m["get_jax_version"]
+    assert m["manifest_sha256"] == B.manifest_checksum(m)
+    names = {e["kernel"] for e in m["kernels"].values()}
+    assert names == set(B.KERNELS)
+    for stem, e in m["kernels"].items():
+        assert e["platforms"] == ["cpu", "cuda"], stem  # cross-lowered for cuda on this CPU
+        assert e["in"] and e["out"] and e["file"] in m["files"]
+    lp = m["kernels"]["label_points__8192"]
+    assert lp["in"][1] == {"shape": [8192, 3], "dtype": "float32"}
+    assert lp["out"] == [{"shape": [8192], "dtype": "int32"}]
+    assert m["kernels"]["octomap_insert__16384"]["x64"]
+    assert {"config.json", "world.json"} <= set(m["files"])
+    assert bundle.config == json.loads(json.dumps(cfg))
+    assert bundle.world["size_m"] == [80.0, 50.0] and bundle.task_maps_path is None
+    assert not any(p.name.startswith(".") for p in bundle_dir.parent.iterdir())  # no temp left
+
+
+@pytest.mark.parametrize("p", BUCKETS)
+def test_perception_kernels_equal_in_process(bundle, maps, p):
+    k = bundle.kernels
+    spec = k["label_points"].__self__.pano_spec
+    rng = np.random.default_rng(p)
+    n = p - 123
+    pts = np.zeros((p, 3), np.float32)
+    pts[:n] = rng.uniform([-30, -30, -1], [30, 30, 6], (n, 3)).astype(np.float32)
+    pts[5] = np.nan
+    valid = np.arange(p) < n
+    mask = jnp.asarray(rng.integers(-1, 10, (spec.height_px, spec.width_px)), jnp.int32)
+    T = pano.camera_pose_world(maps.camera, jnp.asarray([3.0, -2.0, 0.0], jnp.float32), 0.7)
+    params = maps.pano_params
+    want = pano.label_points(spec, T, pts, valid, mask, params)
+    got = k["label_points"](spec, T, pts, valid, mask, params)
+    assert np.array_equal(np.asarray(got), np.asarray(want))  # exact
+    assert (np.asarray(got) >= 0).sum() > n // 4
+    args = (jnp.asarray([3.0, -2.0], jnp.float32), jnp.float32(0.7), pts, valid,
+            jnp.asarray([0.3, 1.3], jnp.float32))  # fmt: skip
+    want = pano.segment_obstacle_distance(spec, params, *args)
+    got = k["segment_obstacle_distance"](spec, params, *args)
+    assert np.array_equal(np.asarray(got), np.asarray(want))
+    assert np.isfinite(np.asarray(got)).any()
+    if p == BUCKETS[0]:
+        want = pano.segment_class_histogram(spec, mask, 10)
+        got = k["segment_class_histogram"](spec, mask, 10)
+        assert np.array_equal(np.asarray(got), np.asarray(want))
+        with pytest.raises(ValueError, match="buckets"):
+            k["label_points"](spec, T, pts[:100], valid[:100], mask, params)
+        other = pano.PanoramaSpec(width_px=spec.width_px * 2, height_px=spec.height_px,
+                                  n_segments=spec.n_segments)  # fmt: skip
+        with pytest.raises(ValueError, match="PanoramaSpec"):
+            k["segment_class_histogram"](other, jnp.zeros((spec.height_px, 2 * spec.width_px),
+                                                          jnp.int32), 10)  # fmt: skip
+
+
+def test_evaluator_and_esdf_equal_in_process(bundle, maps, cfg):
+    k = bundle.kernels
+    evaluator = ev.Evaluator.from_config(dict(cfg["evaluator"]))
+    rng = np.random.default_rng(3)
+    n = evaluator.spec.num_segments
+    d = rng.uniform(0.2, 5.0, n).astype(np.float32)
+    d[2] = np.inf
+    cover = rng.uniform(1, 50, n).astype(np.float32)
+    inputs = evaluator.make_inputs(rng.permutation(n), d, cover, cover * 0.4,
+                                   rng.uniform(-3, 3, n), 0.3)  # fmt: skip
+    want = jax.device_get(ev.evaluate(evaluator.spec, evaluator.params, inputs))
+    got = jax.device_get(k["evaluate"](evaluator.spec, evaluator.params, inputs))
+    for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
+        assert np.array_equal(a, b, equal_nan=True)
+    assert type(got) is ev.Ranking
+    # ESDF window: the map stack's spec on a random local grid
+    shape = maps.local_shape
+    values = rng.choice(np.array([-1, 0, 0, 0, 1], np.int8), shape)
+    grid = Grid2D(values, np.array([-10.0, -12.0]), maps.resolution_m)
+    a = esdf_mod.EsdfMap(maps.esdf.spec, maps.esdf.params)
+    b = esdf_mod.EsdfMap(maps.esdf.spec, maps.esdf.params)
+    wa, ra = a.update(grid, np.array([-5.0, -4.0]))
+    wb, rb = k["esdf_update"](b, grid, np.array([-5.0, -4.0]))
+    assert ra and rb and b.window is wb
+    for x, y in zip(jax.tree.leaves(wb), jax.tree.leaves(wa), strict=True):
+        assert np.array_equal(np.asarray(x), np.asarray(y), equal_nan=True)
+    assert k["esdf_update"](b, grid, np.array([-5.1, -4.0]))[1] is False  # no rebuild needed
+
+
+def _scan(rng, origin, n):
+    az = rng.uniform(-np.pi, np.pi, n)
+    el = rng.uniform(-0.4, 0.3, n)
+    r = rng.uniform(2.0, 25.0, n)
+    d = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], 1)
+    pts = (origin + r[:, None] * d).astype(np.float32)
+    return pts, rng.integers(-1, 10, n).astype(np.int32)
+
+
+def test_octomap_insert_and_projection_equal_in_process(bundle, maps):
+    k = bundle.kernels
+    spec, params = maps.octomap_spec, maps.octomap.params
+    a, b = om.SemanticOctoMap(spec, params), om.SemanticOctoMap(spec, params)
+    rng = np.random.default_rng(7)
+    origin = np.array([30.0, 20.0, 0.45])
+    for n in (3000, 9000):  # one scan per octomap bucket (4096, 16384)
+        pts, lab = _scan(rng, origin, n)
+        ia = a.insert(pts, origin, lab)
+        ib = k["octomap_insert"](b, pts, origin, lab)
+        assert ia == ib and ib.bucket in OCTO_BUCKETS
+        for x, y in zip(jax.tree.leaves(b.state), jax.tree.leaves(a.state), strict=True):
+            assert np.array_equal(np.asarray(x), np.asarray(y), equal_nan=True)
+        assert b.last_aux == a.last_aux
+        origin = origin + np.array([4.0, 1.0, 0.0])
+    assert int(b.state.n_scans) == 2 and int(b.state.n_free) < spec.capacity_blocks
+    center = jnp.asarray([31.0, 19.0], jnp.float32)
+    want = jax.jit(lambda s, c: oq.obstacle_map(spec, params, s, maps.band_m, c, maps.local_shape))(
+        a.state, center
+    )
+    got = k["obstacle_map"](b.state, center)
+    assert np.array_equal(np.asarray(got.values), np.asarray(want.values))
+    assert np.array_equal(np.asarray(got.origin_xy_m), np.asarray(want.origin_xy_m))
+    assert got.resolution_m == want.resolution_m
+    assert (np.asarray(got.values) == 1).any()
+    with pytest.raises(ValueError, match="OctoMapSpec"):
+        import dataclasses
+
+        other = om.SemanticOctoMap(dataclasses.replace(spec, chunk_rays=256), params)
+        k["octomap_insert"](other, pts, origin, lab)
+
+
+def _untimed(x):
+    """A decision record without its wall-clock fields (``*_ms``, latencies)."""
+    if isinstance(x, dict):
+        return {
+            k: _untimed(v) for k, v in x.items() if not k.endswith("_ms") and "latency" not in k
+        }
+    if isinstance(x, list | tuple):
+        return [_untimed(v) for v in x]
+    return x
+
+
+def test_agent_on_bundle_kernels_decides_as_the_default(bundle, cfg, tmp_path):
+    from get_jax.memory.store import TaskMapStore
+    from get_jax.search.factory import make_agent
+    from get_jax.search.runner import build_episode, search_task
+
+    def run(kernels, conf, name):
+        ep = build_episode(cfg, 0)
+        store = TaskMapStore.from_config({**dict(cfg["memory"]), "path": str(tmp_path / name)})
+        w = ep.scene.world
+        agent = make_agent(
+            conf, ep.scene.class_names, w.origin_xy_m, w.size_m, store, seed=0,
+            identify_range_m=float(ep.detector.identify_range_m),
+            success_radius_m=float(ep.scene.spec.success_radius_m), kernels=kernels,
+        )  # fmt: skip
+        obs = ep.reset(0)
+        agent.reset(search_task(ep.info.task))
+        cmds = []
+        for _ in range(4):
+            cmd = agent.act(obs)
+            cmds.append(cmd)
+            obs = ep.step(cmd, llm=agent.last_llm)
+        recs = [_untimed(r) for r in agent.records]
+        return cmds, recs, agent
+
+    c0, r0, a0 = run(None, cfg, "a.json")
+    c1, r1, a1 = run(bundle.kernels, bundle.config, "b.json")
+    assert a1.maps._label_points == bundle.kernels["label_points"]
+    assert json.dumps(r1, default=str) == json.dumps(r0, default=str)
+    for x, y in zip(c1, c0, strict=True):
+        assert (x.v_mps, x.omega_radps, x.stop, x.reason) == (y.v_mps, y.omega_radps, y.stop,
+                                                               y.reason)  # fmt: skip
+        assert (x.trajectory_xy_m is None) == (y.trajectory_xy_m is None)
+        if x.trajectory_xy_m is not None:
+            assert np.array_equal(x.trajectory_xy_m, y.trajectory_xy_m)
+    for x, y in zip(jax.tree.leaves(a1.maps.octomap.state), jax.tree.leaves(a0.maps.octomap.state),
+                    strict=True):  # fmt: skip
+        assert np.array_equal(np.asarray(x), np.asarray(y), equal_nan=True)
+    assert int(a1.maps.octomap.state.n_scans) == 4
+
+
+def test_loads_in_a_fresh_process_without_hydra_or_experiments(bundle_dir):
+    script = textwrap.dedent(
+        f"""
+        import sys
+        import numpy as np
+        from get_jax.runtime.bundle import load_bundle
+        b = load_bundle({str(bundle_dir)!r})
+        k = b.kernels["label_points"]
+        spec = k.__self__.pano_spec
+        pts = np.ones((4096, 3), np.float32) * 3
+        mask = np.full((spec.height_px, spec.width_px), 4, np.int32)
+        labels = k(spec, np.eye(4, dtype=np.float32), pts, None, mask)
+        assert int(np.asarray(labels)[0]) == 4, labels
+        bad = sorted(m for m in sys.modules if m.split(".")[0] in ("hydra", "experiments"))
+        assert not bad, bad
+        print("ok", b.platform)
+        """
+    )
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    r = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True,
+                       text=True, timeout=300)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert r.stdout.strip() == "ok cpu"
+
+
+def test_damaged_or_incompatible_bundles_are_refused(bundle_dir, tmp_path):
+    def copy(name):
+        return Path(shutil.copytree(bundle_dir, tmp_path / name))
+
+    with pytest.raises(B.BundleError, match="not found"):
+        B.load_bundle(tmp_path / "nothing")
+    p = copy("flip")
+    f = p / "kernels" / "label_points__4096.jaxexport"
+    data = bytearray(f.read_bytes())
+    data[len(data) // 2] ^= 1
+    f.write_bytes(bytes(data))
+    with pytest.raises(B.BundleError, match=r"bad checksum of kernels/label_points__4096"):
+        B.load_bundle(p)
+    p = copy("missing")
+    (p / "world.json").unlink()
+    with pytest.raises(B.BundleError, match=r"missing files \['world.json'\]"):
+        B.load_bundle(p)
+    p = copy("nomanifest")
+    (p / B.MANIFEST).unlink()
+    with pytest.raises(B.BundleError, match="missing manifest"):
+        B.load_bundle(p)
+    p = copy("edited")
+    _rewrite_manifest(p, checksum=False, point_buckets=[1])
+    with pytest.raises(B.BundleError, match="bad checksum of manifest.json"):
+        B.load_bundle(p)
+    p = copy("version")
+    _rewrite_manifest(p, get_jax_version="0.2.0")
+    with pytest.raises(B.BundleError, match="made by get_jax 0.2.0.*major.minor must match"):
+        B.load_bundle(p)
+    p = copy("patch")
+    _rewrite_manifest(p, get_jax_version="0.1.7")  # a patch release is compatible
+    assert B.load_bundle(p).platform == "cpu"
+    p = copy("serialisation")
+    _rewrite_manifest(p, calling_convention_versions=[99])
+    with pytest.raises(B.BundleError, match="serialisation .calling convention. version 99"):
+        B.load_bundle(p)
+    p = copy("cpuonly")
+    _rewrite_manifest(p, platforms=["cpu"])
+    with pytest.raises(B.BundleError, match="platform 'cuda' is not in the bundle"):
+        B.load_bundle(p, platform="cuda")
+    with pytest.raises(B.BundleError, match="'rocm' is not in the bundle"):
+        B.load_bundle(bundle_dir, platform="rocm")
+    if not any(d.platform == "gpu" for d in jax.devices()):
+        with pytest.raises(B.BundleError, match="'cuda' has no device in this process"):
+            B.load_bundle(bundle_dir, platform="cuda")
+
+
+def test_export_is_atomic_and_refuses_to_clobber(cfg, bundle_dir, tmp_path, monkeypatch):
+    world = B.world_from_config(cfg)
+    before = sorted(p.name for p in bundle_dir.rglob("*"))
+    with pytest.raises(B.BundleError, match="exists"):
+        B.export_bundle(cfg, bundle_dir, world)
+    assert sorted(p.name for p in bundle_dir.rglob("*")) == before
+    with pytest.raises(ValueError, match="world.size_m"):
+        B.export_bundle(cfg, tmp_path / "bad", {**world, "size_m": [80.0, -1.0]})
+    with pytest.raises(B.BundleError, match="task maps"):
+        B.export_bundle(cfg, tmp_path / "bad", world, task_maps_path=tmp_path / "none.json")
+
+    def crash(*a, **k):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(B, "_move_into_place", crash)
+    out = tmp_path / "half"
+    with pytest.raises(OSError, match="disk full"):
+        B.export_bundle(cfg, out, world, platforms=("cpu",))
+    assert list(tmp_path.iterdir()) == []  # neither the bundle nor its temporary folder
+
+
+def test_get_export_main_writes_a_bundle(tmp_path):
+    tm = tmp_path / "task_maps.json"
+    tm.write_text('{"classes": {}}\n')
+    out = tmp_path / "bundle"
+    args = [f"out={out}", *SMALL, "sensor.camera.width_px=360", "sensor.camera.height_px=180",
+            "scene=small", "platforms=[cpu]", f"task_maps={tm}",
+            f"hydra.run.dir={tmp_path / 'hydra'}", "hydra.output_subdir=null"]  # fmt: skip
+    # as the console script does: the module imported (not __main__), then main()
+    code = "import sys; sys.argv[0] = 'get-export'; from experiments.export import main; main()"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    r = subprocess.run([sys.executable, "-c", code, *args], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=300, env=env)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert f"bundle: {out}" in r.stdout and "label_points: buckets [4096, 8192]" in r.stdout
+    b = B.load_bundle(out)
+    assert b.manifest["platforms"] == ["cpu"] and b.task_maps_path == out / "task_maps.json"
+    assert b.task_maps_path.read_text() == tm.read_text()
+    assert "export" not in b.config and b.config["scene"]["scene"] == "small"
+    assert b.world["size_m"] == [80.0, 50.0]
+    with pytest.raises(B.BundleError, match="not in the bundle"):
+        B.load_bundle(out, platform="cuda")
+    r = subprocess.run([sys.executable, "-c", code, f"out={out}", "scene=small"], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=300, env=env)  # fmt: skip
+    assert r.returncode == 2 and "exists" in r.stderr  # no silent overwrite
