@@ -13,7 +13,8 @@ format_learning: 0.5     # error-rate factor per mandatory feedback received (le
 error_kinds: [no_braces, commas, drop_item, duplicate, out_of_range]
 chars_per_token: 4.0
 prompt: dout_v1
-relevance_floor: 0.02     # relevance spread below this (pixel fraction x relevance) is no preference
+presence_fraction: 0.002  # pixel fraction of a segment at which a class is 63 % "seen"
+relevance_floor: 0.1      # relevance spread below this gives no preference
 # Commonsense relevance of visible classes per target (keys are the scenes' class names, case
 # does not matter); "{instance_prefix}" is replaced by the task instance's prefix in lower case
 # ("A-105" -> "a"); a key with "*" is a pattern for the classes no plain key names.

@@ -2,9 +2,12 @@
 
 It ranks segments from what the panorama shows, with an LLM's typical weaknesses:
 
-- **Commonsense relevance.** Per segment ``i``, ``rel_i = sum_k hist[i, k] * R[target][class_k]``
-  from the visible-class histogram (``ProposerObservation.class_histogram``, pixel fraction of
-  class k in D_i) and a relevance table per target (``relevance`` in config, e.g. vehicle ->
+- **Commonsense relevance.** Per segment ``i``, ``rel_i = sum_k seen[i, k] * R[target][class_k]``
+  where ``seen = 1 - exp(-hist / presence_fraction)`` says how clearly class k shows in D_i
+  (``hist`` = ``ProposerObservation.class_histogram``, the pixel fraction of class k in D_i): like
+  a person looking at the picture, a distant sign or a few cars count about as much as a close
+  one, and a class is "there" once it covers a few ``presence_fraction`` of the segment.
+  The relevance table is per target (``relevance`` in config, e.g. vehicle ->
   parking, vehicle, road; classroom -> building sign, corridor, door). A relevance key may hold
   ``{instance_prefix}``, replaced by the task instance's prefix in lower case ("A-105" -> "a"), so
   the "Building A" sign class ``sign_building_A`` is relevant to classroom A-105. A key with
@@ -83,9 +86,8 @@ class SimulatedProposerConfig:
     format_learning: float = 0.5  # error rate multiplier per mandatory feedback received
     error_kinds: tuple[str, ...] = ERROR_KINDS
     relevance: Mapping[str, Mapping[str, float]] | None = None  # target -> class -> relevance
-    relevance_floor: float = (
-        0.02  # relevance spread (pixel fraction x relevance) below this is noise
-    )
+    presence_fraction: float = 0.002  # pixel fraction at which a class is 63 % "seen"
+    relevance_floor: float = 0.1  # relevance spread under this gives no preference
     prompt: str = "dout_v1"  # prompt template name (for tokens and the cassette key)
     chars_per_token: float = 4.0  # token estimate of the prompt and reply
 
@@ -167,7 +169,10 @@ class SimulatedProposer:
                 raise ValueError(
                     f"class_histogram must be ({n}, {len(obs.class_names)}), got {hist.shape}"
                 )
-            rel = np.nan_to_num(hist) @ self.relevance_vector(task, obs.class_names)
+            seen = 1.0 - np.exp(
+                -np.maximum(np.nan_to_num(hist), 0.0) / self.config.presence_fraction
+            )
+            rel = seen @ self.relevance_vector(task, obs.class_names)
         else:
             rel = np.zeros(n)
         if obs.obstacle_distance_m is not None:

@@ -73,7 +73,7 @@ def test_near_uniform_relevance_gives_no_preference():
     names = ("road", "vehicle")
     hist = np.zeros((11, 2), np.float32)
     hist[:, 0] = 1.0
-    hist[3, 1] = 0.001  # one vehicle pixel in a thousand
+    hist[3, 1] = 1e-5  # one vehicle pixel in 100,000: not noticed
     obs = ProposerObservation(11, class_histogram=hist, class_names=names)
     z = p.features(Task("vehicle", "Find the target vehicle."), obs, noise=False)
     assert np.abs(z[:, 0]).max() < 0.5
