@@ -2,13 +2,15 @@
 
 **Recording** (:func:`record_episode_bag`). A simulated episode (anything with the simulator's
 ``Episode`` interface: ``step(command, llm=...) -> Observation`` and ``info.done``) runs through a
-*synchronous* :class:`~get_jax.runtime.loop.SearchRuntime`. Every observation is first brought to
-the form a bag stores and reads back (:func:`bag_observation`), then written with
-:mod:`~get_jax.runtime.rosbag_io` (PointCloud2, Image, Odometry, detections) and handed to the
-runtime; the decisions (:func:`~get_jax.runtime.loop.decision_summary`: goal, mode, ranking D*,
-plan, the full command) go to a JSONL file beside the bag (``<bag>.decisions.jsonl``), and the
-task and any caller metadata to ``<bag>.meta.json``. :func:`record_sim_episode` does all of it
-from a main-job config (it imports the simulator, lazily; this module does not).
+*synchronous* :class:`~get_jax.runtime.loop.SearchRuntime`. Every observation is written with
+:mod:`~get_jax.runtime.rosbag_io` (PointCloud2, Image, Odometry, detections) as the simulator
+gave it, and handed to the runtime in the form the bag gives it back (:func:`bag_observation`:
+one write-read round trip; a second one would not be a no-op, since the quaternion round trip of
+the yaw can move it by one ulp). The decisions (:func:`~get_jax.runtime.loop.decision_summary`:
+goal, mode, ranking D*, plan, the full command) go to a JSONL file beside the bag
+(``<bag>.decisions.jsonl``), the task and any caller metadata to ``<bag>.meta.json``.
+:func:`record_sim_episode` does all of it from a main-job config (it imports the simulator,
+lazily; this module does not).
 
 **Replay** (:func:`replay_bag`) reads the bag with :func:`rosbag_io.iter_observations` and steps a
 fresh synchronous runtime (built with the same config, world, task and seed) on each observation.
@@ -90,9 +92,9 @@ def bag_observation(obs: Observation, topics: rb.BagTopics | None = None) -> Obs
     time in whole nanoseconds, yaw through the quaternion, finite float32 points, no
     ``T_world_camera``, empty instance ids as None."""
     tp = topics or rb.BagTopics()
-    ns = round(float(obs.time_s) * 1_000_000_000)
     if not np.isfinite(obs.time_s):
         raise ValueError(f"observation time_s must be finite, got {obs.time_s}")
+    ns = round(float(obs.time_s) * 1_000_000_000)
     pose = rb.parse_odometry(rb.odometry_msg(obs.pose, ns, tp.world_frame, tp.base_frame),
                              tp.world_frame)  # fmt: skip
     pts = np.asarray(obs.points_world, np.float32).reshape(-1, 3)
@@ -168,10 +170,9 @@ def record_episode_bag(
         while not episode.info.done:
             if max_decisions is not None and len(runtime.decisions) - n0 >= max_decisions:
                 break
-            o = bag_observation(obs, topics)
-            writer.write(o)
+            writer.write(obs)  # as the simulator gave it: the reader applies one round trip
             n_obs += 1
-            cmd = runtime.step(o)
+            cmd = runtime.step(bag_observation(obs, topics))  # ... and so does the live run
             obs = episode.step(cmd, llm=bool(getattr(runtime.agent, "last_llm", True)))
     decisions = [dict(d) for d in runtime.decisions[n0:]]
     dpath = write_decisions(decisions_path_for(bag), decisions)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
-from rosbags.rosbag2 import Writer
+from rosbags.rosbag2 import Reader, Writer
 
 from get_jax.runtime import bag_replay as br
 from get_jax.runtime import rosbag_io as rb
@@ -25,7 +25,7 @@ FAST = [
     "sensor.camera.height_px=180",
     "run.png=false",
 ]
-N_DECISIONS = 5
+N_DECISIONS = 8
 TP = rb.BagTopics()
 
 
@@ -64,7 +64,7 @@ def test_replay_gives_the_same_decisions(recorded):
 
 
 def _write_raw(path: Path, messages: list[tuple[str, str, object, int]]) -> Path:
-    """(topic, msgtype, message, log time ns), written as given."""
+    """(topic, msgtype, message or raw CDR bytes, log time ns), written as given."""
     store = rb._typestore()
     w = Writer(path, version=9)
     w.open()
@@ -72,7 +72,8 @@ def _write_raw(path: Path, messages: list[tuple[str, str, object, int]]) -> Path
     for topic, msgtype, msg, log_ns in messages:
         if topic not in conns:
             conns[topic] = w.add_connection(topic, msgtype, typestore=store)
-        w.write(conns[topic], log_ns, store.serialize_cdr(msg, msgtype))
+        raw = msg if isinstance(msg, bytes | memoryview) else store.serialize_cdr(msg, msgtype)
+        w.write(conns[topic], log_ns, bytes(raw))
     w.close()
     return path
 
@@ -92,23 +93,30 @@ def _observation_messages(o, ns: int, points: np.ndarray | None = None):
 def test_replay_through_bad_messages_keeps_the_decisions(recorded, tmp_path):
     cfg, rec = recorded
     obs, _ = rb.read_observations(rec.bag_path)
-    ns = [round(o.time_s * 1e9) for o in obs]
-    msgs = []
-    for k, o in enumerate(obs):
-        pts = None
+    store = rb._typestore()
+    with Reader(rec.bag_path) as reader:  # the recorded messages, copied byte for byte
+        clean = [(c.topic, c.msgtype, raw, t) for c, t, raw in reader.messages()]
+    msgs, k = [], -1
+    for topic, typ, raw, t in clean:
+        if topic != TP.points:
+            msgs.append((topic, typ, raw, t))
+            continue
+        k += 1
         if k == 1:  # NaN points: dropped by the reader and counted
-            pts = np.concatenate([o.points_world, np.full((9, 3), np.nan, np.float32)])
-        msgs += _observation_messages(o, ns[k], pts)
+            msg = store.deserialize_cdr(raw, typ)
+            pts, _ = rb.parse_cloud(msg, "map")
+            pts = np.concatenate([pts, np.full((9, 3), np.nan, np.float32)])
+            msgs.append((topic, typ, rb.cloud_msg(pts, t, "map"), t))
+        else:
+            msgs.append((topic, typ, raw, t))
         if k == 2:  # a malformed cloud (its z field lies past point_step)
-            bad = rb.cloud_msg(o.points_world, ns[k] + 1_000_000, "map")
+            bad = rb.cloud_msg(obs[k].points_world, t + 1_000_000, "map")
             f = list(bad.fields)
             f[2] = dataclasses.replace(f[2], offset=12)
-            msgs.append((TP.points, rb.CLOUD_TYPE, dataclasses.replace(bad, fields=f),
-                         ns[k] + 1_000_000))  # fmt: skip
+            msgs.append((topic, typ, dataclasses.replace(bad, fields=f), t + 1_000_000))
         if k == 3:  # a whole observation stamped half a second in the past
-            late = ns[k] + 2_000_000
-            for topic, typ, m, _ in _observation_messages(o, ns[k] - 500_000_000):
-                msgs.append((topic, typ, m, late))
+            for m in _observation_messages(obs[k], t - 500_000_000):
+                msgs.append((*m[:3], t + 2_000_000))
     dirty = _write_raw(tmp_path / "dirty", msgs)
     report = rb.BagReadReport()
     with br.runtime_for_recording(cfg, rec.bag_path) as rt:
@@ -136,15 +144,25 @@ def test_replay_needs_a_synchronous_runtime_and_a_bag(recorded, tmp_path):
 def test_bag_observation_is_what_the_bag_gives_back(recorded, tmp_path):
     _, rec = recorded
     obs, _ = rb.read_observations(rec.bag_path)
-    o = dataclasses.replace(obs[0], time_s=obs[0].time_s + 1.23456789012e-3,
-                            T_world_camera=np.eye(4))  # fmt: skip
-    o = dataclasses.replace(o, pose=dataclasses.replace(o.pose, yaw_rad=4.0))
-    b = br.bag_observation(o)
-    back, _ = rb.read_observations(rb.write_observations(tmp_path / "one", [o]))
-    (r,) = back
-    assert b.time_s == r.time_s and b.pose.yaw_rad == r.pose.yaw_rad and b.T_world_camera is None
-    np.testing.assert_array_equal(b.pose.position_m, r.pose.position_m)
-    assert b.points_world.tobytes() == r.points_world.tobytes()
-    assert [(d.class_name, d.instance_id, d.range_m) for d in b.detections] == [
-        (d.class_name, d.instance_id, d.range_m) for d in r.detections
+    rng = np.random.default_rng(1)
+    small = dataclasses.replace(obs[0], points_world=obs[0].points_world[:50],
+                                T_world_camera=np.eye(4))  # fmt: skip
+    raw = [
+        dataclasses.replace(
+            small,
+            time_s=float(k + rng.uniform(0.0, 0.999)),
+            pose=dataclasses.replace(small.pose, yaw_rad=float(rng.uniform(-7.0, 7.0))),
+        )
+        for k in range(60)
     ]
+    back, _ = rb.read_observations(rb.write_observations(tmp_path / "many", raw))
+    assert len(back) == len(raw)
+    for o, r in zip(raw, back, strict=True):
+        b = br.bag_observation(o)
+        assert b.time_s == r.time_s and b.pose.yaw_rad == r.pose.yaw_rad
+        assert b.T_world_camera is None and r.T_world_camera is None
+        np.testing.assert_array_equal(b.pose.position_m, r.pose.position_m)
+        assert b.points_world.tobytes() == r.points_world.tobytes()
+        assert [(d.class_name, d.instance_id, d.range_m) for d in b.detections] == [
+            (d.class_name, d.instance_id, d.range_m) for d in r.detections
+        ]
