@@ -20,7 +20,8 @@ functions they replace, so ``make_agent(..., kernels=bundle.kernels)`` runs on t
 - ``segment_class_histogram`` as ``panorama.segment_class_histogram`` (K = the world's classes);
 - ``octomap_insert`` (per ``octomap.spec.buckets``, float64 inside, state pytree in and out) as
   the unbound ``SemanticOctoMap.insert(octomap, points_world, origin_world, labels, valid)``;
-  the host ray set-up (``octomap.prepare_scan``, NumPy) runs in-process;
+  the host ray set-up (``octomap.prepare_scan``, NumPy) runs in-process; the map's state is
+  donated, as in-process (``octomap.state`` is replaced, the old arrays are invalid);
 - ``esdf_update`` (the ESDF window build) as the unbound ``EsdfMap.update(esdf_map, grid,
   robot_xy_m, force)``; the rebuild test (``esdf.needs_rebuild``) runs in-process;
 - ``obstacle_map``: ``(octomap state, center_xy_m (2,)) -> Grid2D``, the map stack's local
@@ -244,6 +245,7 @@ class _KernelExport:
     fn: Callable  # flat arrays -> tuple of arrays
     args: list[jax.ShapeDtypeStruct]
     x64: bool = False
+    donate: tuple[int, ...] = ()  # argument indices the caller gives up (a state updated in place)
 
 
 def _kernel_exports(maps: Any, evaluator: ev.Evaluator, pano_spec: pano.PanoramaSpec) -> list:
@@ -314,7 +316,12 @@ def _kernel_exports(maps: Any, evaluator: ev.Evaluator, pano_spec: pano.Panorama
             _sds((b, 7), jnp.float64),
             _sds((b, 8), jnp.int32),
         ]
-        out.append(_KernelExport("octomap_insert", b, insert, [*o_sds, *s_sds, *r_sds], True))
+        out.append(
+            _KernelExport(
+                "octomap_insert", b, insert, [*o_sds, *s_sds, *r_sds], True,
+                tuple(range(n_o, n_o + n_s)),
+            )
+        )  # fmt: skip
     # the local obstacle window (the map stack's projection; params and band baked in)
     oparams, band, shape = maps.octomap.params, maps.band_m, maps.local_shape
 
@@ -447,6 +454,7 @@ def export_bundle(
                 "bucket": k.bucket,
                 "file": rel,
                 "x64": k.x64,
+                "donate_argnums": list(k.donate),
                 "platforms": list(exp.platforms),
                 "calling_convention_version": int(exp.calling_convention_version),
                 "in": _aval_list(exp.in_avals),
@@ -540,10 +548,18 @@ def _platform_device(platform: str | None) -> tuple[str, Any]:
 class _Kernels:
     """The exported functions of one bundle, by (kernel, bucket), jitted once each."""
 
-    def __init__(self, manifest: Mapping, exported: dict[tuple[str, int | None], Any], device):
+    def __init__(
+        self,
+        manifest: Mapping,
+        exported: dict[tuple[str, int | None], Any],
+        donate: dict[tuple[str, int | None], tuple[int, ...]],
+        device: Any,
+    ):
         self.manifest = manifest
         self.device = device
-        self._fns = {key: jax.jit(e.call) for key, e in exported.items()}
+        self._fns = {
+            key: jax.jit(e.call, donate_argnums=donate.get(key, ())) for key, e in exported.items()
+        }
         self._exported = exported
         specs = manifest["specs"]
         self.pano_spec = _spec_from_dict(pano.PanoramaSpec, specs["panorama"])
@@ -799,6 +815,7 @@ def load_bundle(path: Path, platform: str | None = None) -> Bundle:
     if device is None:
         raise BundleError(f"bundle {path}: platform {name!r} has no device in this process")
     exported: dict[tuple[str, int | None], Any] = {}
+    donate: dict[tuple[str, int | None], tuple[int, ...]] = {}
     for entry in manifest["kernels"].values():
         try:
             exp = jax_export.deserialize(bytearray((path / entry["file"]).read_bytes()))
@@ -807,11 +824,13 @@ def load_bundle(path: Path, platform: str | None = None) -> Bundle:
         if name not in exp.platforms:
             raise BundleError(f"bundle {path}: {entry['file']} lacks platform {name!r}")
         b = entry["bucket"]
-        exported[(entry["kernel"], None if b is None else int(b))] = exp
+        key = (entry["kernel"], None if b is None else int(b))
+        exported[key] = exp
+        donate[key] = tuple(int(i) for i in entry.get("donate_argnums", ()))
     absent = sorted(set(KERNELS) - {k for k, _ in exported})
     if absent:
         raise BundleError(f"bundle {path}: the manifest lacks kernels {absent}")
-    kernels = _Kernels(manifest, exported, device)
+    kernels = _Kernels(manifest, exported, donate, device)
     config = _read_json(path / "config.json", "config")
     world = _read_json(path / "world.json", "world")
     tm = path / "task_maps.json"
