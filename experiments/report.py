@@ -837,21 +837,19 @@ def table_rescore(rescore: list[RescoreData]) -> list[dict[str, Any]]:
 
 
 def _png(fig: Any) -> bytes:
-    import matplotlib.pyplot as plt
-
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
     return buf.getvalue()
 
 
-def _figure(*args: Any, **kw: Any) -> Any:
-    import matplotlib
+def _figure(nrows: int = 1, ncols: int = 1, **kw: Any) -> Any:
+    """``(figure, axes)`` like ``plt.subplots``, without pyplot: no global backend switch (a
+    notebook's inline backend stays), nothing to close."""
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt.subplots(*args, **kw)
+    sub = {k: kw.pop(k) for k in ("sharex", "sharey", "squeeze") if k in kw}
+    fig = Figure(**kw)
+    return fig, fig.subplots(nrows, ncols, **sub)
 
 
 def plot_bars(rows: list[dict[str, Any]]) -> bytes | None:

@@ -17,6 +17,7 @@ budget, in this process: about 30-60 s on the 2-core machine, compile included.
 
 from __future__ import annotations
 
+import shutil
 import sys
 from pathlib import Path
 
@@ -103,10 +104,21 @@ def make_results(root: Path) -> Path:
     return root
 
 
+def make_results_once(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The session's results folder, built by the first caller (the report tests here and
+    tests/test_notebooks.py share it)."""
+    root = tmp_path_factory.getbasetemp() / "report_results"
+    if not (root / ".complete").is_file():
+        shutil.rmtree(root, ignore_errors=True)
+        make_results(root)
+        (root / ".complete").write_text("")
+    return root
+
+
 @pytest.fixture(scope="session")
 def results(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Small real results (module docstring); read-only: copy before changing them."""
-    return make_results(tmp_path_factory.mktemp("results"))
+    return make_results_once(tmp_path_factory)
 
 
 if __name__ == "__main__":  # build the folder by hand: python tests/experiments/conftest.py DIR
