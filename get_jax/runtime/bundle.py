@@ -26,6 +26,12 @@ functions they replace, so ``make_agent(..., kernels=bundle.kernels)`` runs on t
   robot_xy_m, force)``; the rebuild test (``esdf.needs_rebuild``) runs in-process;
 - ``obstacle_map``: ``(octomap state, center_xy_m (2,)) -> Grid2D``, the map stack's local
   obstacle window (octomap params and height band baked in from the config);
+- ``segment_areas`` as the unbound ``Roadmap.segment_areas(roadmap, pano_spec, robot_xyz_m,
+  yaw_rad, points_world, valid)`` (S_cover, S_overlap; exports ``scan_free_ranges`` per point
+  bucket and ``segment_areas``);
+- ``roadmap_update`` as the unbound ``Roadmap.update(roadmap, grid, robot_xy_m)`` (exports
+  ``roadmap_candidates`` and ``roadmap_insert``; the key split runs in-process, the state is
+  donated);
 - ``evaluate`` as ``dout.evaluator.evaluate(spec, params, inputs) -> Ranking`` (the advisory
   evaluator's scoring and ranking, Eq. merge_criteria).
 
@@ -70,6 +76,7 @@ from get_jax.io import atomic_write_bytes
 from get_jax.mapping import esdf as esdf_mod
 from get_jax.mapping import octomap as om
 from get_jax.mapping import octomap_query as oq
+from get_jax.mapping import roadmap as rm
 from get_jax.mapping.grid2d import Grid2D
 from get_jax.perception import panorama as pano
 
@@ -77,13 +84,28 @@ FORMAT = "get_jax.bundle"
 FORMAT_VERSION = 1
 MANIFEST = "manifest.json"
 KERNEL_DIR = "kernels"
-KERNELS = (
+KERNELS = (  # the callables of Bundle.kernels
     "label_points",
     "segment_obstacle_distance",
     "segment_class_histogram",
     "octomap_insert",
     "esdf_update",
     "obstacle_map",
+    "segment_areas",
+    "roadmap_update",
+    "evaluate",
+)
+EXPORTS = (  # the exported functions behind them (files kernels/<export>[__<bucket>])
+    "label_points",
+    "segment_obstacle_distance",
+    "segment_class_histogram",
+    "octomap_insert",
+    "esdf_update",
+    "obstacle_map",
+    "scan_free_ranges",
+    "segment_areas",
+    "roadmap_candidates",
+    "roadmap_insert",
     "evaluate",
 )
 OCTOMAP_AUX = ("n_touched_blocks", "n_new_blocks", "n_pruned_blocks")
@@ -331,6 +353,71 @@ def _kernel_exports(maps: Any, evaluator: ev.Evaluator, pano_spec: pano.Panorama
         return (g.values, g.origin_xy_m)
 
     out.append(_KernelExport("obstacle_map", None, project, [*s_sds, _sds((2,), _F32)]))
+    # the roadmap: per-segment areas and the per-scan update
+    road = maps.roadmap
+    rspec, rparams = road.spec, road.params
+    rdef = jax.tree.structure(rparams)
+    n_r = rdef.num_leaves
+    r_p = [_sds((), _F32)] * n_r
+    rsdef = jax.tree.structure(road.state)
+    rs_sds = _leaf_sds(road.state)
+    n_rs = len(rs_sds)
+    for p in maps.config.point_buckets:
+
+        def free_ranges(*args):
+            params = jax.tree.unflatten(rdef, args[:n_r])
+            return (rm.scan_free_ranges(rspec, params, *args[n_r:]),)
+
+        out.append(
+            _KernelExport(
+                "scan_free_ranges", p, free_ranges,
+                [*r_p, _sds((3,), _F32), _sds((p, 3), _F32), _sds((p,), jnp.bool_)],
+            )
+        )  # fmt: skip
+
+    def areas(*args):
+        state = jax.tree.unflatten(rsdef, args[:n_rs])
+        return rm.segment_areas_kernel(rspec, pano_spec, state, *args[n_rs:])
+
+    out.append(
+        _KernelExport(
+            "segment_areas", None, areas,
+            [*rs_sds, _sds((rspec.azimuth_bins,), _F32), _sds((2,), _F32), _sds((), _F32)],
+        )
+    )  # fmt: skip
+    res, n_cand = maps.resolution_m, road.n_candidates
+    g_sds = [_sds(maps.local_shape, jnp.int8), _sds((2,), _F32)]
+    key_sds = _leaf_sds(road._key)
+
+    def candidates(*args):
+        params = jax.tree.unflatten(rdef, args[:n_r])
+        values, origin, robot, key = args[n_r:]
+        grid = Grid2D(values, origin, res)
+        return rm.sample_free_candidates(rspec, params, grid, robot, key, n_cand)
+
+    out.append(
+        _KernelExport(
+            "roadmap_candidates", None, candidates, [*r_p, *g_sds, _sds((2,), _F32), *key_sds]
+        )
+    )
+
+    def road_insert(*args):
+        params = jax.tree.unflatten(rdef, args[:n_r])
+        state = jax.tree.unflatten(rsdef, args[n_r : n_r + n_rs])
+        values, origin, robot, cand, ok = args[n_r + n_rs :]
+        grid = Grid2D(values, origin, res)
+        return tuple(
+            jax.tree.leaves(rm.update_roadmap_kernel(rspec, params, state, grid, robot, cand, ok))
+        )
+
+    out.append(
+        _KernelExport(
+            "roadmap_insert", None, road_insert,
+            [*r_p, *rs_sds, *g_sds, _sds((2,), _F32), _sds((n_cand, 2), _F32),
+             _sds((n_cand,), jnp.bool_)],
+            donate=tuple(range(n_r, n_r + n_rs)),
+        )
+    )  # fmt: skip
     # the ESDF window build
     espec, eparams = maps.esdf.spec, maps.esdf.params
     edef = jax.tree.structure(eparams)
@@ -482,11 +569,14 @@ def export_bundle(
                 "panorama": _spec_to_dict(pano_spec),
                 "octomap": _spec_to_dict(maps.octomap_spec),
                 "esdf": _spec_to_dict(maps.esdf.spec),
+                "roadmap": _spec_to_dict(maps.roadmap.spec),
                 "evaluator": _spec_to_dict(evaluator.spec),
             },
             "n_classes": maps.n_classes,
             "band_m": list(maps.band_m),
             "local_shape": list(maps.local_shape),
+            "local_resolution_m": float(maps.resolution_m),
+            "roadmap_candidates": int(maps.roadmap.n_candidates),
             "kernels": kernels,
             "files": files,
         }
@@ -566,6 +656,10 @@ class _Kernels:
         self.octomap_spec = _spec_from_dict(om.OctoMapSpec, specs["octomap"])
         self.esdf_spec = _spec_from_dict(esdf_mod.EsdfSpec, specs["esdf"])
         self.evaluator_spec = _spec_from_dict(ev.EvaluatorSpec, specs["evaluator"])
+        self.roadmap_spec = _spec_from_dict(rm.RoadmapSpec, specs["roadmap"])
+        self.local_shape = tuple(int(s) for s in manifest["local_shape"])
+        self.local_resolution_m = float(manifest["local_resolution_m"])
+        self.n_candidates = int(manifest["roadmap_candidates"])
         self.n_classes = int(manifest["n_classes"])
         with jax.enable_x64(True):
             state = jax.eval_shape(lambda: om.init_state(self.octomap_spec))
@@ -734,6 +828,56 @@ class _Kernels:
         esdf_map.window = jax.tree.unflatten(self._window_def, out)
         return esdf_map.window, True
 
+    def segment_areas(self, roadmap, pano_spec, robot_xyz_m, yaw_rad, points_world, valid=None):
+        name = "segment_areas"
+        self._check(name, "RoadmapSpec", roadmap.spec, self.roadmap_spec)
+        self._check(name, "PanoramaSpec", pano_spec, self.pano_spec)
+        robot = np.asarray(robot_xyz_m, np.float64)
+        if robot.shape != (3,) or not np.all(np.isfinite(robot)) or not np.isfinite(yaw_rad):
+            raise ValueError(f"robot pose must be a finite (3,) and yaw, got {robot}, {yaw_rad}")
+        pts = np.asarray(points_world, np.float32).reshape(-1, 3)
+        valid = np.ones(pts.shape[0], bool) if valid is None else np.asarray(valid, bool)
+        (ranges,) = self._call(
+            "scan_free_ranges", pts.shape[0],
+            [*_f32_leaves(roadmap.params), robot.astype(np.float32), pts, valid],
+        )  # fmt: skip
+        cover, overlap = self._call(
+            name, None,
+            [*jax.tree.leaves(roadmap.state), ranges, robot[:2].astype(np.float32),
+             np.float32(yaw_rad)],
+        )  # fmt: skip
+        return cover, overlap
+
+    def roadmap_update(self, roadmap, grid, robot_xy_m):
+        name = "roadmap_update"
+        self._check(name, "RoadmapSpec", roadmap.spec, self.roadmap_spec)
+        self._check(name, "n_candidates", roadmap.n_candidates, self.n_candidates)
+        robot = np.asarray(robot_xy_m, np.float64)
+        if robot.shape != (2,):
+            raise ValueError(f"robot_xy_m must have shape (2,), got {robot.shape}")
+        if not np.all(np.isfinite(robot)):
+            raise ValueError(f"robot_xy_m must be finite, got {robot.tolist()}")
+        if not math.isclose(grid.resolution_m, self.local_resolution_m, rel_tol=1e-6):
+            raise ValueError(
+                f"bundle kernel {name}: grid resolution {grid.resolution_m} m differs from the "
+                f"bundle's {self.local_resolution_m} m"
+            )
+        values = np.asarray(grid.values)
+        if values.dtype != np.int8:
+            raise TypeError(f"bundle kernel {name}: grid values must be int8, got {values.dtype}")
+        robot32 = robot.astype(np.float32)
+        origin = np.asarray(grid.origin_xy_m, np.float32)
+        p = _f32_leaves(roadmap.params)
+        roadmap._key, sub = jax.random.split(roadmap._key)  # as Roadmap.update
+        cand, ok = self._call("roadmap_candidates", None, [*p, values, origin, robot32, sub])
+        sdef = jax.tree.structure(roadmap.state)
+        out = self._call(
+            "roadmap_insert", None,
+            [*p, *jax.tree.leaves(roadmap.state), values, origin, robot32, cand, ok],
+        )  # fmt: skip
+        roadmap.state = jax.tree.unflatten(sdef, out)
+        return roadmap.state
+
     def evaluate(self, spec, params, inputs):
         self._check("evaluate", "EvaluatorSpec", spec, self.evaluator_spec)
         out = self._call("evaluate", None, [*jax.tree.leaves(params), *jax.tree.leaves(inputs)])
@@ -827,9 +971,9 @@ def load_bundle(path: Path, platform: str | None = None) -> Bundle:
         key = (entry["kernel"], None if b is None else int(b))
         exported[key] = exp
         donate[key] = tuple(int(i) for i in entry.get("donate_argnums", ()))
-    absent = sorted(set(KERNELS) - {k for k, _ in exported})
+    absent = sorted(set(EXPORTS) - {k for k, _ in exported})
     if absent:
-        raise BundleError(f"bundle {path}: the manifest lacks kernels {absent}")
+        raise BundleError(f"bundle {path}: the manifest lacks exported functions {absent}")
     kernels = _Kernels(manifest, exported, donate, device)
     config = _read_json(path / "config.json", "config")
     world = _read_json(path / "world.json", "world")
@@ -868,6 +1012,7 @@ def summary(manifest: Mapping[str, Any]) -> str:
 __all__ = [
     "Bundle",
     "BundleError",
+    "EXPORTS",
     "KERNELS",
     "check_world",
     "export_bundle",

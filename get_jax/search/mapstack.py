@@ -32,8 +32,9 @@ callables with the same signatures (the robot runtime passes ``get_jax.runtime.b
 ``jax.export``-ed ones); keys of :data:`KERNEL_NAMES`, absent keys keep the in-process kernel:
 ``label_points``, ``segment_obstacle_distance``, ``segment_class_histogram`` (as in
 ``perception.panorama``), ``octomap_insert`` (as the unbound ``SemanticOctoMap.insert``),
-``esdf_update`` (as the unbound ``EsdfMap.update``) and ``obstacle_map`` (``(octomap state,
-center_xy_m (2,) float32) -> Grid2D``, the local window of step 4). Keys of
+``esdf_update`` (as the unbound ``EsdfMap.update``), ``segment_areas`` and ``roadmap_update``
+(as the unbound ``Roadmap.segment_areas`` / ``Roadmap.update``) and ``obstacle_map``
+(``(octomap state, center_xy_m (2,) float32) -> Grid2D``, the local window of step 4). Keys of
 :data:`OTHER_KERNELS` (a bundle's advisory ``evaluate``) are accepted and left to their users.
 
 Grids are indexed ``[ix, iy]`` (axis 0 = world x); a cell's centre is
@@ -103,6 +104,8 @@ KERNEL_NAMES = (
     "octomap_insert",
     "esdf_update",
     "obstacle_map",
+    "segment_areas",
+    "roadmap_update",
 )
 OTHER_KERNELS = ("evaluate",)  # bundle kernels the map stack does not run
 
@@ -151,6 +154,8 @@ class MapStack:
         )
         self._octomap_insert = kernels.get("octomap_insert", om.SemanticOctoMap.insert)
         self._esdf_update = kernels.get("esdf_update", esdf_mod.EsdfMap.update)
+        self._segment_areas = kernels.get("segment_areas", rm.Roadmap.segment_areas)
+        self._roadmap_update = kernels.get("roadmap_update", rm.Roadmap.update)
         search_cfg = cfg.get("search", {}) or {}
         self.config = MapStackConfig.from_config(search_cfg.get("map"))
         c = self.config
@@ -316,7 +321,7 @@ class MapStack:
             spec, self.pano_params, jnp.asarray(pos[:2], jnp.float32), jnp.float32(yaw), pad,
             valid, jnp.asarray(self._band_z),
         )  # fmt: skip
-        cover, overlap = self.roadmap.segment_areas(spec, pos, yaw, pad, valid)
+        cover, overlap = self._segment_areas(self.roadmap, spec, pos, yaw, pad, valid)
         hist = self._segment_class_histogram(spec, mask, self.n_classes)
         theta = pano.segment_directions_world(spec, jnp.float32(yaw))
         d_i, cover, overlap, hist, theta, labels = jax.device_get(
@@ -341,7 +346,7 @@ class MapStack:
         self.refresh_local(pos[:2])
         t3 = time.perf_counter()
         tm["projection_ms"] = (t3 - t2) * 1e3
-        self.roadmap.update(self.local, pos[:2])
+        self._roadmap_update(self.roadmap, self.local, pos[:2])
         t4 = time.perf_counter()
         tm["roadmap_ms"] = (t4 - t3) * 1e3
         self._esdf_update(self.esdf, self.local, pos[:2])

@@ -74,7 +74,7 @@ def test_manifest_lists_versions_platforms_shapes_and_checksums(bundle, bundle_d
     assert m["jax_version"] == jax.__version__ and m["get_jax_version"]
     assert m["manifest_sha256"] == B.manifest_checksum(m)
     names = {e["kernel"] for e in m["kernels"].values()}
-    assert names == set(B.KERNELS)
+    assert names == set(B.EXPORTS) and set(bundle.kernels) == set(B.KERNELS)
     for stem, e in m["kernels"].items():
         assert e["platforms"] == ["cpu", "cuda"], stem  # cross-lowered for cuda on this CPU
         assert e["in"] and e["out"] and e["file"] in m["files"]
@@ -122,6 +122,38 @@ def test_perception_kernels_equal_in_process(bundle, maps, p):
         with pytest.raises(ValueError, match="PanoramaSpec"):
             k["segment_class_histogram"](other, jnp.zeros((spec.height_px, 2 * spec.width_px),
                                                           jnp.int32), 10)  # fmt: skip
+
+
+def test_roadmap_kernels_equal_in_process(bundle, maps, cfg):
+    from get_jax.mapping import roadmap as rm
+
+    k = bundle.kernels
+    spec = k["label_points"].__self__.pano_spec
+    rspec, rparams = maps.roadmap.spec, maps.roadmap.params
+    origin = maps.global_origin_xy_m
+    a, b = (rm.Roadmap(rspec, rparams, origin, seed=3) for _ in range(2))
+    rng = np.random.default_rng(11)
+    values = rng.choice(np.array([-1, 0, 0, 0, 0, 1], np.int8), maps.local_shape)
+    grid = Grid2D(values, np.array([10.0, 5.0]), maps.resolution_m)
+    robot = np.array([30.0, 25.0, 0.0])
+    for _ in range(2):
+        sa = a.update(grid, robot[:2])
+        sb = k["roadmap_update"](b, grid, robot[:2])
+        for x, y in zip(jax.tree.leaves(sb), jax.tree.leaves(sa), strict=True):
+            assert np.array_equal(np.asarray(x), np.asarray(y))
+        assert np.array_equal(np.asarray(b._key), np.asarray(a._key))
+        robot = robot + np.array([2.5, 0.5, 0.0])
+    assert int(b.state.n_nodes) > 2 and np.asarray(b.state.explored).any()
+    for p in BUCKETS:
+        pts = np.zeros((p, 3), np.float32)
+        n = p - 77
+        pts[:n] = (robot + rng.uniform([-20, -20, -0.5], [20, 20, 2.0], (n, 3))).astype(np.float32)
+        valid = np.arange(p) < n
+        want = a.segment_areas(spec, robot, 0.4, pts, valid)
+        got = k["segment_areas"](b, spec, robot, 0.4, pts, valid)
+        for x, y in zip(got, want, strict=True):
+            assert np.array_equal(np.asarray(x), np.asarray(y))
+        assert float(np.asarray(got[1]).sum()) > 0  # part of the scan is explored already
 
 
 def test_evaluator_and_esdf_equal_in_process(bundle, maps, cfg):
