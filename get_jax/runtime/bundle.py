@@ -929,8 +929,21 @@ def verify_bundle(path: Path) -> dict:
                 f"was made with jax {manifest.get('jax_version')}): re-export it"
             )
     files = manifest.get("files")
-    if not isinstance(files, dict) or MANIFEST in files:
+    if not isinstance(files, dict) or not files or MANIFEST in files:
         raise BundleError(f"bundle {path}: {MANIFEST} lists no files")
+    for rel in files:
+        parts = Path(rel).parts
+        if Path(rel).is_absolute() or ".." in parts or not parts:
+            raise BundleError(f"bundle {path}: {MANIFEST} names a file outside the bundle: {rel}")
+    kernels = manifest.get("kernels")
+    if not isinstance(kernels, dict) or not kernels:
+        raise BundleError(f"bundle {path}: {MANIFEST} lists no kernels")
+    unlisted = sorted(
+        str(e.get("file")) for e in kernels.values() if not isinstance(e, dict) or
+        e.get("file") not in files
+    )  # fmt: skip
+    if unlisted:
+        raise BundleError(f"bundle {path}: kernel files without a checksum: {unlisted}")
     missing = sorted(rel for rel in files if not (path / rel).is_file())
     if missing:
         raise BundleError(f"bundle {path}: missing files {missing}")
@@ -950,6 +963,13 @@ def load_bundle(path: Path, platform: str | None = None) -> Bundle:
     """
     path = Path(path)
     manifest = verify_bundle(path)
+    try:
+        return _load(path, manifest, platform)
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise BundleError(f"bundle {path}: malformed {MANIFEST}: {exc!r}") from exc
+
+
+def _load(path: Path, manifest: dict, platform: str | None) -> Bundle:
     name, device = _platform_device(platform)
     if name not in manifest["platforms"]:
         raise BundleError(

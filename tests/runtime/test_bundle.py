@@ -338,6 +338,15 @@ def test_damaged_or_incompatible_bundles_are_refused(bundle_dir, tmp_path):
     _rewrite_manifest(p, calling_convention_versions=[99])
     with pytest.raises(B.BundleError, match="serialisation .calling convention. version 99"):
         B.load_bundle(p)
+    p = copy("outside")
+    m = json.loads((p / B.MANIFEST).read_text())
+    _rewrite_manifest(p, files={**m["files"], "../x.json": "0" * 64})
+    with pytest.raises(B.BundleError, match="outside the bundle"):
+        B.load_bundle(p)
+    p = copy("malformed")
+    _rewrite_manifest(p, specs={})
+    with pytest.raises(B.BundleError, match="malformed manifest.json"):
+        B.load_bundle(p)
     p = copy("cpuonly")
     _rewrite_manifest(p, platforms=["cpu"])
     with pytest.raises(B.BundleError, match="platform 'cuda' is not in the bundle"):
