@@ -23,3 +23,7 @@ stall_min_gain_m2: 25.0  # less explored area gained than this over the window =
 candidate_context_pattern: "sign_building_{instance_prefix}"
 candidate_context_min_cells: 10  # smaller labelled regions are segmentation noise
 candidate_context_radius_m: 60.0
+# the target's own context region (building A's sign for A-105), once mapped, is driven to first
+context_goal: true
+context_goal_min_cells: 3
+context_reached_m: 12.0

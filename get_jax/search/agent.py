@@ -16,6 +16,10 @@
 :class:`GetStrategy` is GET: experienced search first (task map Eq. (1), else labelled regions
 of a kept octomap Eq. (2)), then reasoning search (DoUT), with the coverage fallback when the
 explored fraction passes ``coverage_threshold`` or reasoning stalls for ``stall_decisions``.
+Semantic context (``candidate_context_pattern``, e.g. ``sign_building_{instance_prefix}``): a
+detection nearest to another instance's context region (building C's sign, for classroom A-105)
+is not approached, and the target's own context region, once mapped, is driven to before the
+next DoUT decision (``context_goal``).
 
 Per-decision records (``SearchAgent.records``) are plain JSON-serialisable dicts.
 """
@@ -99,6 +103,12 @@ class GetConfig:
     candidate_context_pattern: str = ""
     candidate_context_min_cells: int = 10  # context regions smaller than this are label noise
     candidate_context_radius_m: float = 60.0  # context regions farther than this are ignored
+    # The target's own context region (e.g. building A's sign for classroom A-105), once in the
+    # semantic octomap, is driven to before reasoning goes on (the paper's Fig. 5c: "turning
+    # around and moving toward Building A"); reached within context_reached_m.
+    context_goal: bool = True
+    context_goal_min_cells: int = 3
+    context_reached_m: float = 12.0
 
     @staticmethod
     def from_config(cfg: Mapping[str, Any]) -> GetConfig:
@@ -130,6 +140,8 @@ class GetStrategy:
         self.prior_map = maps.n_scans > 0  # the octomap holds earlier episodes
         self.stalls = 0
         self.committed_goal: np.ndarray | None = None
+        self.context_reached: list[np.ndarray] = []  # context regions reached or unreachable
+        self.context_target: np.ndarray | None = None
         self.area_history: list[float] = []
         self.experienced_done = not (self.config.experienced and self.experienced is not None)
         if self.experienced is not None:
@@ -162,6 +174,27 @@ class GetStrategy:
                 out.append((name.lower() == own, np.asarray(r.centroid_xy_m, np.float64)))
         self._context_key, self._context_cache = key, out
         return out
+
+    def _context_goal(self, ctx: StepContext) -> np.ndarray | None:
+        """The largest unreached region of the target's own context class (None: none known)."""
+        cfg = self.config
+        if not (cfg.context_goal and cfg.candidate_context_pattern and self.task.instance_name):
+            return None
+        prefix = self.task.instance_name.split("-")[0].strip().lower()
+        own = cfg.candidate_context_pattern.replace("{instance_prefix}", prefix).lower()
+        names = [n for n in ctx.maps.class_names if n.lower() == own]
+        if not names:
+            return None
+        xy = np.asarray(ctx.pose_xy_yaw[:2], np.float64)
+        for r in ctx.maps.labelled_regions(names[0], cfg.context_goal_min_cells):
+            c = np.asarray(r.centroid_xy_m, np.float64)
+            if any(np.hypot(*(c - q)) <= cfg.context_reached_m for q in self.context_reached):
+                continue
+            if np.hypot(*(c - xy)) <= cfg.context_reached_m:
+                self.context_reached.append(c)
+                continue
+            return c
+        return None
 
     def accept_candidate(self, ctx: StepContext, xy_m: np.ndarray) -> bool:
         """False when the candidate's nearest context region (``candidate_context_pattern``)
@@ -207,6 +240,12 @@ class GetStrategy:
         if self.reasoning is None:
             d = self._coverage(ctx, "coverage_only", None)
             return d if d is not None else Decision(mode="coverage")
+        cg = self._context_goal(ctx)
+        self.context_target = cg
+        if cg is not None:
+            self.committed_goal = None  # decide afresh once the context region is reached
+            return Decision(mode=REASONING, goal_xy_m=cg.copy(), final_goal=True,
+                            record={"context_goal": cg.tolist()})  # fmt: skip
         g = self.committed_goal
         if g is not None and self.config.commit_distance_m > 0 and not ctx.blocked_segments:
             if np.hypot(*(g - ctx.pose_xy_yaw[:2])) > self.config.commit_distance_m:
@@ -239,6 +278,9 @@ class GetStrategy:
     def on_unreachable(self, mode: str) -> None:
         """The motion planner found no path to this mode's goal: skip that target."""
         self.committed_goal = None
+        if mode == REASONING and self.context_target is not None:
+            self.context_reached.append(self.context_target)  # unreachable: give it up
+            self.context_target = None
         if mode == "experienced" and self.experienced is not None:
             self.experienced.skip_current()
         elif mode == "coverage":

@@ -3,6 +3,7 @@ on stub maps and planners (no simulator)."""
 
 from __future__ import annotations
 
+import dataclasses
 import types
 
 import numpy as np
@@ -237,3 +238,23 @@ def test_get_skips_candidates_nearest_to_another_buildings_sign():
     off = GetStrategy(GetConfig(), None, None, CoverageSearch(TSPConfig()), None)
     off.reset(SearchTask(target_class="door", instance_name="A-105", size_m=8.0), maps)
     assert off.accept_candidate(c, np.array([85.0, 0.0]))  # pattern "" switches it off
+
+
+def test_get_drives_to_the_targets_own_context_region_once_mapped():
+    cfg = GetConfig(candidate_context_pattern="sign_building_{instance_prefix}", reasoning=True)
+    reasoning = StubReasoning([(1.0, 1.0)] * 5)
+    s = GetStrategy(cfg, reasoning, None, CoverageSearch(TSPConfig()), None)
+    task = SearchTask(target_class="door", instance_name="A-105", size_m=8.0)
+    s.reset(task, SignMaps({}))
+    s.experienced_done = True
+    c0 = ctx(SignMaps({}))
+    c0 = dataclasses.replace(c0, task=task)
+    assert s.decide(c0).record.get("context_goal") is None  # nothing mapped: DoUT decides
+    maps = SignMaps({"sign_building_A": [((60.0, 0.0), 5)], "sign_building_C": [((5.0, 0), 30)]})
+    d = s.decide(dataclasses.replace(ctx(maps), task=task))
+    assert d.mode == REASONING and not d.llm and np.allclose(d.goal_xy_m, [60.0, 0.0])
+    calls = reasoning.calls
+    d = s.decide(dataclasses.replace(ctx(maps, xy=(55.0, 0.0)), task=task))  # reached
+    assert d.record.get("context_goal") is None and reasoning.calls == calls + 1
+    d = s.decide(dataclasses.replace(ctx(maps, xy=(0.0, 0.0)), task=task))
+    assert d.record.get("context_goal") is None  # a reached region is not a goal again
