@@ -99,6 +99,7 @@ TIMING_KEYS = {
     "evaluator_ms": "evaluator",
 }
 EPISODE_KEYS = ("success", "path_length_m", "time_s", "spl", "method", "scene", "episode")
+NUMERIC_KEYS = ("path_length_m", "time_s", "spl")
 # Override keys that say which cell a job belongs to, not a variant of the method.
 CELL_KEYS = {"method", "scene", "run.seeds", "run.episodes", "hydra.launcher.n_jobs"}
 WEIGHT_RE = re.compile(r"(^|\.)(evaluator\.|w_order|w_safety|w_revisit|w_turn|d_safe_m)")
@@ -230,8 +231,19 @@ def _read_episodes(path: Path, problems: list[Problem]) -> list[dict[str, Any]]:
             msg = f"line {i}: not an episode record (no {', '.join(lacking)})"
             problems.append(Problem(f"{path}:{i}", "bad file", msg))
             continue
+        wrong = [k for k in NUMERIC_KEYS if not _is_number(rec[k])]
+        if not isinstance(rec["episode"], int) or isinstance(rec["episode"], bool):
+            wrong.insert(0, "episode")
+        if wrong:
+            msg = f"line {i}: wrong type for {', '.join(wrong)} (numbers expected)"
+            problems.append(Problem(f"{path}:{i}", "bad file", msg))
+            continue
         out.append(rec)
     return out
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool)
 
 
 def _parse_overrides(lines: Iterable[str]) -> dict[str, str]:
@@ -253,13 +265,13 @@ def _expected_jobs(multirun: dict[str, Any]) -> list[dict[str, str]] | None:
     from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
-    hyd = multirun.get("hydra") or {}
-    sweeper = hyd.get("sweeper") or {}
-    if "basic_sweeper" not in str(sweeper.get("_target_", "basic_sweeper")):
-        return None
-    args = [f"{k}={v}" for k, v in (sweeper.get("params") or {}).items()]
-    args += list((hyd.get("overrides") or {}).get("task") or [])
     try:
+        hyd = multirun.get("hydra") or {}
+        sweeper = hyd.get("sweeper") or {}
+        if "basic_sweeper" not in str(sweeper.get("_target_", "basic_sweeper")):
+            return None
+        args = [f"{k}={v}" for k, v in (sweeper.get("params") or {}).items()]
+        args += list((hyd.get("overrides") or {}).get("task") or [])
         parsed = OverridesParser.create().parse_overrides(args)
         (batch,) = BasicSweeper.split_arguments(parsed, None)
         return [_parse_overrides(job) for job in batch]
@@ -269,6 +281,8 @@ def _expected_jobs(multirun: dict[str, Any]) -> list[dict[str, str]] | None:
 
 def _expected_episodes(config: dict[str, Any] | None) -> int | None:
     run = (config or {}).get("run") or {}
+    if not isinstance(run, dict):
+        return None
     try:
         seeds = run.get("seeds") or [0]
         return len(list(seeds)) * int(run.get("episodes", 1))
@@ -286,6 +300,19 @@ def _is_search(folder: Path, names: set[str]) -> bool:
     if "summary.json" in names and not _is_learning(folder, names):
         return True
     return False
+
+
+def _is_crashed_search(folder: Path, names: set[str]) -> bool:
+    """A Hydra run folder of the search job (its config has ``method`` and ``run``) that left
+    neither episodes.jsonl nor summary.json: reported as a missing run."""
+    cfg = folder / ".hydra" / "config.yaml"
+    if not cfg.is_file() or "episodes.jsonl" in names or "summary.json" in names:
+        return False
+    try:
+        data = yaml.safe_load(cfg.read_text())
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return True  # unreadable: _load_run names the file
+    return isinstance(data, dict) and "method" in data and "run" in data
 
 
 def _load_run(folder: Path, problems: list[Problem]) -> RunData:
@@ -442,7 +469,7 @@ def load_runs(
                 if data is not None:
                     learning.append(data)
                     found += 1
-            elif _is_search(folder, files):
+            elif _is_search(folder, files) or _is_crashed_search(folder, files):
                 seen.add(folder)
                 runs.append(_load_run(folder, problems))
                 found += 1
@@ -676,27 +703,38 @@ def table_repeated_search(runs: list[RunData]) -> list[dict[str, Any]]:
     return rows
 
 
-def _decision_rows(run: RunData, rec: dict[str, Any]) -> list[dict[str, Any]] | None:
+def _decision_rows(
+    run: RunData, rec: dict[str, Any], problems: list[Problem] | None = None
+) -> list[dict[str, Any]] | None:
+    """The records of an episode's decisions file; None (reported, unless absent: _load_run
+    reports that) where it cannot be read."""
     path = run.path / f"decisions_{rec.get('seed', 0)}_{rec['episode']}.jsonl"
     if not path.is_file():
         return None
     out = []
     try:
         text = path.read_text()
-    except (OSError, UnicodeDecodeError):
+    except (OSError, UnicodeDecodeError) as e:
+        if problems is not None:
+            problems.append(Problem(str(path), "bad file", f"cannot read: {e}"))
         return None
-    for line in text.splitlines():
+    for i, line in enumerate(text.splitlines(), 1):
         if line.strip():
             try:
                 d = json.loads(line)
-            except json.JSONDecodeError:
+            except json.JSONDecodeError as e:
+                if problems is not None:
+                    msg = f"line {i}: unreadable JSON: {e} (Table 3 leaves the file out)"
+                    problems.append(Problem(f"{path}:{i}", "bad file", msg))
                 return None
             if isinstance(d, dict):
                 out.append(d)
     return out
 
 
-def table_module_timing(runs: list[RunData], timing_skip: int = 3) -> list[dict[str, Any]]:
+def table_module_timing(
+    runs: list[RunData], timing_skip: int = 3, problems: list[Problem] | None = None
+) -> list[dict[str, Any]]:
     """Paper Table 3: mean ``wall_ms`` per module per (scene, method, variant).
 
     A module's mean is over the decisions that timed it (``model_ms`` / ``evaluator_ms``: the
@@ -710,7 +748,7 @@ def table_module_timing(runs: list[RunData], timing_skip: int = 3) -> list[dict[
         for r in rs:
             seen = dict.fromkeys(TIMING_KEYS, 0)
             for rec in r.episodes:
-                decs = _decision_rows(r, rec)
+                decs = _decision_rows(r, rec, problems)
                 if decs is None:
                     lacking += 1
                     continue
@@ -1149,7 +1187,7 @@ def build_report(
     tables = {
         "table1_first_search": table_first_search(runs),
         "table2_repeated_search": table_repeated_search(runs),
-        "table3_module_timing": table_module_timing(runs, timing_skip),
+        "table3_module_timing": table_module_timing(runs, timing_skip, problems),
         "ablation": table_ablation(runs),
         "learning": table_learning(learning),
         "rescore": table_rescore(rescore),

@@ -173,6 +173,9 @@ def test_missing_and_partial_runs_are_reported(results: Path, tmp_path: Path) ->
     lines = (res / "single" / "get_same" / "episodes.jsonl").read_text().splitlines()
     (res / "single" / "get_same" / "episodes.jsonl").write_text(lines[0] + "\n")
     (res / "single" / "fn_changed" / "summary.json").unlink()  # unfinished run
+    crashed = res / "single" / "crashed"  # a Hydra run of the search job that wrote nothing
+    (crashed / ".hydra").mkdir(parents=True)
+    shutil.copy(res / "ablation" / "1" / ".hydra" / "config.yaml", crashed / ".hydra")
     rep = build_report([res], tmp_path / "out")
     probs = {(p.kind, p.path): p.message for p in rep.problems}
     assert "no episodes.jsonl" in probs[("missing", str(job1.resolve()))]
@@ -181,6 +184,7 @@ def test_missing_and_partial_runs_are_reported(results: Path, tmp_path: Path) ->
     assert "1 readable records, summary.json says 2" in probs[("partial", get_same)]
     fn = str((res / "single" / "fn_changed").resolve())
     assert "did not finish" in probs[("partial", fn)]
+    assert "no episodes.jsonl" in probs[("missing", str(crashed.resolve()))]
     ab = {r["setting"]: r for r in rep.tables["ablation"]}
     assert ab["evaluator.w_turn=1.5"]["status"].startswith("missing")
     assert ab["evaluator.w_turn=0"]["status"] == "missing: no episodes (no job folder)"
@@ -214,7 +218,13 @@ def test_bad_files_are_named_and_the_rest_still_builds(results: Path, tmp_path: 
     bad_summary = res / "single" / "get_same" / "summary.json"
     bad_summary.write_text("{not json")
     eps = res / "single" / "fn_changed" / "episodes.jsonl"
-    eps.write_text(eps.read_text() + "garbage\n" + json.dumps({"success": True}) + "\n")
+    bad_rec = dict(_episodes(res / "single" / "fn_changed")[0], path_length_m="long")
+    eps.write_text(
+        eps.read_text() + "garbage\n" + json.dumps({"success": True}) + "\n"
+        + json.dumps(bad_rec) + "\n"
+    )  # fmt: skip
+    dec = res / "ablation" / "0" / "decisions_0_0.jsonl"
+    dec.write_text(dec.read_text() + "{broken\n")
     bad_yaml = res / "ablation" / "multirun.yaml"
     bad_yaml.write_text("hydra: [unclosed\n")
     bad_csv_dir = res / "learning"
@@ -224,6 +234,9 @@ def test_bad_files_are_named_and_the_rest_still_builds(results: Path, tmp_path: 
     assert "unreadable JSON" in msgs[str(bad_summary)]
     assert msgs[f"{eps}:3"].startswith("line 3: unreadable JSON")
     assert "not an episode record" in msgs[f"{eps}:4"]
+    assert "wrong type for path_length_m" in msgs[f"{eps}:5"]
+    n_dec = len(dec.read_text().splitlines())
+    assert "Table 3 leaves the file out" in msgs[f"{dec.resolve()}:{n_dec}"]
     assert "unreadable YAML" in msgs[str(bad_yaml)]
     assert "no cosine_similarity" in msgs[str(bad_csv_dir / "learning_curve.csv")]
     t1 = rep.tables["table1_first_search"]
