@@ -53,6 +53,9 @@ from get_jax.dout.sequence import DecisionSequence, synthetic_sequence, task_bou
 from get_jax.dout.simulated import SimulatedProposer, SimulatedProposerConfig
 from get_jax.io import atomic_write_bytes, atomic_write_text
 
+# absolute, so the installed console script finds the configs from any directory
+CONFIGS = str(Path(__file__).resolve().parents[1] / "configs")
+
 VARIANTS = {"learning_on": True, "learning_off": False}
 
 
@@ -348,7 +351,7 @@ def main() -> None:
     import hydra
     from omegaconf import DictConfig, OmegaConf
 
-    @hydra.main(config_path="../configs", config_name="dout_learning", version_base=None)
+    @hydra.main(config_path=CONFIGS, config_name="dout_learning", version_base=None)
     def _main(cfg: DictConfig) -> None:
         summary = run_learning(OmegaConf.to_container(cfg, resolve=True))
         print(json.dumps(summary, indent=2))

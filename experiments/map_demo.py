@@ -30,6 +30,9 @@ from get_jax.mapping import octomap_query as q
 from get_jax.mapping.grid2d import FREE, OCCUPIED
 from get_jax.sim.analytic import demo_scene, scan
 
+# absolute, so the installed console script finds the configs from any directory
+CONFIGS = str(Path(__file__).resolve().parents[1] / "configs")
+
 SCENES = {"demo_yard": demo_scene}
 
 
@@ -154,7 +157,7 @@ def run(cfg: DictConfig, out_dir: Path) -> dict:
     return stats
 
 
-@hydra.main(config_path="../configs", config_name="map_demo", version_base="1.3")
+@hydra.main(config_path=CONFIGS, config_name="map_demo", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     enable_compilation_cache()
     out_dir = Path(HydraConfig.get().runtime.output_dir)

@@ -26,6 +26,9 @@ from omegaconf import DictConfig, OmegaConf
 
 from get_jax.jax_setup import enable_compilation_cache
 
+# absolute, so the installed console script finds the configs from any directory
+CONFIGS = str(Path(__file__).resolve().parents[1] / "configs")
+
 
 def _progress_printer() -> Any:
     t0 = time.perf_counter()
@@ -80,7 +83,7 @@ def _print_summary(summary: dict[str, Any]) -> None:
             print(f"  {key}: {outputs[key]}")
 
 
-@hydra.main(config_path="../configs", config_name="config", version_base="1.3")
+@hydra.main(config_path=CONFIGS, config_name="config", version_base="1.3")
 def _hydra_main(cfg: DictConfig) -> None:
     enable_compilation_cache()
     out = Path(HydraConfig.get().runtime.output_dir)

@@ -62,3 +62,22 @@ def test_real_proposer_without_key_fails_at_start_up(tmp_path):
     assert out.returncode == 2
     assert "OPENAI_API_KEY" in out.stderr
     assert not (tmp_path / "episodes.jsonl").exists()
+
+
+def test_console_script_finds_its_configs_from_any_directory(tmp_path):
+    """``get-search`` (installed by pyproject) composes the configs outside the repository."""
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    exe = Path(sys.executable).parent / "get-search"
+    if not exe.exists():
+        exe = shutil.which("get-search")
+    assert exe is not None, "get-search is not installed (pip install -e .)"
+    out = subprocess.run(
+        [str(exe), "--cfg", "job", "scene=small"], cwd=tmp_path, capture_output=True,
+        text=True, timeout=120,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert "scene: small" in out.stdout
