@@ -349,7 +349,11 @@ def _load_run(folder: Path, problems: list[Problem]) -> RunData:
         run.status = f"partial: {n} of {run.expected_episodes} episodes"
         msg = f"{n} of {run.expected_episodes} episodes (run.seeds x run.episodes)"
         problems.append(Problem(str(folder), "partial", msg))
-    elif run.summary is not None and n < int(run.summary.get("episodes", n) or 0):
+    elif (
+        run.summary is not None
+        and _is_number(run.summary.get("episodes"))
+        and (n < run.summary["episodes"])
+    ):
         run.status = f"partial: {n} of {run.summary['episodes']} episodes readable"
         msg = (
             f"episodes.jsonl has {n} readable records, summary.json says {run.summary['episodes']}"
@@ -369,8 +373,9 @@ def _load_learning(folder: Path, problems: list[Problem]) -> LearningData | None
         if (folder / "summary.json").is_file()
         else None
     )
-    if sm is not None and not (isinstance(sm, dict) and "curves" in sm):
-        problems.append(Problem(str(folder / "summary.json"), "bad file", "no 'curves' key"))
+    if sm is not None and not (isinstance(sm, dict) and isinstance(sm.get("curves"), dict)):
+        msg = "not a dout_learning summary (no 'curves' mapping)"
+        problems.append(Problem(str(folder / "summary.json"), "bad file", msg))
         sm = None
     curve = calls = None
     if (folder / "learning_curve.csv").is_file():
@@ -814,21 +819,25 @@ def table_ablation(runs: list[RunData]) -> list[dict[str, Any]]:
     return rows
 
 
+def _mapping(x: Any) -> dict[str, Any]:
+    return x if isinstance(x, dict) else {}
+
+
 def table_learning(learning: list[LearningData]) -> list[dict[str, Any]]:
     """DoUT learning folders: early / late similarity, calls and tasks to convergence."""
     rows = []
     for ld in learning:
-        curves = ld.summary.get("curves") or {}
-        conv = ld.summary.get("tasks_to_convergence") or {}
-        calls = ld.summary.get("calls_per_decision_last_fifth") or {}
+        curves = _mapping(ld.summary.get("curves"))
+        conv = _mapping(ld.summary.get("tasks_to_convergence"))
+        calls = _mapping(ld.summary.get("calls_per_decision_last_fifth"))
         variants = sorted(set(curves) | {r["variant"] for r in ld.curve})
         for v in variants:
-            c = curves.get(v) or {}
+            c = _mapping(curves.get(v))
             rows.append(
                 {
                     "folder": str(ld.path),
                     "setting": ld.label,
-                    "proposer": (ld.summary.get("proposer") or {}).get("name"),
+                    "proposer": _mapping(ld.summary.get("proposer")).get("name"),
                     "variant": v,
                     "cosine_first_fifth": c.get("cosine_first_fifth"),
                     "cosine_last_fifth": c.get("cosine_last_fifth"),
@@ -857,16 +866,17 @@ def table_rescore(rescore: list[RescoreData]) -> list[dict[str, Any]]:
     for rd in rescore:
         base = {"folder": str(rd.path), "decisions": rd.meta.get("num_decisions"),
                 "weights": rd.meta.get("num_weights")}  # fmt: skip
-        for named in rd.meta.get("named") or []:
+        named_rows = [n for n in rd.meta.get("named") or [] if isinstance(n, dict)]
+        for named in named_rows:
             row = {**base, "kind": named.get("kind")}
             row.update({k: named.get(k) for k in (*WEIGHTS, *RESCORE_METRICS)})
             rows.append({**row, "status": "ok"})
-        summ = rd.meta.get("summary") or {}
+        summ = _mapping(rd.meta.get("summary"))
         for stat in ("min", "mean", "max"):
             row = {**base, "kind": f"{stat} over all weights", **dict.fromkeys(WEIGHTS)}
-            row.update({k: (summ.get(k) or {}).get(stat) for k in RESCORE_METRICS})
+            row.update({k: _mapping(summ.get(k)).get(stat) for k in RESCORE_METRICS})
             rows.append({**row, "status": "ok" if summ else "partial: no summary"})
-        if not rd.meta.get("named") and not summ:
+        if not named_rows and not summ:
             rows.append({**base, "kind": None, "status": "missing: no named rows or summary"})
     return rows
 
@@ -896,7 +906,7 @@ def plot_bars(rows: list[dict[str, Any]]) -> bytes | None:
     cols = list(dict.fromkeys(_label(r["method"], r["variant"]) for r in rows))
     if not rows:
         return None
-    fig, axes = _figure(1, 2, figsize=(max(6.0, 1.4 * len(scenes) * len(cols)), 3.6))
+    fig, axes = _figure(1, 2, figsize=(min(20.0, max(6.0, 1.4 * len(scenes) * len(cols))), 3.6))
     width = 0.8 / max(1, len(cols))
     x = np.arange(len(scenes))
     for ax, (key, unit) in zip(axes, (("path_length", "m"), ("time", "s")), strict=True):
