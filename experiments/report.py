@@ -1,7 +1,7 @@
 """Report: the paper's tables and figures from run and multirun folders.
 
     python -m experiments.report outputs/first_search outputs/repeated --out outputs/report
-    python -m experiments.report multirun/2026-12-12/10-00-00 --out report --timing-skip 3
+    python -m experiments.report multirun/2026-12-12/10-00-00 --out report --timing-skip 2
 
 Importable as :func:`build_report` ``(paths, out_dir) -> Report``. It walks the given folders
 and reads:
@@ -69,6 +69,7 @@ __all__ = [
     "METHOD_LABELS",
     "SCENE_LABELS",
     "TIMING_KEYS",
+    "TIMING_SKIP",
     "LearningData",
     "Problem",
     "Report",
@@ -98,6 +99,10 @@ TIMING_KEYS = {
     "astar_ms": "A*",
     "evaluator_ms": "evaluator",
 }
+# Table 3 leaves out each module's first TIMING_SKIP timings in a run folder (one process): the
+# first call of a jitted kernel includes its compilation (measured: only the run's first
+# decision is slow; the second seed's first decision is not).
+TIMING_SKIP = 2
 EPISODE_KEYS = ("success", "path_length_m", "time_s", "spl", "method", "scene", "episode")
 NUMERIC_KEYS = ("path_length_m", "time_s", "spl")
 # Override keys that say which cell a job belongs to, not a variant of the method.
@@ -738,7 +743,7 @@ def _decision_rows(
 
 
 def table_module_timing(
-    runs: list[RunData], timing_skip: int = 3, problems: list[Problem] | None = None
+    runs: list[RunData], timing_skip: int = TIMING_SKIP, problems: list[Problem] | None = None
 ) -> list[dict[str, Any]]:
     """Paper Table 3: mean ``wall_ms`` per module per (scene, method, variant).
 
@@ -1187,7 +1192,7 @@ def _md_learning(rows: list[dict[str, Any]]) -> str:
 def build_report(
     paths: Sequence[str | os.PathLike[str]],
     out_dir: str | os.PathLike[str],
-    timing_skip: int = 3,
+    timing_skip: int = TIMING_SKIP,
 ) -> Report:
     """Read ``paths`` (run, multirun and learning folders), write the tables, plots and
     ``report.md`` into ``out_dir`` and return them. Missing, partial and unreadable inputs end up
@@ -1277,7 +1282,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("paths", nargs="+", help="run, multirun or dout_learning folders")
     ap.add_argument("--out", required=True, help="folder for report.md, CSVs and PNGs")
-    ap.add_argument("--timing-skip", type=int, default=3,
+    ap.add_argument("--timing-skip", type=int, default=TIMING_SKIP,
                     help="decisions left out at the start of each episode in Table 3")  # fmt: skip
     args = ap.parse_args(argv)
     rep = build_report(args.paths, args.out, timing_skip=args.timing_skip)

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from experiments.report import TIMING_KEYS, build_report
+from experiments.report import TIMING_KEYS, TIMING_SKIP, build_report
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -67,8 +67,8 @@ def test_tables_match_a_direct_computation_from_the_jsonl(results: Path, tmp_pat
     assert _row(t2, method="get")["changed_episodes"] == 0
     _check(_row(t2, method="frontier_nearest"), [fn[1]], "changed_")
     assert _row(t2, method="frontier_nearest")["status"].startswith("partial: no same-task")
-    # Table 3: each module's mean over the decisions that timed it, first 3 values of the run
-    # left out (compilation) except the model's.
+    # Table 3: each module's mean over the decisions that timed it, its first TIMING_SKIP values
+    # in the run left out (compilation) except the model's.
     t3 = rep.tables["table3_module_timing"]
     folder = results / "single" / "get_same"
     decs = [
@@ -80,7 +80,7 @@ def test_tables_match_a_direct_computation_from_the_jsonl(results: Path, tmp_pat
     assert row["decisions"] == len(decs) == sum(e["decisions"] for e in get_same)
     for key in TIMING_KEYS:
         vals = [d[key] for d in decs if key in d]
-        vals = vals if key == "model_ms" else vals[3:]
+        vals = vals if key == "model_ms" else vals[TIMING_SKIP:]
         if vals:
             assert row[key] == pytest.approx(np.mean(vals)), key
         else:
