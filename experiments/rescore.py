@@ -51,7 +51,8 @@ is the top of the Evaluator's ranking under w, ties broken by the Proposer's ord
   ``mean_rank_order`` = the choice follows the Proposer; low ``mean_rank_safety`` = it keeps
   clear of obstacles; and so on;
 - ``reference_choice_rank``: mean position of the reference's D*_0 in D*(w) (0 = it stays the
-  top; the Proposer's order breaks ties).
+  top; the Proposer's order breaks ties), from the same float32 criteria as the Evaluator's
+  scores (an exact near-tie, within float32 rounding, may order differently from the Evaluator).
 
 Outputs in ``--out`` (written atomically):
 
@@ -330,51 +331,73 @@ def rescore_kernel(
     recorded_top: jax.Array,
     executed: jax.Array,
 ) -> jax.Array:
-    """Metrics (W, 8) float32 of W weight vectors over T decisions (module docstring order).
+    """Metric counts (W, 8) int32 of W weight vectors summed over T decisions (columns in the
+    order of :data:`METRICS`; the metric is the count / T, ``agree_executed``'s count / the
+    number of decisions with a local target, done exactly on the host by :func:`rescore`).
 
     params: leading axis W; reference: scalar params; inputs: leading axis T; recorded_top (T,)
-    int32; executed (T,) int32 (-1: no local target). ``agree_executed`` is NaN when no decision
-    has a local target. The criterion ranks use the reference's ``d_safe_m``.
+    int32; executed (T,) int32 (-1: no local target). The criterion ranks and the scores of
+    ``reference_choice_rank`` use the reference's ``d_safe_m``.
     """
+    n = spec.num_segments
     top = top1_batch_kernel(spec, params, inputs)  # (W, T) D*_0(w)
     ref_top = jax.vmap(top1_kernel, in_axes=(None, None, 0))(spec, reference, inputs)  # (T,)
     terms = jax.vmap(score_kernel, in_axes=(None, None, 0))(spec, reference, inputs)
-    crit = jnp.stack(
+    seg = jnp.arange(n, dtype=jnp.int32)[None, :]  # (1, N)
+    # table[t, i, m]: metric m's count if segment i were the choice at decision t (T, N, 7)
+    table = jnp.stack(
         [
-            inputs.order.astype(jnp.int32),
+            seg != ref_top[:, None],
+            seg == recorded_top[:, None],
+            (seg == executed[:, None]) & (executed[:, None] >= 0),
+            inputs.order,
             jax.vmap(_criterion_ranks)(terms.safety),
             jax.vmap(_criterion_ranks)(terms.revisit),
             jax.vmap(_criterion_ranks)(terms.turn),
         ],
         axis=-1,
-    )  # (T, N, 4)
-    t_idx = jnp.arange(top.shape[1])
-    chosen_rank = crit[t_idx[None, :], top].astype(jnp.float32)  # (W, T, 4)
+    ).astype(jnp.int32)
+    # The 7 small counts of a (decision, segment) packed into one int32 (3 flag bits, then
+    # 4 ranks of `bits` bits), selected for the chosen segment in ONE elementwise pass over
+    # (W, T) unrolled over N, then unpacked and summed over decisions (exact integer sums).
+    # One pass per metric, or a gather, was 3-10x slower on XLA's CPU backend.
+    shift, mask = _packing(n)
+    packed = jnp.sum(table << shift[:7], axis=-1)  # (T, N)
+    picked = sum(jnp.where(top == i, packed[None, :, i], jnp.int32(0)) for i in range(n))
+    # 8th count: segments ahead of the reference's choice r in D*(w) (score, then Order), with
+    # C_i(w) = l1*Order + l2*C_s + l3*C_r + l4*C_d from the weight-independent criteria.
+    crit = [inputs.order.astype(jnp.float32), terms.safety, terms.revisit, terms.turn]
+    lam = [params.w_order, params.w_safety, params.w_revisit, params.w_turn]  # (W,) each
 
-    # position of the reference's choice in D*(w): segments that precede it (score, then order)
-    def ref_position(p: EvaluatorParams) -> jax.Array:
-        s = jax.vmap(score_kernel, in_axes=(None, None, 0))(spec, p, inputs).score  # (T, N)
-        s_ref = jnp.take_along_axis(s, ref_top[:, None], axis=1)
-        o = inputs.order
-        o_ref = jnp.take_along_axis(o, ref_top[:, None], axis=1)
-        before = (s < s_ref) | ((s == s_ref) & (o < o_ref))
-        return jnp.sum(before, axis=1).astype(jnp.float32)  # (T,)
+    def score(i: int | None) -> jax.Array:  # (W, T); i None: the reference's choice r
+        def pick(c: jax.Array) -> jax.Array:
+            return (c[:, i] if i is not None else c[jnp.arange(c.shape[0]), ref_top])[None, :]
 
-    ref_pos = jax.vmap(ref_position)(params)  # (W, T)
-    has_exe = executed >= 0
-    n_exe = jnp.sum(has_exe)
-    agree_exe = jnp.sum((top == executed[None, :]) & has_exe[None, :], axis=1) / n_exe
-    mean = lambda x: jnp.mean(x.astype(jnp.float32), axis=1)  # noqa: E731
-    return jnp.stack(
-        [
-            mean(top != ref_top[None, :]),
-            mean(top == recorded_top[None, :]),
-            jnp.where(n_exe > 0, agree_exe, jnp.nan).astype(jnp.float32),
-            *[jnp.mean(chosen_rank[..., c], axis=1) for c in range(4)],
-            jnp.mean(ref_pos, axis=1),
-        ],
-        axis=1,
+        s = sum(w[:, None] * pick(c) for w, c in zip(lam, crit, strict=True))
+        return jnp.where(pick(terms.invalid), jnp.inf, s)
+
+    s_ref = score(None)
+    o_ref = inputs.order[jnp.arange(inputs.order.shape[0]), ref_top][None, :]
+    ahead = sum(
+        (
+            ((s_i < s_ref) | ((s_i == s_ref) & (inputs.order[None, :, i] < o_ref)))
+            & (ref_top != i)[None, :]
+        ).astype(jnp.int32)
+        for i, s_i in ((i, score(i)) for i in range(n))
     )
+    ahead = jnp.where(top == ref_top[None, :], 0, ahead)  # the Evaluator's top: 0 by definition
+    picked = picked + (ahead << shift[7])
+    return jnp.sum((picked[..., None] >> shift) & mask, axis=1)  # (W, 8) int32
+
+
+def _packing(n: int) -> tuple[jax.Array, jax.Array]:
+    """Bit shifts and masks (8,) int32 packing 3 flags and 5 ranks in 0..n-1 into an int32."""
+    bits = max(1, (n - 1).bit_length())
+    if 3 + 5 * bits > 31:
+        raise ValueError(f"num_segments {n} is too large to re-score (at most 32)")
+    shifts = [0, 1, 2] + [3 + k * bits for k in range(5)]
+    masks = [1, 1, 1] + [(1 << bits) - 1] * 5
+    return jnp.asarray(shifts, jnp.int32), jnp.asarray(masks, jnp.int32)
 
 
 rescore_batch = jax.jit(rescore_kernel)
@@ -419,9 +442,13 @@ def rescore(
     for c in range(n_chunks):
         p = EvaluatorParams.stack(w_pad[c * chunk : (c + 1) * chunk], d_safe_m)
         outs.append(rescore_batch(spec, p, ref, inputs, rec, exe))
-    out = np.concatenate([np.asarray(jax.block_until_ready(o)) for o in outs])[: len(w)]
+    counts = np.concatenate([np.asarray(jax.block_until_ready(o)) for o in outs])[: len(w)]
     ms = (time.perf_counter() - t0) * 1e3
-    return RescoreResult(w, list(kinds), out.astype(np.float64), ms, n_chunks, chunk)
+    n_exe = int(np.sum(decisions.executed >= 0))
+    denom = np.full(len(METRICS), float(t))
+    denom[METRICS.index("agree_executed")] = n_exe if n_exe else np.nan
+    metrics = counts.astype(np.float64) / denom[None, :]
+    return RescoreResult(w, list(kinds), metrics, ms, n_chunks, chunk)
 
 
 # ------------------------------------------------------------------------------ outputs

@@ -69,7 +69,7 @@ def _numpy_metrics(dec: rs.RecordedDecisions, w: np.ndarray, d_safe: float = 1.0
         s = numpy_reference_scores(tuple(weights), d_safe, **x)
         return s, numpy_reference_ranking(s, dec.order)
 
-    s_w, r_w = top(w)
+    _, r_w = top(w)
     _, r_ref = top(rs.PAPER_WEIGHTS)
     chosen, ref_top = r_w[:, 0], r_ref[:, 0]
     t = np.arange(len(chosen))
@@ -77,10 +77,10 @@ def _numpy_metrics(dec: rs.RecordedDecisions, w: np.ndarray, d_safe: float = 1.0
     cover = dec.cover_area_m2.astype(np.float64)
     c_r = np.where(cover > 0, dec.overlap_area_m2 / np.where(cover > 0, cover, 1.0), 0.0)
     c_d = 1.0 - np.cos(dec.segment_yaw_rad - dec.prev_heading_rad[:, None])
+    pos_ref = np.argmax(r_w == ref_top[:, None], axis=1)
     ranks = [dec.order[t, chosen]]
     for c in (c_s, c_r, c_d):
         ranks.append(np.sum(c < c[t, chosen][:, None], axis=1))
-    pos_ref = np.argmax(r_w == ref_top[:, None], axis=1)
     has = dec.executed >= 0
     return np.array(
         [
@@ -182,3 +182,19 @@ def test_bad_inputs_are_named(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="reference"):
         rs.weight_vectors(10, reference=(1.0, float("nan"), 0.0, 0.0))
     assert rs.main([str(tmp_path / "missing"), "--out", str(tmp_path / "o")]) == 2
+
+
+def test_one_trace_for_new_weights_and_for_the_padded_last_chunk(tmp_path: Path, monkeypatch):
+    import jax
+
+    from get_jax.testing import TraceCounter
+
+    _write_run(tmp_path / "run", seed=2)
+    dec = rs.load_decisions([tmp_path / "run"])
+    counter = TraceCounter(rs.rescore_kernel)
+    monkeypatch.setattr(rs, "rescore_batch", jax.jit(counter))
+    limit = 8 * dec.num_decisions * 11
+    for seed in (0, 1):  # new weight values, 3 chunks of 8 (the last one padded): one trace
+        w, k = rs.weight_vectors(20, seed=seed)
+        assert rs.rescore(dec, w, k, max_elements=limit).chunks == 3
+    assert counter.count == 1
