@@ -4,7 +4,7 @@
 # value or switched off (0), i.e. the paper's weights, each term off alone, every pair, ...,
 # all off (16 points) x both scenes, 3 seeds (small seed set; raise run.seeds for a full one).
 #   python -m experiments.search -m +experiment=ablation_weights
-# Small version: ... -m +experiment=ablation_weights run.seeds=[0] hydra.sweeper.params.scene=campus
+# Small version: ... -m +experiment=ablation_weights run.seeds=[0] scene=campus
 # Writes outputs/experiments/ablation_weights/<date_time>/<job>/ (one job per weight vector x
 # scene): the files of first_search; the job's weights are in .hydra/overrides.yaml
 # (evaluator.w_order=..., ...) and .hydra/config.yaml. The report turns success and path length

@@ -7,7 +7,7 @@
 # Primary config: configs/dout_learning.yaml (experiments/dout_learning.py).
 #   python -m experiments.dout_learning -m +experiment=proposer_learning
 # Small version: ... -m +experiment=proposer_learning sequence.num_tasks=3
-#   sequence.decisions_per_task=2 hydra.sweeper.params.proposer.learning_rate=1.0
+#   sequence.decisions_per_task=2 proposer.learning_rate=1.0  (the command line replaces a sweep)
 # A real model's replies recorded to a cassette replay offline (no sweep):
 #   python -m experiments.dout_learning proposer=replay proposer.cassette=<cassette.jsonl>
 # Writes outputs/experiments/proposer_learning/<date_time>/<job>/ (one job per profile):
