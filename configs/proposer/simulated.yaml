@@ -15,6 +15,8 @@ chars_per_token: 4.0
 prompt: dout_v1
 presence_fraction: 0.002  # pixel fraction of a segment at which a class is 63 % "seen"
 relevance_floor: 0.1      # relevance spread below this gives no preference
+cue_bonus: 5.0            # extra (standardised) relevance where the instance's own cue shows
+cue_presence_fraction: 0.0002  # cues ("Building A" sign) are noticed at a few far-off pixels
 # Commonsense relevance of visible classes per target (keys are the scenes' class names, case
 # does not matter); "{instance_prefix}" is replaced by the task instance's prefix in lower case
 # ("A-105" -> "a"); a key with "*" is a pattern for the classes no plain key names.

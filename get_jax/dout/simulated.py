@@ -7,6 +7,10 @@ It ranks segments from what the panorama shows, with an LLM's typical weaknesses
   (``hist`` = ``ProposerObservation.class_histogram``, the pixel fraction of class k in D_i): like
   a person looking at the picture, a distant sign or a few cars count about as much as a close
   one, and a class is "there" once it covers a few ``presence_fraction`` of the segment.
+  A class that names the task's instance (a ``{instance_prefix}`` key: building A's sign for
+  classroom A-105) is a *cue*: noticed at a tenth of the pixels (``cue_presence_fraction``) and
+  worth ``cue_bonus`` standardised units on top, as a reader who spots "Building A" from afar
+  heads there whatever else the picture shows.
   The relevance table is per target (``relevance`` in config, e.g. vehicle ->
   parking, vehicle, road; classroom -> building sign, corridor, door). A relevance key may hold
   ``{instance_prefix}``, replaced by the task instance's prefix in lower case ("A-105" -> "a"), so
@@ -88,6 +92,8 @@ class SimulatedProposerConfig:
     relevance: Mapping[str, Mapping[str, float]] | None = None  # target -> class -> relevance
     presence_fraction: float = 0.002  # pixel fraction at which a class is 63 % "seen"
     relevance_floor: float = 0.1  # relevance spread under this gives no preference
+    cue_bonus: float = 5.0  # extra standardised relevance where the instance's own cue shows
+    cue_presence_fraction: float = 0.0002  # a cue (a sign, a few px far off) is noticed sooner
     prompt: str = "dout_v1"  # prompt template name (for tokens and the cassette key)
     chars_per_token: float = 4.0  # token estimate of the prompt and reply
 
@@ -159,6 +165,19 @@ class SimulatedProposer:
             out.append(max(hits) if hits else 0.0)
         return np.array(out, np.float64)
 
+    def cue_vector(self, task: Task, class_names: tuple[str, ...]) -> np.ndarray:
+        """(K,) 1 for the classes that name the task's instance (the relevance keys holding
+        ``{instance_prefix}``, e.g. ``sign_building_A`` for classroom A-105), else 0."""
+        prefix = (task.instance or "").split("-")[0].strip().lower()
+        if not prefix:
+            return np.zeros(len(class_names))
+        keys = {
+            k.replace("{instance_prefix}", prefix).lower()
+            for k in self.relevance.get(task.target, {})
+            if "{instance_prefix}" in k
+        }
+        return np.array([1.0 if c.lower() in keys else 0.0 for c in class_names])
+
     def features(self, task: Task, obs: ProposerObservation, noise: bool = True) -> np.ndarray:
         """(N, 3) standardised (rel, near, turn) as this proposer perceives them (draws distance
         noise unless ``noise=False``)."""
@@ -173,8 +192,12 @@ class SimulatedProposer:
                 -np.maximum(np.nan_to_num(hist), 0.0) / self.config.presence_fraction
             )
             rel = seen @ self.relevance_vector(task, obs.class_names)
+            cue_seen = 1.0 - np.exp(
+                -np.maximum(np.nan_to_num(hist), 0.0) / self.config.cue_presence_fraction
+            )
+            cue = np.max(cue_seen * self.cue_vector(task, obs.class_names)[None, :], axis=1)
         else:
-            rel = np.zeros(n)
+            rel = cue = np.zeros(n)
         if obs.obstacle_distance_m is not None:
             d = np.asarray(obs.obstacle_distance_m, np.float64)
             d = np.where(np.isfinite(d), d, 1e3)
@@ -186,6 +209,7 @@ class SimulatedProposer:
         c = (n - 1) / 2
         turn = 1.0 - np.cos(2 * np.pi * (np.arange(n) - c) / n)
         rel = (rel - rel.mean()) / max(float(rel.std()), self.config.relevance_floor)
+        rel = rel + self.config.cue_bonus * cue
         return np.stack([rel, _standardise(near), _standardise(turn)], axis=1)
 
     def ranking(self, task: Task, obs: ProposerObservation) -> list[int]:

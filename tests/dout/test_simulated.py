@@ -141,3 +141,22 @@ def test_images_roundtrip_and_probe_ranking_draws_no_randomness(tmp_path):
     state = p.rng.bit_generator.state
     assert p.ranking(seq.task(0), seq.observation(0)) == p.ranking(seq.task(0), seq.observation(0))
     assert p.rng.bit_generator.state == state
+
+
+def test_the_instances_own_cue_outranks_generic_relevance():
+    """A few pixels of building A's sign beat a segment full of doors for classroom A-105."""
+    p = SimulatedProposer(SimulatedProposerConfig(score_noise=0.0, format_error_rate=0.0))
+    from get_jax.dout.protocol import ProposerObservation
+
+    names = ("corridor", "door", "door_sign", "sign_building_A", "sign_building_D")
+    hist = np.zeros((11, 5), np.float32)
+    hist[:, 0] = 0.3
+    hist[[2, 6, 7], 1] = 0.2  # doors
+    hist[[2, 6, 7], 2] = 0.01  # door signs
+    hist[4, 3] = 3e-4  # building A's sign, far off
+    hist[6, 4] = 0.05  # building D's sign, close
+    obs = ProposerObservation(11, class_histogram=hist, class_names=names)
+    task = Task("classroom", "Find classroom A-105.", "A-105")
+    assert p.ranking(task, obs)[0] == 4
+    assert p.cue_vector(task, names).tolist() == [0, 0, 0, 1, 0]
+    assert p.cue_vector(Task("vehicle", "Find the target vehicle."), names).sum() == 0
