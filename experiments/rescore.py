@@ -8,20 +8,23 @@ A plain argparse CLI (its inputs are run folders, not a composed config). Every 
 searched recursively for ``sequence_<seed>_<k>.npz`` (:class:`get_jax.dout.sequence.
 DecisionSequence`: the advisory inputs of each GET reasoning decision) next to
 ``decisions_<seed>_<k>.jsonl`` (the agent's per-decision records). The Proposer's list D of
-reasoning decision t is the ``dout.used_order`` of the t-th record that has a ``dout`` entry
-(the list the Evaluator scored: the Proposer's accepted D, or the default order after a
-fallback); the recorded choice is ``dout.evaluation.ranking[0]`` (D*_0 at recording time) and the
-executed one ``local_target.segment`` (the segment the robot's local target lies in; blocked
-directions may push it down D*). A sequence whose number of decisions differs from its records'
-is refused, naming both files.
+reasoning decision t is the ``dout.used_order`` of the t-th record that has a ``dout`` entry,
+at its top level or under ``reasoning`` (a reasoning decision that a stall overrode with
+coverage in the same cycle) (the list the Evaluator scored: the Proposer's accepted D, or the
+default order after a fallback); the recorded choice is ``dout.evaluation.ranking[0]`` (D*_0 at
+recording time) and the executed one ``local_target.segment`` (the segment the robot's local
+target lies in; blocked directions may push it down D*; none when coverage took over). A
+sequence whose number of decisions differs from its records' is refused, naming both files.
 
 All T decisions of all runs are pooled and re-scored under W weight vectors
 (l1..l4 = ``w_order, w_safety, w_revisit, w_turn`` of Eq. merge_criteria, ``d_safe_m`` fixed)
 with the batched evaluator (:func:`get_jax.dout.evaluator.top1_batch_kernel`, vmapped over
 weights x decisions, unrolled over segments) and the metrics reduced over decisions, in ONE
 jitted call (:data:`rescore_batch`). The call is chunked over weights only when
-``W_chunk * T * N`` would exceed ``--max-elements`` (default 2^25, about 128 MB per float32
-intermediate); the last chunk is padded so every chunk reuses one compilation.
+``W_chunk * T * N`` would exceed ``--max-elements`` (default 2^27: 10^4 weights x 1,200
+decisions in one call; XLA fuses the per-segment work into (W, T) arrays: 10^4 x 1,000 raised
+the process's peak memory by about 0.4 GB, compilation included); the last chunk is padded so
+every chunk reuses one compilation.
 
 Weight vectors (``--weights W``, default 10^4), in this order:
 
@@ -122,7 +125,7 @@ METRIC_DOC = {
     "mean_rank_turn": "mean rank of D*_0(w) by C_d alone (0 = smallest direction change)",
     "reference_choice_rank": "mean position of the reference's D*_0 in D*(w) (0 = still first)",
 }
-DEFAULT_MAX_ELEMENTS = 1 << 25
+DEFAULT_MAX_ELEMENTS = 1 << 27
 
 
 # ------------------------------------------------------------------------------ loading
@@ -179,6 +182,10 @@ def _recorded_weights(run_dir: Path) -> dict[str, float] | None:
 
 
 def _decision_rows(path: Path) -> list[dict[str, Any]]:
+    """The reasoning decisions' records, in order: ``{"dout": ..., "local_target": ...,
+    "executed": bool}``. A reasoning decision overridden in the same cycle (a stall that
+    switched to coverage) is nested under the cycle record's ``reasoning`` key; its local
+    target was not executed."""
     rows = []
     with open(path) as f:
         for line_no, line in enumerate(f, 1):
@@ -189,7 +196,9 @@ def _decision_rows(path: Path) -> list[dict[str, Any]]:
             except json.JSONDecodeError as e:
                 raise ValueError(f"{path}:{line_no}: not JSON ({e})") from e
             if rec.get("dout"):
-                rows.append(rec)
+                rows.append({**rec, "executed": True})
+            elif isinstance(rec.get("reasoning"), dict) and rec["reasoning"].get("dout"):
+                rows.append({**rec["reasoning"], "executed": False})
     return rows
 
 
@@ -219,7 +228,8 @@ def load_pair(sequence_path: Path, decisions_path: Path) -> dict[str, Any]:
         top.append(int(ranking[0]))
         lt = rec.get("local_target") or {}
         seg = lt.get("segment")
-        exe.append(int(seg) if lt.get("found") and seg is not None and 0 <= seg < n else -1)
+        ok = rec["executed"] and lt.get("found") and seg is not None and 0 <= seg < n
+        exe.append(int(seg) if ok else -1)
     return {
         "order": np.stack(orders).astype(np.int32),
         "obstacle_distance_m": np.asarray(seq.obstacle_distance_m, np.float32),

@@ -25,7 +25,8 @@ T_PER_RUN = 12
 
 def _write_run(run_dir: Path, seed: int, weights=rs.PAPER_WEIGHTS) -> dict[str, np.ndarray]:
     """A fake recorded GET run: a synthetic sequence plus decision records whose D* comes from
-    the real Evaluator under ``weights``; some records are non-reasoning (no dout)."""
+    the real Evaluator under ``weights``; some records are non-reasoning (no dout), some are
+    reasoning decisions nested under a coverage record (a stall took over)."""
     run_dir.mkdir(parents=True, exist_ok=True)
     seq = synthetic_sequence(seed=seed, num_tasks=1, decisions_per_task=T_PER_RUN)
     rng = np.random.default_rng(seed)
@@ -46,6 +47,9 @@ def _write_run(run_dir: Path, seed: int, weights=rs.PAPER_WEIGHTS) -> dict[str, 
             "local_target": {"found": found, "segment": seg},
         }
         lines.append(json.dumps({"decision": 2 * t + 1, "mode": "approach"}))
+        if t % 5 == 4:  # a stall overrode this reasoning decision with coverage: not executed
+            rec = {"decision": 2 * t, "mode": "coverage", "reasoning": rec}
+            seg = None
         lines.append(json.dumps(rec))
         used.append(d)
         executed.append(-1 if seg is None else seg)
