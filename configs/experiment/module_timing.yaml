@@ -2,8 +2,8 @@
 # Paper Table 3 (time per module): GET episodes in both scenes, 3 seeds. The data is the
 # per-decision "wall_ms" of decisions_<seed>_<k>.jsonl (label_points_ms, segment_stats_ms,
 # perception_ms, octomap_ms, projection_ms, roadmap_ms, esdf_ms, astar_ms, trajectory_ms,
-# model_ms, evaluator_ms, decide_ms, cycle_ms); the report averages them over decisions (the
-# first 2 decisions of each episode include JAX compilation: the report drops them).
+# model_ms, evaluator_ms, decide_ms, cycle_ms); the report averages them over decisions,
+# leaving out each module's first timings of each run (JAX compilation; report --timing-skip).
 #   python -m experiments.search -m +experiment=module_timing
 # Small version: ... -m +experiment=module_timing run.seeds=[0]
 # Writes outputs/experiments/module_timing/<date_time>/<job>/ (one job per scene): the files of
