@@ -37,6 +37,7 @@ import numpy as np
 
 from get_jax.config import config_dict
 from get_jax.memory.store import TaskMapStore
+from get_jax.planning.local_target import continuous_movement_distance
 from get_jax.search.coverage import CoverageSearch
 from get_jax.search.experienced import ExperiencedSearch
 from get_jax.search.mapstack import MapStack
@@ -196,6 +197,23 @@ class GetStrategy:
             return c
         return None
 
+    def _context_demoted(self, ctx: StepContext) -> frozenset[int]:
+        """Segments whose point at the local-target distance lies in another instance's context
+        (``accept_candidate`` false): DoUT's D* lists them last, as blocked segments are. None
+        when every segment would be (deep inside another building, the order is kept)."""
+        if not self.config.candidate_context_pattern or self.reasoning is None:
+            return frozenset()
+        seg = getattr(ctx.maps, "segments", None)
+        if seg is None:
+            return frozenset()
+        r = float(continuous_movement_distance(self.reasoning.local_target.params))
+        xy = np.asarray(ctx.pose_xy_yaw[:2], np.float64)
+        out = set()
+        for i, th in enumerate(np.asarray(seg.segment_yaw_rad, np.float64)):
+            if not self.accept_candidate(ctx, xy + r * np.array([np.cos(th), np.sin(th)])):
+                out.add(i)
+        return frozenset() if len(out) == len(seg.segment_yaw_rad) else frozenset(out)
+
     def accept_candidate(self, ctx: StepContext, xy_m: np.ndarray) -> bool:
         """False when the candidate's nearest context region (``candidate_context_pattern``)
         within ``candidate_context_radius_m`` belongs to another instance prefix."""
@@ -250,7 +268,14 @@ class GetStrategy:
         if g is not None and self.config.commit_distance_m > 0 and not ctx.blocked_segments:
             if np.hypot(*(g - ctx.pose_xy_yaw[:2])) > self.config.commit_distance_m:
                 return Decision(mode=REASONING, goal_xy_m=g.copy(), record={"committed": True})
-        d = self.reasoning.decide(ctx)
+        demoted = self._context_demoted(ctx)
+        d = self.reasoning.decide(
+            dataclasses.replace(ctx, blocked_segments=ctx.blocked_segments | demoted)
+            if demoted
+            else ctx
+        )
+        if demoted:
+            d.record["context_demoted"] = sorted(demoted)
         self.committed_goal = None if d.goal_xy_m is None else np.asarray(d.goal_xy_m).copy()
         self.stalls = 0 if d.goal_xy_m is not None else self.stalls + 1
         self.area_history.append(ctx.maps.explored_area_m2())

@@ -258,3 +258,25 @@ def test_get_drives_to_the_targets_own_context_region_once_mapped():
     assert d.record.get("context_goal") is None and reasoning.calls == calls + 1
     d = s.decide(dataclasses.replace(ctx(maps, xy=(0.0, 0.0)), task=task))
     assert d.record.get("context_goal") is None  # a reached region is not a goal again
+
+
+def test_get_lists_segments_pointing_into_another_buildings_context_last():
+    from get_jax.planning.local_target import LocalTargetParams
+
+    cfg = GetConfig(candidate_context_pattern="sign_building_{instance_prefix}", context_goal=False)
+    reasoning = StubReasoning([(1.0, 1.0)] * 3)
+    reasoning.local_target = types.SimpleNamespace(params=LocalTargetParams())  # d* = 6 m
+    seen = []
+    decide = reasoning.decide
+    reasoning.decide = lambda c: (seen.append(c.blocked_segments), decide(c))[1]
+    s = GetStrategy(cfg, reasoning, None, CoverageSearch(TSPConfig()), None)
+    task = SearchTask(target_class="door", instance_name="A-105", size_m=8.0)
+    signs = {"sign_building_A": [((-30.0, 0.0), 30)], "sign_building_C": [((30.0, 0.0), 30)]}
+    maps = SignMaps(signs)
+    yaw = np.linspace(-np.pi, np.pi, 11, endpoint=False) + np.pi / 11
+    maps.segments = types.SimpleNamespace(segment_yaw_rad=yaw)
+    s.reset(task, maps)
+    s.experienced_done = True
+    d = s.decide(dataclasses.replace(ctx(maps), task=task))
+    east = {i for i, th in enumerate(yaw) if np.cos(th) > 0.05}
+    assert seen[-1] == frozenset(d.record["context_demoted"]) == frozenset(east)
