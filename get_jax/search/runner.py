@@ -52,7 +52,7 @@ from get_jax.sim.scene_spec import SceneSpec
 
 ProgressFn = Callable[[dict[str, Any]], None]
 __all__ = ["build_agent", "build_episode", "make_proposer_checked", "make_strategy",
-           "run_episode", "run_from_config", "search_task"]  # fmt: skip
+           "run_episode", "run_from_config", "search_task", "seed_proposer"]  # fmt: skip
 CHANGED_TASK_SEED_STRIDE = 7919  # run.change_task: episode k draws its task with seed + k * this
 PROPOSER_TARGETS = {"door": "classroom"}  # task class -> simulated proposer relevance key
 
@@ -109,6 +109,18 @@ def build_agent(
         identify_range_m=float(episode.detector.identify_range_m),
         success_radius_m=float(episode.scene.spec.success_radius_m),
     )  # fmt: skip
+
+
+def seed_proposer(cfg: Mapping[str, Any], seed: int, proposer: Any) -> Any:
+    """A fresh simulated proposer per world seed (its RNG from ``proposer.seed`` and the world
+    seed), so an episode's result depends on its seed, not on the seeds run before it in the same
+    job. Its in-context learning still carries across the episodes of one seed. Other kinds (a
+    real model, a cassette) are kept as built."""
+    pcfg = dict(cfg["proposer"])
+    if pcfg.get("kind") != "simulated":
+        return proposer
+    pcfg["seed"] = int(pcfg.get("seed", 0)) * 1_000_003 + int(seed)
+    return make_proposer_checked({**cfg, "proposer": pcfg})
 
 
 def search_task(task: Any) -> SearchTask:
@@ -354,6 +366,8 @@ def run_from_config(
     jsonl = out / "episodes.jsonl"
     for seed in seeds:
         episode = build_episode(cfg, int(seed))
+        if proposer is not None:
+            proposer = seed_proposer(cfg, int(seed), proposer)
         tm_path = run.get("task_map_path") or out / f"task_maps_seed{seed}.json"
         mcfg = dict(cfg["memory"])
         store = TaskMapStore.from_config({**mcfg, "path": str(tm_path)})

@@ -95,3 +95,16 @@ def test_changed_task_refuses_a_fixed_task(tmp_path):
     cfg = compose_search(["run.change_task=true", "run.task=vehicle-0"])
     with pytest.raises(ValueError, match="change_task"):
         run_from_config(cfg, tmp_path)
+
+
+
+def test_the_simulated_proposer_is_seeded_per_world():
+    """An episode's draws depend on its world seed, not on the seeds run before it."""
+    from get_jax.search.runner import make_proposer_checked, seed_proposer
+
+    cfg = compose_search()
+    p0 = make_proposer_checked(cfg)
+    p0.rng.random(100)  # an earlier world used it
+    a, b, c = (seed_proposer(cfg, s, p0) for s in (1, 1, 2))
+    assert a is not p0 and b is not p0
+    assert a.rng.random(4).tolist() == b.rng.random(4).tolist() != c.rng.random(4).tolist()
