@@ -79,22 +79,14 @@ from get_jax.mapping import octomap_query as oq
 from get_jax.mapping import roadmap as rm
 from get_jax.mapping.grid2d import Grid2D
 from get_jax.perception import panorama as pano
+from get_jax.search.mapstack import KERNEL_NAMES, OTHER_KERNELS
 
 FORMAT = "get_jax.bundle"
 FORMAT_VERSION = 1
 MANIFEST = "manifest.json"
 KERNEL_DIR = "kernels"
-KERNELS = (  # the callables of Bundle.kernels
-    "label_points",
-    "segment_obstacle_distance",
-    "segment_class_histogram",
-    "octomap_insert",
-    "esdf_update",
-    "obstacle_map",
-    "segment_areas",
-    "roadmap_update",
-    "evaluate",
-)
+# the callables of Bundle.kernels: the map stack's per-cycle kernels and the evaluator's
+KERNELS = KERNEL_NAMES + OTHER_KERNELS
 EXPORTS = (  # the exported functions behind them (files kernels/<export>[__<bucket>])
     "label_points",
     "segment_obstacle_distance",
