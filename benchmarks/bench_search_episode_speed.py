@@ -68,9 +68,9 @@ def main(argv: list[str] | None = None) -> dict:
         net = max(wall - compile_s, 1e-9)
         speed = rec["time_s"] / net
         ours_ms.append(1000.0 * net / rec["time_s"])
-        stages = {}
-        for key in agent.records[0]["wall_ms"]:
-            stages[key] = float(np.mean([r["wall_ms"][key] for r in agent.records]))
+        stages = {}  # mean ms per cycle (a module that did not run in a cycle counts 0 there)
+        for key in sorted({k for r in agent.records for k in r["wall_ms"]}):
+            stages[key] = float(np.mean([r["wall_ms"].get(key, 0.0) for r in agent.records]))
         details.append(
             {
                 "seed": seed,
