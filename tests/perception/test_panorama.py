@@ -215,8 +215,10 @@ def test_point_pixel_ray_round_trip(wh, az, el, r, yaw):
     assert abs(float(rng[0]) - r) < 1e-4 * (1 + r)
     assert 0.0 <= float(u[0]) < w and 0.0 <= float(v[0]) <= h
     ray = np.asarray(pn.pixel_to_ray(spec, u[0], v[0]), np.float64)
-    # angular error measured in pixels of elevation resolution
-    err_rad = np.arccos(np.clip(ray @ d_cam, -1, 1))
+    ray = ray / np.linalg.norm(ray)
+    # angle between the rays with atan2(|a x b|, a . b): arccos of a dot product near 1 turns the
+    # float32 ray's norm error (~6e-8) into a false angle of sqrt(2 * 6e-8) ~ 3e-4 rad
+    err_rad = np.arctan2(np.linalg.norm(np.cross(ray, d_cam)), ray @ d_cam)
     assert err_rad < 1e-2 * np.pi / h + 2e-4
 
 
