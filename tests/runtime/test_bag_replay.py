@@ -16,15 +16,10 @@ from rosbags.rosbag2 import Reader, Writer
 from get_jax.runtime import bag_replay as br
 from get_jax.runtime import rosbag_io as rb
 from get_jax.runtime.loop import SearchRuntime
+from get_jax.testing import FAST_SEARCH_OVERRIDES
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
-FAST = [
-    "scene=small",
-    "sensor.lidar.points_per_scan=8000",
-    "sensor.camera.width_px=360",
-    "sensor.camera.height_px=180",
-    "run.png=false",
-]
+FAST = list(FAST_SEARCH_OVERRIDES)
 N_DECISIONS = 8
 TP = rb.BagTopics()
 

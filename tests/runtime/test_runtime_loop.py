@@ -26,16 +26,11 @@ from get_jax.runtime.loop import (
 )
 from get_jax.search.runner import build_agent, build_episode, search_task
 from get_jax.search.strategy import SearchTask
+from get_jax.testing import FAST_SEARCH_OVERRIDES
 from get_jax.types import Command, Detection, Observation, Pose
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
-FAST = [
-    "scene=small",
-    "sensor.lidar.points_per_scan=8000",
-    "sensor.camera.width_px=360",
-    "sensor.camera.height_px=180",
-    "run.png=false",
-]
+FAST = list(FAST_SEARCH_OVERRIDES)
 N_STEPS = 6
 
 

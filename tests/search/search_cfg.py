@@ -7,16 +7,11 @@ from pathlib import Path
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
+from get_jax.testing import FAST_SEARCH_OVERRIDES
+
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
-# Small, fast settings: the small scene, a sparser LiDAR and a smaller panorama.
-FAST = [
-    "scene=small",
-    "sensor.lidar.points_per_scan=8000",
-    "sensor.camera.width_px=360",
-    "sensor.camera.height_px=180",
-    "run.png=false",
-]
+FAST = list(FAST_SEARCH_OVERRIDES)
 
 
 def compose_search(overrides: list[str] | None = None) -> dict:
