@@ -84,3 +84,13 @@ def invert_transform(T_a_b: jax.Array) -> jax.Array:
 def transform_points(T_a_b: jax.Array, points_b: jax.Array) -> jax.Array:
     """Apply a (4, 4) transform to (..., 3) points."""
     return points_b @ T_a_b[:3, :3].T + T_a_b[:3, 3]
+
+
+def finite_xy(value, name: str = "robot_xy_m") -> np.ndarray:
+    """``value`` as a finite (2,) float64 world position; ValueError naming ``name`` otherwise."""
+    xy = np.asarray(value, np.float64)
+    if xy.shape != (2,):
+        raise ValueError(f"{name} must have shape (2,), got {xy.shape}")
+    if not np.all(np.isfinite(xy)):
+        raise ValueError(f"{name} must be finite, got {xy.tolist()}")
+    return xy

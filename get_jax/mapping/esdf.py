@@ -42,6 +42,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
+from get_jax.geometry import finite_xy
 from get_jax.mapping.grid2d import OCCUPIED, UNKNOWN, Grid2D
 from get_jax.pytree import pytree_dataclass, spec_dataclass
 
@@ -400,11 +401,7 @@ class EsdfMap:
 
         Raises ValueError for a non-finite or mis-shaped pose or a grid of another resolution.
         """
-        robot = np.asarray(robot_xy_m, dtype=np.float64)
-        if robot.shape != (2,):
-            raise ValueError(f"robot_xy_m must have shape (2,), got {robot.shape}")
-        if not np.all(np.isfinite(robot)):
-            raise ValueError(f"robot_xy_m must be finite, got {robot.tolist()}")
+        robot = finite_xy(robot_xy_m)
         if not np.all(np.isfinite(np.asarray(grid.origin_xy_m))):
             raise ValueError("grid.origin_xy_m must be finite")
         if not bool(needs_rebuild(self.params, self.window, robot, force)):

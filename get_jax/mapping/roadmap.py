@@ -57,6 +57,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from get_jax.geometry import finite_xy
 from get_jax.mapping.grid2d import FREE, OCCUPIED, UNKNOWN, Grid2D
 from get_jax.perception import panorama
 from get_jax.pytree import pytree_dataclass, spec_dataclass
@@ -588,15 +589,6 @@ class Roadmap:
         self.n_candidates = int(n_candidates)
         self._key = jax.random.PRNGKey(seed)
 
-    @staticmethod
-    def _check_pose(robot_xy_m: Any) -> np.ndarray:
-        robot = np.asarray(robot_xy_m, np.float64)
-        if robot.shape != (2,):
-            raise ValueError(f"robot_xy_m must have shape (2,), got {robot.shape}")
-        if not np.all(np.isfinite(robot)):
-            raise ValueError(f"robot_xy_m must be finite, got {robot.tolist()}")
-        return robot
-
     def segment_areas(
         self,
         pano_spec: panorama.PanoramaSpec,
@@ -627,7 +619,7 @@ class Roadmap:
         )
 
     def update(self, grid: Grid2D, robot_xy_m: Any) -> RoadmapState:
-        robot = jnp.asarray(self._check_pose(robot_xy_m), jnp.float32)
+        robot = jnp.asarray(finite_xy(robot_xy_m), jnp.float32)
         self._key, sub = jax.random.split(self._key)
         cand, ok = sample_free_candidates_jit(
             self.spec, self.params, grid, robot, sub, self.n_candidates

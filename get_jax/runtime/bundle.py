@@ -72,6 +72,7 @@ from jax import export as jax_export
 
 import get_jax
 from get_jax.dout import evaluator as ev
+from get_jax.geometry import finite_xy
 from get_jax.io import atomic_write_bytes
 from get_jax.mapping import esdf as esdf_mod
 from get_jax.mapping import octomap as om
@@ -795,11 +796,7 @@ class _Kernels:
     def esdf_update(self, esdf_map, grid, robot_xy_m, force=False):
         name = "esdf_update"
         self._check(name, "EsdfSpec", esdf_map.spec, self.esdf_spec)
-        robot = np.asarray(robot_xy_m, dtype=np.float64)
-        if robot.shape != (2,):
-            raise ValueError(f"robot_xy_m must have shape (2,), got {robot.shape}")
-        if not np.all(np.isfinite(robot)):
-            raise ValueError(f"robot_xy_m must be finite, got {robot.tolist()}")
+        robot = finite_xy(robot_xy_m)
         if not np.all(np.isfinite(np.asarray(grid.origin_xy_m))):
             raise ValueError("grid.origin_xy_m must be finite")
         if not math.isclose(grid.resolution_m, self.esdf_spec.resolution_m, rel_tol=1e-6):
@@ -844,11 +841,7 @@ class _Kernels:
         name = "roadmap_update"
         self._check(name, "RoadmapSpec", roadmap.spec, self.roadmap_spec)
         self._check(name, "n_candidates", roadmap.n_candidates, self.n_candidates)
-        robot = np.asarray(robot_xy_m, np.float64)
-        if robot.shape != (2,):
-            raise ValueError(f"robot_xy_m must have shape (2,), got {robot.shape}")
-        if not np.all(np.isfinite(robot)):
-            raise ValueError(f"robot_xy_m must be finite, got {robot.tolist()}")
+        robot = finite_xy(robot_xy_m)
         if not math.isclose(grid.resolution_m, self.local_resolution_m, rel_tol=1e-6):
             raise ValueError(
                 f"bundle kernel {name}: grid resolution {grid.resolution_m} m differs from the "
