@@ -10,9 +10,15 @@ road_width_m: 10.0
 sidewalk_width_m: 2.5
 block_size_range_m: [60.0, 110.0]
 building_height_range_m: [6.0, 24.0]
-parking_fraction: 0.3
+# Parking calibrated to the paper's Table 1, where every method (FAEL, TARE, EFP, Sem) finds the
+# target vehicle in 720-910 m at 1 m/s: 20 % of lots are parking, 40 % of stalls taken (80-180
+# vehicles). The dense variant, `scene.parking_fraction=0.3 scene.parking_occupancy=0.6` (200-350
+# vehicles, each hiding the next from the 0.6 m camera), is harder than the paper's campus: a
+# sweep of its lots is longer than the 1500 s budget (our 10-seed runs: 3-4 of 10 found by GET,
+# frontier_nearest and frontier_tsp alike).
+parking_fraction: 0.2
 lawn_fraction: 0.25
-parking_occupancy: 0.6
+parking_occupancy: 0.4
 n_roadside_vehicles: 12
 vehicle_size_m: [4.5, 1.8, 1.5]
 n_pedestrians: 30
