@@ -5,8 +5,12 @@ Limits (paper, Implementation Details): ``|v| <= 1 m/s``, ``|omega| <= 1 rad/s``
 ``|dv/dt| <= 1 m/s^2``. The tracker is Kanayama's controller on a time-parameterised reference
 ``p_ref(t)`` (``Command.trajectory_xy_m`` sampled every ``dt_s`` from ``t0_s``):
 ``v = v_r cos(e_yaw) + k_x e_x``, ``omega = omega_r + v_r (k_y e_y + k_yaw sin(e_yaw))``, with the
-error ``(e_x, e_y)`` in the robot frame; a reference more than ``REACQUIRE_M`` away and over
-60 deg off the heading is first turned toward in place. Without a trajectory
+error ``(e_x, e_y)`` in the robot frame. A reference *behind* the robot (``e_x < 0``: the robot is
+ahead of schedule, e.g. a new trajectory that starts where the robot was when it was planned) is
+re-synchronised: the tracker follows the trajectory's point nearest to the robot within the next
+``RESYNC_S`` plus ``LOOKAHEAD_S``, as a path follower does, instead of turning back to the stale
+point. A reference still more than ``REACQUIRE_M`` away and over 60 deg off the heading is
+first turned toward in place. Without a trajectory
 ``(v_mps, omega_radps)`` are used directly; ``stop`` brakes at the acceleration limit.
 
 Collisions: the robot is a disc of ``radius_m``; a step that would overlap a static obstacle
@@ -72,6 +76,8 @@ class RobotState:
 
 
 REACQUIRE_M = 0.3  # reference farther than this and behind the robot: turn toward it first
+RESYNC_S = 5.0  # a reference behind the robot is searched this far ahead for the nearest point
+LOOKAHEAD_S = 0.3  # ... and followed this much beyond it
 
 
 def _wrap(a: float) -> float:
@@ -101,6 +107,19 @@ def reference(cmd: Command, t: float) -> tuple[np.ndarray, np.ndarray, float, bo
     return p, vel, omega, end
 
 
+def _resync_time(cmd: Command, t: float, xy: np.ndarray) -> float:
+    """The time of the trajectory point nearest to ``xy`` among those from ``t`` to
+    ``t + RESYNC_S``, plus ``LOOKAHEAD_S`` (``t`` itself when the scheduled point is nearest)."""
+    traj = np.asarray(cmd.trajectory_xy_m, np.float64)
+    i0 = int(np.clip(np.floor((t - cmd.t0_s) / cmd.dt_s), 0, len(traj) - 1))
+    i1 = min(len(traj), i0 + 1 + int(np.ceil(RESYNC_S / cmd.dt_s)))
+    d = np.hypot(*(traj[i0:i1] - xy).T)
+    k = int(np.argmin(d))
+    if k == 0:
+        return t
+    return cmd.t0_s + (i0 + k) * cmd.dt_s + LOOKAHEAD_S
+
+
 def control(
     spec: RobotSpec, state: RobotState, cmd: Command | None, t: float
 ) -> tuple[float, float]:
@@ -112,6 +131,11 @@ def control(
     p_ref, v_ref_xy, omega_ref, end = reference(cmd, t)
     dx, dy = p_ref[0] - state.x_m, p_ref[1] - state.y_m
     c, s = np.cos(state.yaw_rad), np.sin(state.yaw_rad)
+    if c * dx + s * dy < 0 and not end:
+        t_sync = _resync_time(cmd, t, np.array([state.x_m, state.y_m]))
+        if t_sync > t:
+            p_ref, v_ref_xy, omega_ref, end = reference(cmd, t_sync)
+            dx, dy = p_ref[0] - state.x_m, p_ref[1] - state.y_m
     ex, ey = c * dx + s * dy, -s * dx + c * dy
     v_r = float(np.hypot(*v_ref_xy))
     if v_r < 1e-6:

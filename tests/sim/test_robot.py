@@ -65,6 +65,24 @@ def test_tracks_a_straight_trajectory():
     assert v.max() <= 1.0 + 1e-9
 
 
+def test_a_trajectory_starting_behind_the_robot_is_followed_forward():
+    """A new reference that starts 1.5 m behind a robot driving at 0.8 m/s (planned from where
+    the robot was): the tracker re-synchronises to the path ahead instead of turning back."""
+    robot = Robot(RobotSpec(), _scene())
+    ts = np.arange(0, 15.0, 0.1)
+    traj = np.stack([8.5 + 0.8 * ts, np.full_like(ts, 20.0)], -1)
+    cmd = Command(time_s=0.0, trajectory_xy_m=traj, t0_s=0.0, dt_s=0.1)
+    st = RobotState(10.0, 20.0, 0.0, v_mps=0.8)
+    poses = []
+    for k in range(20):
+        st, _, _, trace = robot.advance(st, cmd, 0.5 * k, 0.5)
+        poses.extend(trace)
+    poses = np.array(poses)
+    assert np.abs(poses[:, 2]).max() < 0.2  # never turned around
+    assert np.all(np.diff(poses[:, 0]) >= -1e-9)  # never drove back
+    assert st.x_m > 17.0  # ~8 m on in 10 s
+
+
 def test_collision_with_a_wall_is_detected_and_stops():
     robot = Robot(RobotSpec(radius_m=0.35), _scene())
     st, poses, coll = _run(robot, Command(time_s=0.0, v_mps=1.0), 30.0, start=(20.0, 20.0, 0.0))
