@@ -14,7 +14,9 @@ local_target:
     robot_radius_m: 0.4  # clearance the target cell needs (reachability rule)
     v_max_mps: 1.0  # cruise speed
     decision_latency_s: 6.0  # expected reasoning-cycle time: d* = v_max * latency = 6 m
-    min_distance_m: 1.0
+    # a direction whose farthest reachable point is nearer than this is blocked (D* goes on to
+    # the next): facing a corridor wall 1.5 m away is not a move (the robot turned on the spot)
+    min_distance_m: 3.0
     max_distance_m: 8.0
     angle_tolerance_rad: 0.2856  # pi/11: half of one of the 11 segments
     angle_weight: 1.0  # weight of the angular offset against the range shortfall
