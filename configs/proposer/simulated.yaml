@@ -28,4 +28,9 @@ relevance:
     door: 0.7
     corridor: 0.6
     walkway: 0.2
+    floor: 0.4                               # inside a building (floor, walls, pillars) ...
+    wall: 0.3
+    pillar: 0.2
+    lawn: -0.2                               # ... not out among the lawns and trees
+    tree: -0.2
     "sign_building_*": -0.3                  # another building's sign: the target is elsewhere

@@ -70,6 +70,11 @@ DEFAULT_RELEVANCE: dict[str, dict[str, float]] = {
         "corridor": 0.6,
         "sign_building_*": -0.3,
         "walkway": 0.2,
+        "floor": 0.4,
+        "wall": 0.3,
+        "pillar": 0.2,
+        "lawn": -0.2,
+        "tree": -0.2,
     },
 }
 

@@ -60,9 +60,10 @@ def test_relevance_table_drives_the_first_choice():
     assert "{D8;" in r.text
     rel = p.relevance_vector(
         Task("classroom", "Find classroom A-105.", "A-105"),
-        ("sign_building_A", "sign_building_B", "door", "wall"),
+        ("sign_building_A", "sign_building_B", "door", "wall", "lawn", "ground"),
     )
-    assert rel.tolist() == [1.0, -0.3, 0.7, 0.0]  # another building's sign is a pattern match
+    # another building's sign is a pattern match; an unlisted class is worth 0
+    assert rel.tolist() == pytest.approx([1.0, -0.3, 0.7, 0.3, -0.2, 0.0])
 
 
 def test_near_uniform_relevance_gives_no_preference():
