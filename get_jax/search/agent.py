@@ -15,7 +15,9 @@
 
 :class:`GetStrategy` is GET: experienced search first (task map Eq. (1), else labelled regions
 of a kept octomap Eq. (2)), then reasoning search (DoUT), with the coverage fallback when the
-explored fraction passes ``coverage_threshold`` or reasoning stalls for ``stall_decisions``.
+explored fraction passes ``coverage_threshold``, or reasoning stalls: no reachable local target
+for ``stall_decisions``, or less than ``stall_min_gain_m2_per_m`` newly mapped area per metre
+over the last ``stall_window_m`` driven (wandering over mapped ground).
 Semantic context (``candidate_context_pattern``, e.g. ``sign_building_{instance_prefix}``): a
 detection nearest to another instance's context region (building C's sign, for classroom A-105)
 is not approached, and the target's own context region, once mapped, is driven to before the
@@ -42,6 +44,7 @@ from get_jax.search.coverage import CoverageSearch
 from get_jax.search.experienced import ExperiencedSearch
 from get_jax.search.mapstack import MapStack
 from get_jax.search.motion import MotionPlanner, StuckMonitor, reference_at
+from get_jax.search.progress import ExplorationProgress
 from get_jax.search.reasoning import ReasoningSearch
 from get_jax.search.strategy import (
     APPROACH,
@@ -95,8 +98,28 @@ class GetConfig:
     fade_radius_m: float = 6.0
     update_task_map: bool = True
     commit_distance_m: float = 1.0  # keep the local target until this close (0: decide every cycle)
-    stall_window_decisions: int = 8  # reasoning decisions over which exploration progress is read
-    stall_min_gain_m2: float = 25.0  # explored area gained over the window below this = stall
+    # Exploration progress of reasoning search, read per metre driven so that 3 m corridors and
+    # open campus are judged alike: over the last stall_window_m driven, fewer than
+    # stall_min_gain_m2_per_m of newly mapped area (maps.known_area_m2) per metre = stall (the
+    # robot wanders over mapped ground) -> the coverage tour covers stall_coverage_legs regions.
+    # The same window's revisit share (get_jax.search.progress): at least stall_max_revisit_share
+    # of it driven through stall_cell_m path cells first entered more than stall_revisit_after_m
+    # of driving earlier = stall too (loops over the same roads, junctions and corridors; a
+    # share above 1 switches it off).
+    stall_window_m: float = 60.0
+    stall_min_gain_m2_per_m: float = 2.0
+    stall_cell_m: float = 12.0
+    stall_revisit_after_m: float = 60.0
+    stall_max_revisit_share: float = 0.6
+    stall_coverage_legs: int = 1
+    # Revisiting: stall_revisit_decisions DoUT decisions in a row whose chosen direction has
+    # C_r >= stall_revisit_cr (its LiDAR-covered free space already explored: every direction
+    # the Evaluator let through leads back over explored ground) = stall. 0 switches it off.
+    stall_revisit_decisions: int = 3
+    stall_revisit_cr: float = 0.9
+    # ... answered by covering a region beyond the Evaluator's area window (its C_r said the
+    # nearer ground is explored): regions nearer than this (m, straight line) are not toured
+    stall_coverage_min_distance_m: float = 25.0
     # Semantic context of candidates: a detection of the target class whose nearest context
     # region (the semantic octomap's regions of the classes matching the pattern with
     # "{instance_prefix}" -> "*") names another instance prefix is not approached, e.g. a door
@@ -140,10 +163,14 @@ class GetStrategy:
         self.task = task
         self.prior_map = maps.n_scans > 0  # the octomap holds earlier episodes
         self.stalls = 0
+        self.revisits = 0  # DoUT decisions in a row into explored directions (C_r >= threshold)
         self.committed_goal: np.ndarray | None = None
         self.context_reached: list[np.ndarray] = []  # context regions reached or unreachable
         self.context_target: np.ndarray | None = None
-        self.area_history: list[float] = []
+        c = self.config
+        self.progress = ExplorationProgress(c.stall_window_m, c.stall_min_gain_m2_per_m,
+                                            c.stall_cell_m, c.stall_revisit_after_m,
+                                            c.stall_max_revisit_share)  # fmt: skip
         self.experienced_done = not (self.config.experienced and self.experienced is not None)
         if self.experienced is not None:
             self.experienced.reset()
@@ -151,10 +178,12 @@ class GetStrategy:
         if self.reasoning is not None:
             self.reasoning.reset(task)
 
-    def _coverage(self, ctx: StepContext, trigger: str, legs: int | None) -> Decision | None:
+    def _coverage(
+        self, ctx: StepContext, trigger: str, legs: int | None, min_distance_m: float = 0.0
+    ) -> Decision | None:
         if not self.config.coverage_fallback:
             return None
-        if not self.coverage.start(ctx, trigger, legs):
+        if not self.coverage.start(ctx, trigger, legs, min_distance_m):
             return None
         return self.coverage.decide(ctx)
 
@@ -235,7 +264,12 @@ class GetStrategy:
             self.experienced.plan(ctx, allow_regions=self.prior_map)
         return self.experienced.active and self.experienced.source == "task_map"
 
+    def observe(self, ctx: StepContext) -> None:
+        """Every cycle, whatever the mode (the agent calls it): the path for the stall rule."""
+        self.progress.update(ctx.pose_xy_yaw[:2])
+
     def decide(self, ctx: StepContext) -> Decision:
+        cfg = self.config
         if not self.experienced_done:
             exp = self.experienced
             if not exp.planned:
@@ -278,18 +312,20 @@ class GetStrategy:
             d.record["context_demoted"] = sorted(demoted)
         self.committed_goal = None if d.goal_xy_m is None else np.asarray(d.goal_xy_m).copy()
         self.stalls = 0 if d.goal_xy_m is not None else self.stalls + 1
-        self.area_history.append(ctx.maps.explored_area_m2())
-        w = self.config.stall_window_decisions
-        no_gain = (
-            w > 0
-            and len(self.area_history) > w
-            and self.area_history[-1] - self.area_history[-1 - w] < self.config.stall_min_gain_m2
-        )
-        if self.stalls >= self.config.stall_decisions or no_gain:
-            trigger = "stall:no_local_target" if self.stalls else "stall:no_progress"
-            c = self._coverage(ctx, trigger, 1)
+        cr = d.record.get("chosen_revisit")
+        self.revisits = self.revisits + 1 if cr is not None and cr >= cfg.stall_revisit_cr else 0
+        self.progress.record(ctx.maps.known_area_m2())
+        wandering, measured = self.progress.wandering()
+        d.record.update(measured)
+        revisiting = 0 < cfg.stall_revisit_decisions <= self.revisits
+        if self.stalls >= cfg.stall_decisions or wandering or revisiting:
+            trigger = ("stall:no_local_target" if self.stalls else
+                       "stall:revisiting" if revisiting else "stall:no_progress")  # fmt: skip
+            self.revisits = 0
+            far = cfg.stall_coverage_min_distance_m if revisiting else 0.0
+            c = self._coverage(ctx, trigger, cfg.stall_coverage_legs, far)
             self.stalls = 0
-            self.area_history = []
+            self.progress.reset_window()
             if c is not None:
                 c.llm, c.calls, c.retries = d.llm, d.calls, d.retries
                 c.prompt_tokens, c.completion_tokens = d.prompt_tokens, d.completion_tokens
@@ -475,6 +511,9 @@ class SearchAgent:
             decision_index=self.decision_index,
             blocked_segments=frozenset(self.blocked),
         )
+        observe = getattr(self.strategy, "observe", None)
+        if observe is not None:
+            observe(ctx)
         decision: Decision
         c = self.config
         if stuck and not (

@@ -50,8 +50,12 @@ class CoverageSearch:
     def active(self) -> bool:
         return self.legs_left > 0 and not bool(np.all(self.done))
 
-    def start(self, ctx: StepContext, trigger: str, legs: int | None = None) -> bool:
-        """Plan a tour over the current unexplored regions; False when there are none."""
+    def start(
+        self, ctx: StepContext, trigger: str, legs: int | None = None, min_distance_m: float = 0.0
+    ) -> bool:
+        """Plan a tour over the current unexplored regions whose points lie farther than
+        ``max(visit_radius_m, min_distance_m)`` from the robot (straight line); False when there
+        are none."""
         maps = ctx.maps
         reg = maps.unexplored_regions(self.min_area_m2, self.max_regions)
         n = len(reg["area_m2"])
@@ -68,7 +72,8 @@ class CoverageSearch:
         pts = np.asarray(pts, np.float64)
         robot = np.asarray(ctx.pose_xy_yaw[:2], np.float64)
         dist = ctx.motion.distance_matrix_m(np.concatenate([robot[None], pts], 0), ctx.time_s)
-        ok = np.isfinite(dist[0, 1:]) & (np.hypot(*(pts - robot).T) > self.visit_radius_m)
+        far = np.hypot(*(pts - robot).T) > max(self.visit_radius_m, float(min_distance_m))
+        ok = np.isfinite(dist[0, 1:]) & far
         if not ok.any():
             self.legs_left = 0
             return False

@@ -397,6 +397,11 @@ class MapStack:
         n = int(np.count_nonzero(np.asarray(self.roadmap.state.explored)))
         return n * self.global_resolution_m**2
 
+    def known_area_m2(self) -> float:
+        """Area of the global 2-D grid's known (free or occupied) cells, m²: what the LiDAR has
+        mapped so far (driving over mapped ground adds nothing)."""
+        return int(np.count_nonzero(self.global_values != UNKNOWN)) * self.global_resolution_m**2
+
     def unexplored_regions(self, min_area_m2: float = 4.0, max_regions: int = 64) -> dict:
         return rm.unexplored_regions(
             self.roadmap.spec, self.roadmap.state, self.global_values == FREE, min_area_m2,

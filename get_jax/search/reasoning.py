@@ -150,6 +150,8 @@ class ReasoningSearch:
         }
         goal = None
         if choice.found:
+            # C_r of the direction taken: how much of its LiDAR-covered free space was explored
+            record["chosen_revisit"] = float(res.evaluation.revisit[choice.segment])
             goal = choice.target_xy_m
             th = float(seg.segment_yaw_rad[choice.segment]) + choice.angle_offset_rad
             self.prev_heading_rad = math.atan2(math.sin(th), math.cos(th))

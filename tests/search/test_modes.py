@@ -55,6 +55,9 @@ class StubMaps:
     def explored_area_m2(self):
         return self.area
 
+    def known_area_m2(self):
+        return self.area
+
     def unexplored_regions(self, min_area_m2, max_regions):
         labels = np.zeros((50, 50), np.int32)
         labels[40:45, 40:45] = 1
@@ -189,14 +192,26 @@ def test_stall_triggers_coverage_then_back_to_reasoning():
 
 
 def test_no_progress_stall_and_explored_threshold_trigger_coverage():
-    reasoning = StubReasoning([(1.0, 0.0)] * 20)
-    cfg = GetConfig(experienced=False, commit_distance_m=0.0, stall_window_decisions=3,
-                    stall_min_gain_m2=10.0)  # fmt: skip
-    g = GetStrategy(cfg, reasoning, None, CoverageSearch(min_area_m2=1.0))
-    maps = StubMaps()
-    g.reset(TASK, maps)
-    modes = [g.decide(ctx(maps)).mode for _ in range(4)]
-    assert modes[-1] == COVERAGE and g.coverage.trigger == "stall:no_progress"
+    """Reading progress per metre driven: 1 m²/m over a 3 m window is wandering (< 2 m²/m);
+    5 m²/m is exploring, however many decisions it takes."""
+    cfg = GetConfig(experienced=False, commit_distance_m=0.0, stall_window_m=3.0,
+                    stall_min_gain_m2_per_m=2.0)  # fmt: skip
+    for gain_m2_per_m, stalls in ((1.0, True), (5.0, False)):
+        g = GetStrategy(cfg, StubReasoning([(1.0, 0.0)] * 20), None, CoverageSearch(min_area_m2=1.0))
+        maps = StubMaps()
+        g.reset(TASK, maps)
+        modes = []
+        for i in range(5):  # 1 m per decision
+            maps.area = gain_m2_per_m * i
+            c = ctx(maps, xy=(float(i), 0.0))
+            g.observe(c)  # the agent calls it every cycle
+            modes.append(g.decide(c).mode)
+        if stalls:
+            assert modes == [REASONING] * 3 + [COVERAGE, COVERAGE]
+            assert g.coverage.trigger == "stall:no_progress" and g.progress.areas == []
+        else:
+            assert modes == [REASONING] * 5 and g.coverage.n_tours == 0
+            assert g.progress.gain_rate_m2_per_m() == 5.0
     g2 = GetStrategy(GetConfig(experienced=False, coverage_threshold=0.5), StubReasoning([]), None,
                      CoverageSearch(min_area_m2=1.0))  # fmt: skip
     maps2 = StubMaps(explored_fraction=0.9)
