@@ -19,18 +19,20 @@ commit_distance_m: 1.0  # keep the current local target until this close, then d
 # stall_min_gain_m2_per_m newly mapped m² (known cells of the 2-D grid) per m over the last
 # stall_window_m of reasoning = the robot wanders over mapped ground -> the coverage tour
 # covers stall_coverage_legs regions
-stall_window_m: 60.0
+stall_window_m: 40.0
 stall_min_gain_m2_per_m: 2.0
 # ... or at least stall_max_revisit_share of that window driven through stall_cell_m path cells
 # first entered more than stall_revisit_after_m earlier (loops over the same roads, junctions)
-stall_cell_m: 12.0
-stall_revisit_after_m: 60.0
-stall_max_revisit_share: 0.6  # > 1 switches this rule off
+stall_cell_m: 5.0
+stall_revisit_after_m: 30.0
+stall_max_revisit_share: 0.7  # > 1 switches this rule off
 stall_coverage_legs: 1
 # revisiting: this many DoUT decisions in a row whose chosen direction has C_r >= stall_revisit_cr
 # (its LiDAR-covered free space already explored) = stall; the coverage leg then goes to a
-# region beyond stall_coverage_min_distance_m (outside the Evaluator's 40 m area window)
-stall_revisit_decisions: 3
+# region beyond stall_coverage_min_distance_m (outside the Evaluator's 40 m area window).
+# 0 = off, the default: on (3) the buildings' paths grew (seed 0: 85 -> 401 m; the robot was
+# sent off and came back), and the campus' wandering seeds still failed
+stall_revisit_decisions: 0
 stall_revisit_cr: 0.9
 stall_coverage_min_distance_m: 25.0
 # semantic context of target-class detections ("" = off): in the buildings scene a door nearest

@@ -106,16 +106,17 @@ class GetConfig:
     # of it driven through stall_cell_m path cells first entered more than stall_revisit_after_m
     # of driving earlier = stall too (loops over the same roads, junctions and corridors; a
     # share above 1 switches it off).
-    stall_window_m: float = 60.0
+    stall_window_m: float = 40.0
     stall_min_gain_m2_per_m: float = 2.0
-    stall_cell_m: float = 12.0
-    stall_revisit_after_m: float = 60.0
-    stall_max_revisit_share: float = 0.6
+    stall_cell_m: float = 5.0
+    stall_revisit_after_m: float = 30.0
+    stall_max_revisit_share: float = 0.7
     stall_coverage_legs: int = 1
     # Revisiting: stall_revisit_decisions DoUT decisions in a row whose chosen direction has
     # C_r >= stall_revisit_cr (its LiDAR-covered free space already explored: every direction
-    # the Evaluator let through leads back over explored ground) = stall. 0 switches it off.
-    stall_revisit_decisions: int = 3
+    # the Evaluator let through leads back over explored ground) = stall. 0 switches it off
+    # (the default: configs/method/get.yaml says what it measured).
+    stall_revisit_decisions: int = 0
     stall_revisit_cr: float = 0.9
     # ... answered by covering a region beyond the Evaluator's area window (its C_r said the
     # nearer ground is explored): regions nearer than this (m, straight line) are not toured
