@@ -83,9 +83,10 @@ def ctx(maps, xy=(0.0, 0.0), i=0):
 
 
 class StubReasoning:
-    def __init__(self, goals):
+    def __init__(self, goals, chosen_revisit=None):
         self.goals = list(goals)
         self.calls = 0
+        self.chosen_revisit = chosen_revisit  # C_r of the chosen direction, put in the record
 
     def reset(self, task):
         pass
@@ -93,8 +94,9 @@ class StubReasoning:
     def decide(self, c):
         self.calls += 1
         g = self.goals.pop(0) if self.goals else None
+        rec = {} if self.chosen_revisit is None else {"chosen_revisit": self.chosen_revisit}
         return Decision(mode=REASONING, goal_xy_m=None if g is None else np.asarray(g, float),
-                        llm=True, calls=1)  # fmt: skip
+                        llm=True, calls=1, record=rec)  # fmt: skip
 
 
 def store_with(tmp_path, points):
@@ -219,6 +221,25 @@ def test_no_progress_stall_and_explored_threshold_trigger_coverage():
     d = g2.decide(ctx(maps2))
     assert d.mode == COVERAGE and g2.coverage.trigger == "explored_fraction"
     assert g2.coverage.legs_left == 2  # the threshold trigger tours every region
+
+
+def test_revisit_stall_tours_a_region_beyond_the_area_window():
+    """Two DoUT decisions in a row into explored directions (C_r >= 0.9): stall:revisiting, and
+    the coverage leg skips the regions nearer than stall_coverage_min_distance_m."""
+    cfg = GetConfig(experienced=False, commit_distance_m=0.0, stall_revisit_decisions=2,
+                    stall_revisit_cr=0.9, stall_coverage_min_distance_m=30.0,
+                    stall_max_revisit_share=2.0, stall_min_gain_m2_per_m=0.0)  # fmt: skip
+    # robot at (40, 40): region 1 (42.5, 42.5) is 3.5 m away, region 2 (6.5, 42.5) 33.6 m
+    for cr, expect in ((0.95, [REASONING, COVERAGE]), (0.5, [REASONING, REASONING])):
+        g = GetStrategy(cfg, StubReasoning([(41.0, 40.0)] * 4, chosen_revisit=cr), None,
+                        CoverageSearch(min_area_m2=1.0, visit_radius_m=1.0))  # fmt: skip
+        maps = StubMaps()
+        g.reset(TASK, maps)
+        modes = [g.decide(ctx(maps, xy=(40.0, 40.0))).mode for _ in range(2)]
+        assert modes == expect
+        if cr > 0.9:
+            assert g.coverage.trigger == "stall:revisiting"
+            assert np.allclose(g.coverage.points, [[6.5, 42.5]])  # only the far region
 
 
 class SignMaps(StubMaps):
