@@ -405,7 +405,7 @@ class SearchAgent:
         self.n_recoveries = 0
 
     # ------------------------------------------------------------------ helpers
-    def _target_from(self, obs: Observation) -> None:
+    def locate_target(self, obs: Observation) -> None:
         """The identified target's centre, estimated from the detection (the mean of its visible
         surface) pushed ``0.2 * size_m`` further along the line of sight."""
         robot = np.asarray(obs.pose.position_m[:2], np.float64)
@@ -499,7 +499,7 @@ class SearchAgent:
         if blocked:
             self.maps.rebuild_esdf(xy)
             self.n_blocked_replans += 1
-        self._target_from(obs)
+        self.locate_target(obs)
         self.blocked = {s: n - 1 for s, n in self.blocked.items() if n > 1}
         ctx = StepContext(
             observation=obs,

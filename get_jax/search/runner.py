@@ -168,6 +168,10 @@ def run_episode(
                       "explored_fraction": round(info.explored_fraction, 3),
                       "done": info.done})  # fmt: skip
     wall = time.perf_counter() - wall0
+    if info.success and agent.target_xyz_m is None:
+        # identified in the episode's last observation (in the buildings a door sign is read
+        # within 4 m, about where the episode succeeds): the agent never acted on it
+        agent.locate_target(obs)
     if info.success and agent.target_xyz_m is not None:
         agent.record_success(agent.target_xyz_m, info.task.size_m)
     rec = info.summary()

@@ -71,6 +71,21 @@ def test_task_map_learnt_and_repeated_search_uses_it(two_episodes):
     assert r1["path_length_m"] <= max(r0["path_length_m"], 1.35 * r1["shortest_path_m"])
 
 
+def test_target_identified_in_the_last_observation_is_recorded(tmp_path):
+    """Identified only within the success radius (as the buildings' 4 m door signs nearly are):
+    the episode ends on the identifying observation, before the agent acts on it; the task map
+    still learns the target. A success radius far beyond the identification range makes the
+    first identifying observation the last one."""
+    cfg = compose_search(["scene.success_radius_m=25.0", "run.png=false"])
+    summary = run_from_config(cfg, tmp_path)
+    r0 = summary["records"][0]
+    assert r0["success"], r0
+    maps = load_task_maps(tmp_path / "task_maps_seed0.json")
+    assert "vehicle" in maps.class_names
+    means = np.asarray(maps.layers.mean_m)[0][np.asarray(maps.layers.valid)[0]]
+    assert np.hypot(*(means[:, :2] - np.asarray(r0["target_xy_m"])).T).min() < 3.0
+
+
 def test_decision_records_time_each_module(two_episodes):
     """The paper's Table 3 modules are timed per decision (wall ms, finite, non-negative)."""
     out, _, _ = two_episodes
