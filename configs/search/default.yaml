@@ -31,5 +31,10 @@ agent:  # get_jax.search.agent.AgentConfig
   candidate_static_m: 1.0  # a detection seen at the same place (within this) twice is static
   candidate_max_decisions: 25  # a candidate pursued this long is given up
   success_radius_m: 3.0  # stop within this of an identified target (the scene's, if given)
+  # a loop of recoveries (stuck_repeats in a row within stuck_repeat_radius_m; 0 = off) gives the
+  # goal up (tour target, coverage region, frontier) or approaches the identified target from a
+  # quarter turn around
+  stuck_repeats: 3
+  stuck_repeat_radius_m: 1.5
   max_decisions: 100000
   goal_snap_final_m: 6.0  # tour goals (task-map means, region points) inside obstacles snap this far

@@ -5,6 +5,8 @@
 1. the map stack integrates the observation (perception, octomap, roadmap, ESDF);
 2. blocked / stuck checks (``motion.StuckMonitor``): a blocked robot rebuilds the ESDF and
    replans; a stuck one backs off (mode ``recovery``) and the strategy avoids that direction;
+   ``stuck_repeats`` recoveries at one place are a loop: the goal is given up, or the
+   identified target is approached from another side;
 3. the target: once the detector identifies the task's instance the agent plans to it (mode
    ``approach``) and holds still inside ``success_radius_m``; with
    ``approach_candidates`` an unidentified detection of the target class within
@@ -71,6 +73,12 @@ class AgentConfig:
     candidate_max_decisions: int = 25  # a candidate pursued this long is given up
     success_radius_m: float = 3.0  # hold still within this of the identified target
     goal_snap_final_m: float = 6.0  # tour goals inside obstacles move to a free cell this near
+    # A loop of recoveries: the stuck_repeats-th recovery in a row within stuck_repeat_radius_m
+    # of the first gives the goal up (the strategy's on_unreachable: the tour target, coverage
+    # region or frontier is skipped) or, on the identified target, approaches it from a quarter
+    # turn around (the estimate is refined from the new views). 0 switches this off.
+    stuck_repeats: int = 3
+    stuck_repeat_radius_m: float = 1.5
     max_decisions: int = 100000
 
     @staticmethod
@@ -403,6 +411,10 @@ class SearchAgent:
                       "proposer_latency_ms": 0.0, "decisions_llm": 0}  # fmt: skip
         self.n_blocked_replans = 0
         self.n_recoveries = 0
+        self.n_recovery_loops = 0
+        self.stuck_site_xy_m: np.ndarray | None = None  # where this run of recoveries began
+        self.stuck_count = 0  # recoveries in a row within stuck_repeat_radius_m of that site
+        self.approach_via_xy_m: np.ndarray | None = None  # beside the target, a quarter turn on
 
     # ------------------------------------------------------------------ helpers
     def locate_target(self, obs: Observation) -> None:
@@ -420,6 +432,33 @@ class SearchAgent:
                     self.approach_radius_m = max(self.config.success_radius_m - 0.7, 0.6)
                 self.target_xyz_m = p
                 self.target_xy_m = p[:2].copy()
+
+    def _recovery_loop(self, xy: np.ndarray) -> dict[str, Any] | None:
+        """Count this recovery; on a loop (``stuck_repeats`` at one place), leave the goal
+        the robot keeps returning to and say what was done (None: no loop)."""
+        c = self.config
+        site = self.stuck_site_xy_m
+        if site is not None and np.hypot(*(xy - site)) <= c.stuck_repeat_radius_m:
+            self.stuck_count += 1
+        else:
+            self.stuck_site_xy_m, self.stuck_count = xy.copy(), 1
+        if c.stuck_repeats <= 0 or self.stuck_count < c.stuck_repeats:
+            return None
+        self.stuck_site_xy_m, self.stuck_count = None, 0
+        self.n_recovery_loops += 1
+        mode = self.last_mode
+        if mode == APPROACH and self.target_xy_m is not None:
+            away = xy - self.target_xy_m
+            th = math.atan2(away[1], away[0]) + 0.5 * math.pi
+            r = max(self.config.success_radius_m - 0.7, 0.6)
+            self.approach_via_xy_m = self.target_xy_m + r * np.array([math.cos(th), math.sin(th)])
+            self.approach_radius_m = r
+            return {"mode": mode, "action": "approach_via",
+                    "via_xy_m": self.approach_via_xy_m.tolist()}  # fmt: skip
+        hook = getattr(self.strategy, "on_unreachable", None)
+        if hook is not None:
+            hook(mode)
+        return {"mode": mode, "action": "goal_skipped"}
 
     def _visit(self, p: np.ndarray) -> None:
         self.visited = np.concatenate([self.visited, np.asarray(p, np.float64)[None, :2]], 0)
@@ -528,9 +567,21 @@ class SearchAgent:
                 self._visit(self.candidate_xy_m)
             self.candidate_xy_m = None
             back = self.motion.recovery_command(obs.time_s, pose)
-            decision = Decision(mode=RECOVERY, command=back,
-                                record={"recovery": {"blocked_segment": seg}})  # fmt: skip
+            rec: dict[str, Any] = {"blocked_segment": seg}
+            loop = self._recovery_loop(xy)
+            if loop is not None:
+                rec["loop"] = loop
+            decision = Decision(mode=RECOVERY, command=back, record={"recovery": rec})
+        elif (
+            self.target_xy_m is not None
+            and c.approach_on_identified
+            and self.approach_via_xy_m is not None
+            and np.hypot(*(self.approach_via_xy_m - xy)) > 1.0
+        ):
+            decision = Decision(mode=APPROACH, goal_xy_m=self.approach_via_xy_m.copy(),
+                                record={"approach": "via"})  # fmt: skip
         elif self.target_xy_m is not None and c.approach_on_identified:
+            self.approach_via_xy_m = None
             decision = Decision(mode=APPROACH, goal_xy_m=self.target_xy_m.copy(), final_goal=True,
                                 record={"approach": "identified"})  # fmt: skip
         else:
@@ -563,6 +614,8 @@ class SearchAgent:
                          "trajectory_valid": plan.trajectory_valid,
                          "problems": list(plan.problems)}  # fmt: skip
             if not plan.found:
+                if decision.record.get("approach") == "via":
+                    self.approach_via_xy_m = None
                 if decision.mode == APPROACH and self.candidate_xy_m is not None:
                     self._visit(self.candidate_xy_m)
                     self.candidate_xy_m = None

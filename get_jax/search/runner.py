@@ -196,6 +196,7 @@ def run_episode(
             "explored_history": [[float(t), float(f)] for t, f in info.explored_history],
             "blocked_replans": agent.n_blocked_replans,
             "recoveries": agent.n_recoveries,
+            "recovery_loops": agent.n_recovery_loops,
             "start_pose": info.start_pose.tolist(),
             "target_xy_m": info.task.position_world_m[:2].tolist(),
             "wall_s": wall,

@@ -66,3 +66,49 @@ def test_identified_target_is_approached(setup):
     start = obs.pose.position_m[:2]
     d0 = np.hypot(*(start - task.position_world_m[:2]))
     assert np.hypot(*(end - task.position_world_m[:2])) < d0  # it heads for the target
+
+
+def _recover_in_place(agent, obs, monkeypatch, n):
+    """``n`` times: one ordinary decision, then a stuck one (the robot does not move)."""
+    for _ in range(n):
+        monkeypatch.setattr(agent.monitor, "update", lambda *a, **k: (False, False))
+        agent.act(obs)
+        mode = agent.last_mode
+        monkeypatch.setattr(agent.monitor, "update", lambda *a, **k: (False, True))
+        agent.act(obs)
+        assert agent.last_mode == RECOVERY
+    return mode
+
+
+def test_a_loop_of_recoveries_gives_the_goal_up(setup, monkeypatch):
+    """Three recoveries at one place (stuck_repeats) are a loop: the strategy is told the goal
+    it keeps returning to is unreachable, once; the count starts afresh after."""
+    ep, agent = setup
+    obs = _start(ep, agent)
+    skipped = []
+    monkeypatch.setattr(agent.strategy, "on_unreachable", skipped.append, raising=False)
+    mode = _recover_in_place(agent, obs, monkeypatch, 2)
+    assert skipped == [] and agent.n_recovery_loops == 0
+    mode = _recover_in_place(agent, obs, monkeypatch, 1)
+    assert skipped == [mode] and agent.n_recovery_loops == 1
+    assert agent.records[-1]["recovery"]["loop"] == {"mode": mode, "action": "goal_skipped"}
+    _recover_in_place(agent, obs, monkeypatch, 2)
+    assert len(skipped) == 1
+
+
+def test_a_loop_of_recoveries_on_the_target_approaches_it_from_another_side(setup, monkeypatch):
+    ep, agent = setup
+    obs = _start(ep, agent)
+    task = ep.info.task
+    det = Detection(task.class_name, task.position_world_m, 5.0, task.instance_name)
+    obs = type(obs)(**{**obs.__dict__, "detections": (det,)})
+    assert _recover_in_place(agent, obs, monkeypatch, 3) == "approach"
+    via = agent.approach_via_xy_m
+    assert via is not None
+    r = agent.config.success_radius_m - 0.7
+    assert np.hypot(*(via - agent.target_xy_m)) == pytest.approx(r)
+    away = obs.pose.position_m[:2] - agent.target_xy_m
+    assert abs(np.dot(via - agent.target_xy_m, away)) < 1e-6 * r * np.hypot(*away)  # 90 deg on
+    monkeypatch.setattr(agent.monitor, "update", lambda *a, **k: (False, False))
+    agent.act(obs)
+    assert agent.last_mode == "approach" and agent.records[-1]["approach"] == "via"
