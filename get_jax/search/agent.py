@@ -398,7 +398,7 @@ class SearchAgent:
         self.prev_command: Command | None = None  # the command the robot followed last cycle
         self.target_xy_m: np.ndarray | None = None
         self.target_xyz_m: np.ndarray | None = None
-        self.approach_radius_m = max(self.config.success_radius_m - 0.7, 0.6)
+        self.approach_radius_m = self._first_approach_radius_m()
         self.visited = np.zeros((0, 2))  # (V, 2) checked candidate positions, world m
         self.candidate_xy_m: np.ndarray | None = None
         self.candidate_age = 0
@@ -429,9 +429,13 @@ class SearchAgent:
                 p = p.copy()
                 p[:2] += 0.2 * self.task.size_m * ray
                 if self.target_xy_m is None:
-                    self.approach_radius_m = max(self.config.success_radius_m - 0.7, 0.6)
+                    self.approach_radius_m = self._first_approach_radius_m()
                 self.target_xyz_m = p
                 self.target_xy_m = p[:2].copy()
+
+    def _first_approach_radius_m(self) -> float:
+        """The disc around the identified target first planned to (inside the success radius)."""
+        return max(self.config.success_radius_m - 0.7, 0.6)
 
     def _recovery_loop(self, xy: np.ndarray) -> dict[str, Any] | None:
         """Count this recovery; on a loop (``stuck_repeats`` at one place), leave the goal
@@ -450,7 +454,7 @@ class SearchAgent:
         if mode == APPROACH and self.target_xy_m is not None:
             away = xy - self.target_xy_m
             th = math.atan2(away[1], away[0]) + 0.5 * math.pi
-            r = max(self.config.success_radius_m - 0.7, 0.6)
+            r = self._first_approach_radius_m()
             self.approach_via_xy_m = self.target_xy_m + r * np.array([math.cos(th), math.sin(th)])
             self.approach_radius_m = r
             return {"mode": mode, "action": "approach_via",
