@@ -113,7 +113,6 @@ def test_changed_task_refuses_a_fixed_task(tmp_path):
         run_from_config(cfg, tmp_path)
 
 
-
 def test_the_simulated_proposer_is_seeded_per_world():
     """An episode's draws depend on its world seed, not on the seeds run before it."""
     from get_jax.search.runner import make_proposer_checked, seed_proposer
