@@ -199,7 +199,8 @@ def test_no_progress_stall_and_explored_threshold_trigger_coverage():
     cfg = GetConfig(experienced=False, commit_distance_m=0.0, stall_window_m=3.0,
                     stall_min_gain_m2_per_m=2.0)  # fmt: skip
     for gain_m2_per_m, stalls in ((1.0, True), (5.0, False)):
-        g = GetStrategy(cfg, StubReasoning([(1.0, 0.0)] * 20), None, CoverageSearch(min_area_m2=1.0))
+        reasoning = StubReasoning([(1.0, 0.0)] * 20)
+        g = GetStrategy(cfg, reasoning, None, CoverageSearch(min_area_m2=1.0))
         maps = StubMaps()
         g.reset(TASK, maps)
         modes = []
