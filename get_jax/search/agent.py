@@ -441,12 +441,14 @@ class SearchAgent:
         """Count this recovery; on a loop (``stuck_repeats`` at one place), leave the goal
         the robot keeps returning to and say what was done (None: no loop)."""
         c = self.config
+        if c.stuck_repeats <= 0:
+            return None
         site = self.stuck_site_xy_m
         if site is not None and np.hypot(*(xy - site)) <= c.stuck_repeat_radius_m:
             self.stuck_count += 1
         else:
             self.stuck_site_xy_m, self.stuck_count = xy.copy(), 1
-        if c.stuck_repeats <= 0 or self.stuck_count < c.stuck_repeats:
+        if self.stuck_count < c.stuck_repeats:
             return None
         self.stuck_site_xy_m, self.stuck_count = None, 0
         self.n_recovery_loops += 1
@@ -576,18 +578,15 @@ class SearchAgent:
             if loop is not None:
                 rec["loop"] = loop
             decision = Decision(mode=RECOVERY, command=back, record={"recovery": rec})
-        elif (
-            self.target_xy_m is not None
-            and c.approach_on_identified
-            and self.approach_via_xy_m is not None
-            and np.hypot(*(self.approach_via_xy_m - xy)) > 1.0
-        ):
-            decision = Decision(mode=APPROACH, goal_xy_m=self.approach_via_xy_m.copy(),
-                                record={"approach": "via"})  # fmt: skip
         elif self.target_xy_m is not None and c.approach_on_identified:
-            self.approach_via_xy_m = None
-            decision = Decision(mode=APPROACH, goal_xy_m=self.target_xy_m.copy(), final_goal=True,
-                                record={"approach": "identified"})  # fmt: skip
+            via = self.approach_via_xy_m
+            if via is not None and np.hypot(*(via - xy)) <= 1.0:  # reached: the target again
+                via = self.approach_via_xy_m = None
+            if via is not None:
+                decision = Decision(mode=APPROACH, goal_xy_m=via.copy(), record={"approach": "via"})
+            else:
+                decision = Decision(mode=APPROACH, goal_xy_m=self.target_xy_m.copy(),
+                                    final_goal=True, record={"approach": "identified"})  # fmt: skip
         else:
             suppress = getattr(self.strategy, "suppress_candidates", None)
             use = c.approach_candidates and not (suppress is not None and suppress(ctx))
