@@ -36,6 +36,7 @@ class Detection:
     position_world_m: np.ndarray  # (3,) float64, estimated object position
     range_m: float  # distance from the sensor
     instance_id: str | None = None  # e.g. "vehicle-17", "A-105" when identified
+    half_width_m: float = 0.0  # half the horizontal extent of the visible surface (0: unknown)
 
 
 @dataclasses.dataclass(frozen=True)

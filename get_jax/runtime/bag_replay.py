@@ -105,6 +105,7 @@ def bag_observation(obs: Observation, topics: rb.BagTopics | None = None) -> Obs
             np.asarray(d.position_world_m, np.float64).copy(),
             float(d.range_m),
             d.instance_id or None,
+            float(d.half_width_m),
         )
         for d in obs.detections
     )

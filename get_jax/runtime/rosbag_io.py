@@ -98,6 +98,7 @@ string class_name
 geometry_msgs/Point position
 float64 range_m
 string instance_id
+float64 half_width_m
 """
 _DETECTION_ARRAY_MSG = """\
 std_msgs/Header header
@@ -277,6 +278,7 @@ def detections_msg(detections: Iterable[Detection], stamp_ns: int, frame_id: str
                 position=t["geometry_msgs/msg/Point"](x=float(p[0]), y=float(p[1]), z=float(p[2])),
                 range_m=float(d.range_m),
                 instance_id=d.instance_id or "",
+                half_width_m=float(d.half_width_m),
             )
         )
     return t[DETECTIONS_TYPE](header=_header(stamp_ns, frame_id), detections=items)
@@ -391,7 +393,8 @@ def parse_detections(msg: Any) -> tuple[Detection, ...]:
     out = []
     for d in msg.detections:
         pos = np.array([d.position.x, d.position.y, d.position.z], dtype=np.float64)
-        out.append(Detection(d.class_name, pos, float(d.range_m), d.instance_id or None))
+        out.append(Detection(d.class_name, pos, float(d.range_m), d.instance_id or None,
+                             float(d.half_width_m)))  # fmt: skip
     return tuple(out)
 
 

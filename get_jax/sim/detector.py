@@ -5,7 +5,8 @@ its pixels visible, i.e. unoccluded), and its identifying part (``identify_class
 itself, or the classroom's door sign) is within ``identify_range_m``. Every other visible object
 of the target's class, and the target seen from farther away, is reported with the generic class
 only ("a vehicle", "a door"), up to ``detect_range_m``. Positions are the mean of the visible
-surface points (an estimate, not the ground truth).
+surface points (an estimate, not the ground truth); ``half_width_m`` is the largest horizontal
+distance of a visible point from it (a bounding box's half width).
 """
 
 from __future__ import annotations
@@ -64,6 +65,8 @@ def detect(spec: DetectorSpec, frame, scene, task) -> tuple[tuple[Detection, ...
     min_rng = np.full(uniq.size, np.inf)
     np.minimum.at(min_rng, inv, rng)
     mean = np.stack([np.bincount(inv, pts[:, k]) for k in range(3)], -1) / counts[:, None]
+    half_width = np.zeros(uniq.size)  # farthest visible point from the mean, horizontally
+    np.maximum.at(half_width, inv, np.hypot(*(pts[:, :2] - mean[inv, :2]).T))
     is_ident_part = frame.mask_true.ravel()[sel] == ident_cls
     dets = []
     for j, iid in enumerate(uniq):
@@ -83,6 +86,7 @@ def detect(spec: DetectorSpec, frame, scene, task) -> tuple[tuple[Detection, ...
                 position_world_m=mean[j],
                 range_m=float(min_rng[j]),
                 instance_id=world.instances[iid].name if ident else None,
+                half_width_m=float(half_width[j]),
             )
         )
     dets.sort(key=lambda d: d.range_m)

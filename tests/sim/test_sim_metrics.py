@@ -70,6 +70,8 @@ def test_detector_identifies_only_up_close():
     near = detect(spec, cam.render(sc, np.array([24.0, 10.0, 0.0]), 0.0), sc, task)
     assert near[1]["target_identified"] and near[0][0].instance_id == "vehicle-0"
     assert np.hypot(*(near[0][0].position_world_m[:2] - [30.0, 10.0])) < 3.0
+    # its box: seen end-on, about the 1.8 m wide end face; never more than half the diagonal
+    assert 0.7 < near[0][0].half_width_m < 0.5 * np.hypot(4.5, 1.8)
     hidden = _scene(True)
     occl = detect(spec, cam.render(hidden, np.array([15.0, 10.0, 0.0]), 0.0), hidden, task)
     assert not occl[1]["target_visible"] and occl[0] == ()
