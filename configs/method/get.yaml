@@ -27,6 +27,23 @@ stall_cell_m: 5.0
 stall_revisit_after_m: 30.0
 stall_max_revisit_share: 0.7  # > 1 switches this rule off
 stall_coverage_legs: 1
+# true: the stall's leg goes to the unexplored region of the largest area per metre of path,
+# area / (d + stall_gain_offset_m), not the tour's nearest (FAEL's gain over cost). Off: in the
+# buildings it sent the robot to the courtyards' lawns and back (seed 2: found in 186 m with the
+# nearest region, not found in 692 m by gain); the campus gained nothing we could tell from noise
+stall_coverage_by_gain: false
+stall_gain_offset_m: 10.0
+# a stall first goes to the nearest region of the semantic map labelled with the target class
+# that the path never came within unchecked_seen_m of and no checked object is at (cars seen by
+# the LiDAR far off); only when there is none, the coverage leg
+stall_unchecked_goal: true
+unchecked_min_cells: 10
+unchecked_seen_m: 12.0
+unchecked_visit_m: 8.0
+# search progress: this far driven (m) without checking one more object of the target class =
+# stall:no_new_checks (0 = off, the default: at 50 m, 10 campus seeds found 2 targets instead
+# of 7, the extra coverage legs bouncing between a lawn and the parking lot already checked)
+stall_no_check_m: 0.0
 # revisiting: this many DoUT decisions in a row whose chosen direction has C_r >= stall_revisit_cr
 # (its LiDAR-covered free space already explored) = stall; the coverage leg then goes to a
 # region beyond stall_coverage_min_distance_m (outside the Evaluator's 40 m area window).
@@ -45,3 +62,8 @@ candidate_context_radius_m: 60.0
 context_goal: true
 context_goal_min_cells: 3
 context_reached_m: 12.0
+# the Proposer is shown the objects of the target class already checked (seen up close, not the
+# target): their histogram share moves to class checked_<class>, grey in a VLM's image
+# (get_jax.search.checked); a detection within checked_match_m of a checked position is that one
+mark_checked: true
+checked_match_m: 2.5

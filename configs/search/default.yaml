@@ -29,6 +29,7 @@ agent:  # get_jax.search.agent.AgentConfig
   candidate_visit_radius_m: 15.0  # a candidate within this of a visited point is done (capped at 0.75 x identify range)
   candidate_checked_range_m: 16.0  # unidentified detections this close are checked (capped at 0.8 x identify range)
   candidate_static_m: 1.0  # a detection seen at the same place (within this) twice is static
+  checked_merge_m: 2.0  # checked detections (static, close, not the target) this close: one object
   candidate_max_decisions: 25  # a candidate pursued this long is given up
   success_radius_m: 3.0  # stop within this of an identified target (the scene's, if given)
   # a loop of recoveries (stuck_repeats in a row within stuck_repeat_radius_m; 0 = off) gives the

@@ -42,6 +42,7 @@ import numpy as np
 from get_jax.config import config_dict
 from get_jax.memory.store import TaskMapStore
 from get_jax.planning.local_target import continuous_movement_distance
+from get_jax.search import checked as checked_mod
 from get_jax.search.coverage import CoverageSearch
 from get_jax.search.experienced import ExperiencedSearch
 from get_jax.search.mapstack import MapStack
@@ -70,6 +71,7 @@ class AgentConfig:
     candidate_visit_radius_m: float = 5.0  # a candidate this close to a visited point is done
     candidate_checked_range_m: float = 6.5  # detections this close, not identified, are done
     candidate_static_m: float = 1.0  # seen within this of a previous detection = not moving
+    checked_merge_m: float = 2.0  # a checked detection this close to a checked one is that one
     candidate_max_decisions: int = 25  # a candidate pursued this long is given up
     success_radius_m: float = 3.0  # hold still within this of the identified target
     goal_snap_final_m: float = 6.0  # tour goals inside obstacles move to a free cell this near
@@ -120,6 +122,11 @@ class GetConfig:
     stall_revisit_after_m: float = 30.0
     stall_max_revisit_share: float = 0.7
     stall_coverage_legs: int = 1
+    # a stall's legs start at the unexplored region of the largest area per metre of path,
+    # area / (d + stall_gain_offset_m) (false, the default: the tour's nearest region;
+    # configs/method/get.yaml says what it measured)
+    stall_coverage_by_gain: bool = False
+    stall_gain_offset_m: float = 10.0
     # Revisiting: stall_revisit_decisions DoUT decisions in a row whose chosen direction has
     # C_r >= stall_revisit_cr (its LiDAR-covered free space already explored: every direction
     # the Evaluator let through leads back over explored ground) = stall. 0 switches it off
@@ -142,6 +149,25 @@ class GetConfig:
     context_goal: bool = True
     context_goal_min_cells: int = 3
     context_reached_m: float = 12.0
+    # The Proposer is shown which objects of the target class were already checked (seen up
+    # close, not the target): get_jax.search.checked. A detection within checked_match_m of a
+    # checked position is that object.
+    mark_checked: bool = True
+    checked_match_m: float = 2.5
+    # A stall first sends the robot to the nearest region of the semantic octomap labelled with
+    # the target class (at least unchecked_min_cells cells) that no point of its path came within
+    # unchecked_seen_m of and no checked object lies within checked_match_m of: cars seen by the
+    # LiDAR far off and not looked at since (Eq. (2)'s labelled regions, inside the episode);
+    # reached within unchecked_visit_m. Only when there is none does the coverage leg follow.
+    stall_unchecked_goal: bool = True
+    unchecked_min_cells: int = 10
+    unchecked_seen_m: float = 12.0
+    unchecked_visit_m: float = 8.0
+    # Search progress: stall_no_check_m driven (m, 0 = off) without checking one more object of
+    # the target class (SearchAgent.checked_xy_m) is a stall too (stall:no_new_checks), however
+    # much new ground the LiDAR maps on the way: across lawns and along empty roads. Off: at 50 m
+    # the campus' stall legs bounced between the lawn and the checked lot (configs/method/get.yaml)
+    stall_no_check_m: float = 0.0
 
     @staticmethod
     def from_config(cfg: Mapping[str, Any]) -> GetConfig:
@@ -176,6 +202,12 @@ class GetStrategy:
         self.committed_goal: np.ndarray | None = None
         self.context_reached: list[np.ndarray] = []  # context regions reached or unreachable
         self.context_target: np.ndarray | None = None
+        self.path_xy_m = np.zeros((0, 2))  # the robot's path, a point every 2 m
+        self.driven_m = 0.0  # odometer of the episode (straight lines between cycles)
+        self.n_checked = 0  # objects checked so far ...
+        self.checked_at_m = 0.0  # ... and the odometer when the last was (or the rule fired)
+        self.last_xy_m: np.ndarray | None = None
+        self.unchecked_goals: list[np.ndarray] = []  # unchecked regions sent to (done or not)
         c = self.config
         self.progress = ExplorationProgress(c.stall_window_m, c.stall_min_gain_m2_per_m,
                                             c.stall_cell_m, c.stall_revisit_after_m,
@@ -188,11 +220,18 @@ class GetStrategy:
             self.reasoning.reset(task)
 
     def _coverage(
-        self, ctx: StepContext, trigger: str, legs: int | None, min_distance_m: float = 0.0
+        self,
+        ctx: StepContext,
+        trigger: str,
+        legs: int | None,
+        min_distance_m: float = 0.0,
+        by_gain: bool = False,
     ) -> Decision | None:
-        if not self.config.coverage_fallback:
+        c = self.config
+        if not c.coverage_fallback:
             return None
-        if not self.coverage.start(ctx, trigger, legs, min_distance_m):
+        if not self.coverage.start(ctx, trigger, legs, min_distance_m, by_gain,
+                                   c.stall_gain_offset_m):  # fmt: skip
             return None
         return self.coverage.decide(ctx)
 
@@ -274,8 +313,38 @@ class GetStrategy:
         return self.experienced.active and self.experienced.source == "task_map"
 
     def observe(self, ctx: StepContext) -> None:
-        """Every cycle, whatever the mode (the agent calls it): the path for the stall rule."""
+        """Every cycle, whatever the mode (the agent calls it): the path for the stall rule and
+        the unchecked regions."""
         self.progress.update(ctx.pose_xy_yaw[:2])
+        xy = np.asarray(ctx.pose_xy_yaw[:2], np.float64)
+        if self.last_xy_m is not None:
+            self.driven_m += float(np.hypot(*(xy - self.last_xy_m)))
+        self.last_xy_m = xy
+        if len(ctx.checked_xy_m) > self.n_checked:
+            self.n_checked, self.checked_at_m = len(ctx.checked_xy_m), self.driven_m
+        if len(self.path_xy_m) == 0 or np.hypot(*(self.path_xy_m[-1] - xy)) >= 2.0:
+            self.path_xy_m = np.concatenate([self.path_xy_m, xy[None]], 0)
+
+    def _unchecked_goal(self, ctx: StepContext) -> np.ndarray | None:
+        """The nearest unchecked region of the target class (``stall_unchecked_goal``), or None."""
+        c = self.config
+        xy = np.asarray(ctx.pose_xy_yaw[:2], np.float64)
+        best, best_d = None, np.inf
+        for r in ctx.maps.labelled_regions(self.task.target_class, c.unchecked_min_cells):
+            p = np.asarray(r.centroid_xy_m, np.float64)
+            d = float(np.hypot(*(p - xy)))
+            if d >= best_d or d <= c.unchecked_seen_m:
+                continue
+            if checked_mod.is_checked(p, self.path_xy_m, c.unchecked_seen_m):
+                continue  # looked at from the path
+            if checked_mod.is_checked(p, ctx.checked_xy_m, c.checked_match_m):
+                continue
+            if any(np.hypot(*(p - q)) <= c.unchecked_visit_m for q in self.unchecked_goals):
+                continue
+            if not self.accept_candidate(ctx, p):
+                continue  # another instance's context (a door of another building)
+            best, best_d = p, d
+        return best
 
     def decide(self, ctx: StepContext) -> Decision:
         cfg = self.config
@@ -327,12 +396,23 @@ class GetStrategy:
         wandering, measured = self.progress.wandering()
         d.record.update(measured)
         revisiting = 0 < cfg.stall_revisit_decisions <= self.revisits
-        if self.stalls >= cfg.stall_decisions or wandering or revisiting:
+        no_checks = 0 < cfg.stall_no_check_m <= self.driven_m - self.checked_at_m
+        if self.stalls >= cfg.stall_decisions or wandering or revisiting or no_checks:
             trigger = ("stall:no_local_target" if self.stalls else
-                       "stall:revisiting" if revisiting else "stall:no_progress")  # fmt: skip
+                       "stall:revisiting" if revisiting else
+                       "stall:no_progress" if wandering else "stall:no_new_checks")  # fmt: skip
+            self.checked_at_m = self.driven_m
             self.revisits = 0
             far = cfg.stall_coverage_min_distance_m if revisiting else 0.0
-            c = self._coverage(ctx, trigger, cfg.stall_coverage_legs, far)
+            goal = self._unchecked_goal(ctx) if cfg.stall_unchecked_goal else None
+            if goal is not None and cfg.coverage_fallback:
+                self.unchecked_goals.append(goal)
+                why = f"{trigger}:unchecked_{self.task.target_class}"
+                self.coverage.start_points(goal[None], why, cfg.unchecked_visit_m)
+                c = self.coverage.decide(ctx)
+            else:
+                c = self._coverage(ctx, trigger, cfg.stall_coverage_legs, far,
+                                   cfg.stall_coverage_by_gain)  # fmt: skip
             self.stalls = 0
             self.progress.reset_window()
             if c is not None:
@@ -400,6 +480,7 @@ class SearchAgent:
         self.target_xyz_m: np.ndarray | None = None
         self.approach_radius_m = self._first_approach_radius_m()
         self.visited = np.zeros((0, 2))  # (V, 2) checked candidate positions, world m
+        self.checked_xy_m = np.zeros((0, 2))  # (C, 2) detections seen up close, not the target
         self.candidate_xy_m: np.ndarray | None = None
         self.candidate_age = 0
         self.prev_detections: list[np.ndarray] = []
@@ -490,9 +571,6 @@ class SearchAgent:
             if d.class_name == self.task.target_class and d.instance_id is None
         ]
         prev, self.prev_detections = self.prev_detections, dets
-        for p in dets:  # seen up close and not identified: not the target
-            if np.hypot(*(p - xy)) <= c.candidate_checked_range_m and not self._is_visited(p, 1.0):
-                self._visit(p)
         if self.candidate_xy_m is not None:
             self.candidate_age += 1
             if (
@@ -520,6 +598,23 @@ class SearchAgent:
         self.candidate_xy_m = best
         return best
 
+    def _note_checked(self, obs: Observation, xy: np.ndarray) -> None:
+        """Unidentified detections of the target class within ``candidate_checked_range_m`` are
+        not the target: visited (as candidates), and kept in ``checked_xy_m`` unless within
+        ``checked_merge_m`` of one already there (the same object seen again; its surface
+        mean moves with the view point)."""
+        c = self.config
+        for d in obs.detections:
+            if d.class_name != self.task.target_class or d.instance_id is not None:
+                continue
+            p = np.asarray(d.position_world_m[:2], np.float64)
+            if np.hypot(*(p - xy)) > c.candidate_checked_range_m:
+                continue
+            if not self._is_visited(p, 1.0):
+                self._visit(p)
+            if not checked_mod.is_checked(p, self.checked_xy_m, c.checked_merge_m):
+                self.checked_xy_m = np.concatenate([self.checked_xy_m, p[None]], 0)
+
     def _heading_segment(self) -> int:
         """The segment holding the heading, D_(N-1)/2 (the robot backs off along it)."""
         return self.maps.n_segments // 2
@@ -545,6 +640,7 @@ class SearchAgent:
             self.maps.rebuild_esdf(xy)
             self.n_blocked_replans += 1
         self.locate_target(obs)
+        self._note_checked(obs, xy)
         self.blocked = {s: n - 1 for s, n in self.blocked.items() if n > 1}
         ctx = StepContext(
             observation=obs,
@@ -556,6 +652,7 @@ class SearchAgent:
             cycle_s=float(cycle_s),
             decision_index=self.decision_index,
             blocked_segments=frozenset(self.blocked),
+            checked_xy_m=self.checked_xy_m,
         )
         observe = getattr(self.strategy, "observe", None)
         if observe is not None:

@@ -11,7 +11,12 @@ the robot comes within ``visit_radius_m`` of its point or the explored raster co
 
 :meth:`CoverageSearch.decide` returns None when the tour is done (or there is nothing to cover);
 ``legs`` bounds how many regions one activation covers (a stall covers one region, then the
-agent goes back to reasoning search; the explored-fraction trigger tours them all).
+agent goes back to reasoning search; the explored-fraction trigger tours them all). With
+``by_gain`` the tour starts at the region of the largest area per metre of path,
+``area / (d + gain_offset_m)`` (FAEL's gain over cost): a stall's one leg then goes to the
+large unexplored ground (a long road seen by the LiDAR, an open lot) rather than to the nearest
+sliver beside the ground the robot keeps wandering over. :meth:`CoverageSearch.start_points`
+visits given points instead (GET's stall goes first to unchecked objects of the target class).
 """
 
 from __future__ import annotations
@@ -40,6 +45,7 @@ class CoverageSearch:
 
     def reset(self) -> None:
         self.points = np.zeros((0, 2))
+        self.radius_m = np.zeros(0)  # (P,) a point counts as covered this close
         self.done = np.zeros(0, bool)
         self.legs_left = 0
         self.trigger = ""
@@ -51,11 +57,18 @@ class CoverageSearch:
         return self.legs_left > 0 and not bool(np.all(self.done))
 
     def start(
-        self, ctx: StepContext, trigger: str, legs: int | None = None, min_distance_m: float = 0.0
+        self,
+        ctx: StepContext,
+        trigger: str,
+        legs: int | None = None,
+        min_distance_m: float = 0.0,
+        by_gain: bool = False,
+        gain_offset_m: float = 10.0,
     ) -> bool:
         """Plan a tour over the current unexplored regions whose points lie farther than
-        ``max(visit_radius_m, min_distance_m)`` from the robot (straight line); False when there
-        are none."""
+        ``max(visit_radius_m, min_distance_m)`` from the robot (straight line), first the one of
+        the best area per metre with ``by_gain`` (module docstring); False when there are
+        none."""
         maps = ctx.maps
         reg = maps.unexplored_regions(self.min_area_m2, self.max_regions)
         n = len(reg["area_m2"])
@@ -79,12 +92,30 @@ class CoverageSearch:
             return False
         keep = np.concatenate([[True], ok])
         tour = plain_tour(dist[np.ix_(keep, keep)], self.tsp)
-        self.points = pts[ok][np.asarray(tour.order[1:]) - 1]
-        self.done = np.zeros(len(self.points), bool)
-        self.legs_left = len(self.points) if legs is None else int(legs)
+        order = np.asarray(tour.order[1:]) - 1
+        if by_gain:
+            gain = reg["area_m2"][ok] / (dist[0, 1:][ok] + float(gain_offset_m))
+            best = int(np.argmax(gain))
+            order = np.concatenate([[best], order[order != best]])
+        self._begin(pts[ok][order], self.visit_radius_m, trigger, legs)
+        return True
+
+    def start_points(self, points_xy_m: np.ndarray, trigger: str, visit_radius_m: float) -> None:
+        """Visit the given world points (P, 2) in order, each covered within
+        ``visit_radius_m`` (e.g. the semantic map's unchecked objects of the target class)."""
+        pts = np.asarray(points_xy_m, np.float64).reshape(-1, 2)
+        if len(pts) == 0 or not np.all(np.isfinite(pts)) or not visit_radius_m > 0:
+            raise ValueError(f"need finite points and visit_radius_m > 0, got {pts}, "
+                             f"{visit_radius_m}")  # fmt: skip
+        self._begin(pts, visit_radius_m, trigger, None)
+
+    def _begin(self, pts: np.ndarray, radius_m: float, trigger: str, legs: int | None) -> None:
+        self.points = pts
+        self.radius_m = np.full(len(pts), float(radius_m))
+        self.done = np.zeros(len(pts), bool)
+        self.legs_left = len(pts) if legs is None else int(legs)
         self.trigger = trigger
         self.n_tours += 1
-        return True
 
     def skip_current(self) -> None:
         idx = np.flatnonzero(~self.done)
@@ -104,7 +135,7 @@ class CoverageSearch:
         if inside.any():
             e = np.asarray(explored)
             ex[inside] = e[cells[inside, 0], cells[inside, 1]]
-        near = np.hypot(*(self.points - robot).T) <= self.visit_radius_m
+        near = np.hypot(*(self.points - robot).T) <= self.radius_m
         new = (near | ex) & ~self.done
         if new.any():
             self.done |= new

@@ -70,6 +70,8 @@ def make_strategy(
             LoopConfig.from_config(pcfg),
             send_image=send_image,
             render_cfg=config_from_dict(cfg["perception"]).render,
+            mark_checked=gcfg.mark_checked,
+            checked_match_m=gcfg.checked_match_m,
         )
     experienced = ExperiencedSearch(
         store, tsp, gcfg.experienced_visit_radius_m, gcfg.fade_radius_m,

@@ -168,6 +168,7 @@ class MapStack:
         self.camera = pcfg.camera
         self.n_segments = pcfg.spec.n_segments
         self.pano_spec: pano.PanoramaSpec | None = None  # from the first mask's shape
+        self.T_world_camera: np.ndarray | None = None  # (4, 4) the last panorama's camera pose
         # octomap fitted to the world
         ospec, oparams = om.config_to_spec_params(cfg["octomap"])
         res = float(c.octomap_resolution_m or ospec.resolution_m)
@@ -312,6 +313,7 @@ class MapStack:
         if T is None:
             T = pano.camera_pose_world(self.camera, jnp.asarray(pos, jnp.float32), yaw)
         T = jnp.asarray(T, jnp.float32)
+        self.T_world_camera = np.asarray(T, np.float64)  # (4, 4) this panorama's camera pose
         mask = jnp.asarray(obs.panorama_mask, jnp.int32)
         labels = self._label_points(spec, T, pad, valid, mask, self.pano_params)
         labels.block_until_ready()  # the paper's Table 3 times labelling on its own

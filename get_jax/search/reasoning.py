@@ -9,6 +9,11 @@ The ranked D* goes to ``planning.local_target`` (the paper's search-path generat
 first ranked direction with a reachable, known-free target at the continuous-movement distance).
 Segments that stuck recovery blocks are moved to the end of D*.
 
+With ``mark_checked`` the Proposer is shown which objects of the target class were already
+checked (seen up close, not the target; ``get_jax.search.checked``): their pixels move to the
+``checked_<class>`` histogram class, and are painted grey in the image a vision-language model
+gets.
+
 Every decision's inputs are kept in the ``dout.sequence`` format (:meth:`ReasoningSearch.sequence`)
 so real episodes can be replayed by the DoUT experiments.
 """
@@ -25,8 +30,10 @@ from get_jax.dout.loop import LoopConfig, SegmentInputs, dout_decide
 from get_jax.dout.protocol import FeedbackMemory, Proposer, ProposerObservation
 from get_jax.dout.protocol import Task as ProposerTask
 from get_jax.dout.sequence import DecisionSequence
+from get_jax.perception import panorama as pano
 from get_jax.perception import render as pano_render
 from get_jax.planning.local_target import LocalTargetPlanner
+from get_jax.search import checked as checked_mod
 from get_jax.search.strategy import REASONING, Decision, SearchTask, StepContext
 
 
@@ -41,6 +48,8 @@ class ReasoningSearch:
         simulated proposer does not need it.
       render_cfg: the perception config's ``render`` node (size, format) when sending images.
       memory_size: Evaluator rankings kept in the feedback memory.
+      mark_checked: show the Proposer the checked objects (module docstring).
+      checked_match_m: a detection this close to a checked position is that object.
     """
 
     def __init__(
@@ -52,6 +61,8 @@ class ReasoningSearch:
         send_image: bool = False,
         render_cfg: Any = None,
         memory_size: int = 3,
+        mark_checked: bool = True,
+        checked_match_m: float = 2.5,
     ):
         self.proposer = proposer
         self.evaluator = evaluator
@@ -60,6 +71,9 @@ class ReasoningSearch:
         self.send_image = bool(send_image)
         self.render_cfg = render_cfg
         self.memory_size = int(memory_size)
+        self.mark_checked = bool(mark_checked)
+        self.checked_match_m = float(checked_match_m)
+        self.class_names: tuple[str, ...] | None = None  # the Proposer's (checked class last)
         self.memory = FeedbackMemory(max_evaluations=self.memory_size)
         self.prev_heading_rad: float | None = None
         self.rows: list[dict[str, Any]] = []
@@ -70,6 +84,7 @@ class ReasoningSearch:
         self.task = task
         self.prev_heading_rad = None
         self.rows = []
+        self.class_names = None
 
     def proposer_task(self) -> ProposerTask:
         t = self.task
@@ -86,18 +101,19 @@ class ReasoningSearch:
         assert seg is not None, "integrate an observation first"
         yaw = float(ctx.pose_xy_yaw[2])
         prev = yaw if self.prev_heading_rad is None else self.prev_heading_rad
+        hist, names, rgb, n_checked = self._marked(ctx)
+        self.class_names = names
         image = None
         if self.send_image:
             rc = self.render_cfg
             image = pano_render.render_for_vlm(
-                ctx.observation.panorama_rgb, maps.pano_spec, rc.out_width_px, rc.out_height_px,
-                rc.fmt, rc.quality,
-            )  # fmt: skip
+                rgb, maps.pano_spec, rc.out_width_px, rc.out_height_px, rc.fmt, rc.quality
+            )
         pobs = ProposerObservation(
             num_segments=maps.n_segments,
             image=image,
-            class_histogram=seg.class_histogram,
-            class_names=maps.class_names,
+            class_histogram=hist,
+            class_names=names,
             obstacle_distance_m=seg.obstacle_distance_m,
             decision_id=ctx.decision_index,
         )
@@ -127,7 +143,7 @@ class ReasoningSearch:
         )  # fmt: skip
         self.rows.append(
             {
-                "class_histogram": seg.class_histogram,
+                "class_histogram": hist,
                 "obstacle_distance_m": seg.obstacle_distance_m,
                 "cover_area_m2": seg.cover_area_m2,
                 "overlap_area_m2": seg.overlap_area_m2,
@@ -148,6 +164,8 @@ class ReasoningSearch:
             },
             "blocked_segments": sorted(ctx.blocked_segments),
         }
+        if self.mark_checked:
+            record["checked_columns"] = n_checked
         goal = None
         if choice.found:
             # C_r of the direction taken: how much of its LiDAR-covered free space was explored
@@ -167,10 +185,34 @@ class ReasoningSearch:
             record=record,
         )
 
+    def _marked(self, ctx: StepContext) -> tuple[np.ndarray, tuple[str, ...], np.ndarray, int]:
+        """The Proposer's class histogram (N, K or K+1), class names, panorama image and the
+        number of checked columns: with ``mark_checked``, the checked objects marked."""
+        maps, obs = ctx.maps, ctx.observation
+        hist, names, rgb = maps.segments.class_histogram, tuple(maps.class_names), obs.panorama_rgb
+        cls = ctx.task.target_class
+        if not self.mark_checked or cls not in names or maps.T_world_camera is None:
+            return hist, names, rgb, 0
+        cid = names.index(cls)
+        mask = np.asarray(obs.panorama_mask)
+        cols = checked_mod.checked_columns(
+            mask.shape[1], maps.T_world_camera, obs.detections, cls, ctx.checked_xy_m,
+            0.5 * ctx.task.size_m, self.checked_match_m,
+        )  # fmt: skip
+        hist = checked_mod.split_histogram(
+            hist, mask, pano.column_segments(maps.pano_spec), cols, cid
+        )
+        if self.send_image:
+            rgb = checked_mod.paint_checked(rgb, mask, cols, cid)
+        return hist, names + (checked_mod.checked_class_name(cls),), rgb, int(cols.sum())
+
     def sequence(self, class_names: tuple[str, ...], source: str) -> DecisionSequence | None:
-        """This episode's decision inputs in the ``dout.sequence`` format (None if none)."""
+        """This episode's decision inputs in the ``dout.sequence`` format (None if none).
+        ``class_names`` are the map's; the checked class is appended when it was shown."""
         if not self.rows:
             return None
+        if self.class_names is not None:
+            class_names = self.class_names
         t = self.task
         st = lambda k: np.stack([r[k] for r in self.rows]).astype(np.float32)  # noqa: E731
         pt = self.proposer_task()

@@ -19,7 +19,9 @@ What a strategy receives (``StepContext``):
 - ``observation``: the raw :class:`~get_jax.types.Observation` (panorama, detections);
 - ``task``: the :class:`SearchTask` (target class and instance; never the target's position);
 - ``motion``: the shared planner (strategies may query path lengths, ``motion.path_length_m``);
-- ``blocked_segments``: segments stuck recovery asks to avoid for a while.
+- ``blocked_segments``: segments stuck recovery asks to avoid for a while;
+- ``checked_xy_m`` (C, 2): world positions of objects of the target class seen up close and not
+  identified, i.e. checked and not the target (``get_jax.search.checked``).
 
 Strategies never import ``get_jax.sim`` (DESIGN §2): all they know arrives through the context.
 """
@@ -75,6 +77,7 @@ class StepContext:
     cycle_s: float  # measured decision-cycle latency, s (time between the last observations)
     decision_index: int  # running index of the agent's decisions
     blocked_segments: frozenset[int] = frozenset()  # segments recovery asks to avoid
+    checked_xy_m: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 2)))
 
 
 @dataclasses.dataclass
