@@ -339,8 +339,9 @@ class GetStrategy:
                 continue  # looked at from the path
             if checked_mod.is_checked(p, ctx.checked_xy_m, c.checked_match_m):
                 continue
-            if any(np.hypot(*(p - q)) <= c.unchecked_visit_m for q in self.unchecked_goals):
-                continue
+            if checked_mod.is_checked(p, np.reshape(self.unchecked_goals, (-1, 2)),
+                                      c.unchecked_visit_m):  # fmt: skip
+                continue  # sent there already
             if not self.accept_candidate(ctx, p):
                 continue  # another instance's context (a door of another building)
             best, best_d = p, d
@@ -551,10 +552,7 @@ class SearchAgent:
         self.visited = np.concatenate([self.visited, np.asarray(p, np.float64)[None, :2]], 0)
 
     def _is_visited(self, p: np.ndarray, radius_m: float) -> bool:
-        if len(self.visited) == 0:
-            return False
-        d2 = np.sum((self.visited - np.asarray(p)[:2]) ** 2, axis=1)
-        return bool(d2.min() <= radius_m * radius_m)
+        return checked_mod.is_checked(p, self.visited, radius_m)
 
     def _candidate(
         self, obs: Observation, xy: np.ndarray, ctx: StepContext | None = None
