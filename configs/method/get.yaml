@@ -14,7 +14,13 @@ experienced_min_region_cells: 4
 experienced_max_regions: 12  # Eq. (2) tours the largest regions only
 fade_radius_m: 6.0  # components within this of a checked, empty target fade
 update_task_map: true  # after a success, record the target in the task map and save it
-commit_distance_m: 1.0  # keep the current local target until this close, then decide again
+# keep the current local target until this close, then decide again: about v_max times a model
+# cycle's latency (2.4 s, configs/sensor/latency.yaml), so the next target arrives as the robot
+# reaches this one (at 1.0 it stood still through every model decision: campus 0.75 m/s mean)
+commit_distance_m: 2.5
+# an approach to a candidate (or a recovery) drops the committed local target: it was chosen
+# from a pose left behind, and driving back to it cost the campus' failing seeds minutes
+recommit_after_interrupt: true
 # exploration progress per metre driven (corridors and open campus judged alike): less than
 # stall_min_gain_m2_per_m newly mapped m² (known cells of the 2-D grid) per m over the last
 # stall_window_m of reasoning = the robot wanders over mapped ground -> the coverage tour
@@ -67,3 +73,7 @@ context_reached_m: 12.0
 # (get_jax.search.checked); a detection within checked_match_m of a checked position is that one
 mark_checked: true
 checked_match_m: 2.5
+# searched ground shown to the Proposer: the ground within mark_searched_m of the path so far
+# (capped at the detector's identification range: campus 20 m, buildings 4 m) moves to class
+# `searched` and is darkened in a VLM's image (get_jax.search.checked.SearchedArea); 0 = off
+mark_searched_m: 20.0

@@ -18,4 +18,4 @@ max_backoff_s: 4.0
 image: {width: 768, height: 384, format: jpeg, quality: 80, detail: auto}
 price_input_per_mtok_usd: 0.0
 price_output_per_mtok_usd: 0.0
-prompt: dout_v2  # v1 + the grey checked objects (search marks them)
+prompt: dout_v3  # v1 + the grey checked objects and the darkened searched ground

@@ -107,7 +107,8 @@ class GetConfig:
     experienced_max_regions: int = 12
     fade_radius_m: float = 6.0
     update_task_map: bool = True
-    commit_distance_m: float = 1.0  # keep the local target until this close (0: decide every cycle)
+    commit_distance_m: float = 2.5  # keep the local target until this close (0: decide every cycle)
+    recommit_after_interrupt: bool = True  # an approach or recovery drops the committed target
     # Exploration progress of reasoning search, read per metre driven so that 3 m corridors and
     # open campus are judged alike: over the last stall_window_m driven, fewer than
     # stall_min_gain_m2_per_m of newly mapped area (maps.known_area_m2) per metre = stall (the
@@ -153,6 +154,7 @@ class GetConfig:
     # close, not the target): get_jax.search.checked. A detection within checked_match_m of a
     # checked position is that object.
     mark_checked: bool = True
+    mark_searched_m: float = 20.0  # ground within this of the path is shown searched (0: off)
     checked_match_m: float = 2.5
     # A stall first sends the robot to the nearest region of the semantic octomap labelled with
     # the target class (at least unchecked_min_cells cells) that no point of its path came within
@@ -324,6 +326,8 @@ class GetStrategy:
             self.n_checked, self.checked_at_m = len(ctx.checked_xy_m), self.driven_m
         if len(self.path_xy_m) == 0 or np.hypot(*(self.path_xy_m[-1] - xy)) >= 2.0:
             self.path_xy_m = np.concatenate([self.path_xy_m, xy[None]], 0)
+        if self.reasoning is not None:
+            self.reasoning.observe(ctx)
 
     def _unchecked_goal(self, ctx: StepContext) -> np.ndarray | None:
         """The nearest unchecked region of the target class (``stall_unchecked_goal``), or None."""
@@ -425,6 +429,14 @@ class GetStrategy:
 
     def on_success(self, ctx: StepContext, target_xy_m: np.ndarray) -> None:
         pass  # the task map is updated by the agent (shared by every method)
+
+    def on_interrupted(self, mode: str) -> None:
+        """The agent drove this cycle for its own reason (``mode``: approach, recovery): the
+        committed local target was chosen from a pose left behind (an approach takes the robot
+        tens of metres away), so the next reasoning cycle decides afresh instead of driving back
+        to it (``recommit_after_interrupt``)."""
+        if self.config.recommit_after_interrupt:
+            self.committed_goal = None
 
     def on_unreachable(self, mode: str) -> None:
         """The motion planner found no path to this mode's goal: skip that target."""
@@ -547,6 +559,12 @@ class SearchAgent:
         if hook is not None:
             hook(mode)
         return {"mode": mode, "action": "goal_skipped"}
+
+    def _interrupt(self, mode: str) -> None:
+        """Tell the strategy that this cycle's motion is the agent's own (optional hook)."""
+        hook = getattr(self.strategy, "on_interrupted", None)
+        if hook is not None:
+            hook(mode)
 
     def _visit(self, p: np.ndarray) -> None:
         self.visited = np.concatenate([self.visited, np.asarray(p, np.float64)[None, :2]], 0)
@@ -673,6 +691,7 @@ class SearchAgent:
             if loop is not None:
                 rec["loop"] = loop
             decision = Decision(mode=RECOVERY, command=back, record={"recovery": rec})
+            self._interrupt(RECOVERY)
         elif self.target_xy_m is not None and c.approach_on_identified:
             via = self.approach_via_xy_m
             if via is not None and np.hypot(*(via - xy)) <= 1.0:  # reached: the target again
@@ -682,6 +701,7 @@ class SearchAgent:
             else:
                 decision = Decision(mode=APPROACH, goal_xy_m=self.target_xy_m.copy(),
                                     final_goal=True, record={"approach": "identified"})  # fmt: skip
+            self._interrupt(APPROACH)
         else:
             suppress = getattr(self.strategy, "suppress_candidates", None)
             use = c.approach_candidates and not (suppress is not None and suppress(ctx))
@@ -689,6 +709,7 @@ class SearchAgent:
             if cand is not None:
                 decision = Decision(mode=APPROACH, goal_xy_m=cand, final_goal=True,
                                     record={"approach": "candidate"})  # fmt: skip
+                self._interrupt(APPROACH)
             else:
                 decision = self.strategy.decide(ctx)
         t_decide = time.perf_counter()

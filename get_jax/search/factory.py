@@ -40,9 +40,12 @@ def make_strategy(
     maps: MapStack,
     store: TaskMapStore | None,
     proposer: Any = None,
+    identify_range_m: float | None = None,
 ) -> Strategy:
     """The ``method`` config's strategy: ``get`` here, anything else from
-    ``get_jax.search.baselines.make_baseline(name, cfg, maps, store)``."""
+    ``get_jax.search.baselines.make_baseline(name, cfg, maps, store)``. ``identify_range_m``
+    (the detector's) caps GET's searched-ground radius ``mark_searched_m``: ground farther
+    than a target can be identified at is not searched."""
     method = dict(cfg["method"])
     name = method.get("name", "get")
     tsp = TSPConfig(**dict(cfg.get("tsp") or {}))
@@ -56,6 +59,10 @@ def make_strategy(
             )
         return factory(name, cfg, maps, store)
     gcfg = GetConfig.from_config(method)
+    if identify_range_m is not None:
+        gcfg = dataclasses.replace(
+            gcfg, mark_searched_m=min(gcfg.mark_searched_m, float(identify_range_m))
+        )
     reasoning = None
     if gcfg.reasoning:
         proposer = proposer if proposer is not None else make_proposer_checked(cfg)
@@ -72,6 +79,8 @@ def make_strategy(
             render_cfg=config_from_dict(cfg["perception"]).render,
             mark_checked=gcfg.mark_checked,
             checked_match_m=gcfg.checked_match_m,
+            mark_searched_m=gcfg.mark_searched_m,
+            searched_max_range_m=config_from_dict(cfg["perception"]).params.max_range_m,
         )
     experienced = ExperiencedSearch(
         store, tsp, gcfg.experienced_visit_radius_m, gcfg.fade_radius_m,
@@ -107,7 +116,7 @@ def make_agent(
     maps = MapStack(cfg, tuple(class_names), origin, size, seed=seed, kernels=kernels)
     scfg = cfg.get("search") or {}
     motion = MotionPlanner(MotionConfig.from_config(scfg.get("motion")), cfg["planner"], maps)
-    strategy = make_strategy(cfg, maps, store, proposer)
+    strategy = make_strategy(cfg, maps, store, proposer, identify_range_m)
     acfg = AgentConfig.from_config(scfg.get("agent"))
     if success_radius_m is not None:
         acfg = dataclasses.replace(acfg, success_radius_m=float(success_radius_m))

@@ -33,6 +33,21 @@ def test_template_from_config_and_contents():
     assert request_key(p, b"img") != request_key(empty, b"img") != request_key(empty, b"img2")
 
 
+@pytest.mark.parametrize("name", ["dout_v1", "dout_v2", "dout_v3"])
+def test_every_shipped_template_loads_with_its_own_version(name):
+    t = PromptTemplate.load(name)
+    assert t.version == name.replace("_", "-")
+    p = build_prompt(t, TASK, 11, FeedbackMemory())
+    assert "$" not in p.user and "$" not in p.system
+
+
+def test_the_marks_each_prompt_version_explains():
+    """v2 explains the grey checked objects, v3 also the darkened searched ground."""
+    v1, v2, v3 = (PromptTemplate.load(f"dout_v{i}").system for i in (1, 2, 3))
+    assert "grey" not in v1 and "grey" in v2 and "grey" in v3
+    assert "Darkened ground" not in v2 and "Darkened ground" in v3
+
+
 def test_bad_templates_refused():
     t = PromptTemplate.load("dout_v1")
     with pytest.raises(ValueError, match="unknown placeholder"):

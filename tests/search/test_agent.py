@@ -112,3 +112,13 @@ def test_a_loop_of_recoveries_on_the_target_approaches_it_from_another_side(setu
     monkeypatch.setattr(agent.monitor, "update", lambda *a, **k: (False, False))
     agent.act(obs)
     assert agent.last_mode == "approach" and agent.records[-1]["approach"] == "via"
+
+
+def test_approaching_a_candidate_drops_the_strategys_committed_target(setup, monkeypatch):
+    ep, agent = setup
+    obs = _start(ep, agent)
+    agent.strategy.committed_goal = obs.pose.position_m[:2] + np.array([6.0, 0.0])
+    cand = obs.pose.position_m[:2] + np.array([0.0, 8.0])
+    monkeypatch.setattr(agent, "_candidate", lambda *a, **k: cand.copy())
+    agent.act(obs)
+    assert agent.last_mode == "approach" and agent.strategy.committed_goal is None

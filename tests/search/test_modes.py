@@ -92,6 +92,9 @@ class StubReasoning:
     def reset(self, task):
         pass
 
+    def observe(self, c):
+        pass
+
     def decide(self, c):
         self.calls += 1
         g = self.goals.pop(0) if self.goals else None
@@ -177,6 +180,23 @@ def test_reasoning_commits_to_its_local_target():
     assert reasoning.calls == 1 and not d1.llm and np.allclose(d1.goal_xy_m, d0.goal_xy_m)
     g.decide(ctx(maps, xy=(8.0, 0.0)))  # within 2.5 m: decide again
     assert reasoning.calls == 2
+
+
+def test_an_approach_drops_the_committed_local_target():
+    """After the agent's own motion (an approach to a candidate) the committed local target lies
+    behind the robot: the next cycle asks the model again instead of driving back to it."""
+    for recommit, calls in ((True, 2), (False, 1)):
+        reasoning = StubReasoning([(10.0, 0.0), (30.0, 20.0)])
+        cfg = GetConfig(experienced=False, commit_distance_m=1.0, recommit_after_interrupt=recommit)
+        g = GetStrategy(cfg, reasoning, None, CoverageSearch())
+        maps = StubMaps()
+        g.reset(TASK, maps)
+        g.decide(ctx(maps))
+        g.on_interrupted("approach")  # the robot drove to a candidate at (25, 20) ...
+        d = g.decide(ctx(maps, xy=(25.0, 20.0)))
+        assert reasoning.calls == calls
+        want = (30.0, 20.0) if recommit else (10.0, 0.0)  # ... not back to (10, 0)
+        assert np.allclose(d.goal_xy_m, want)
 
 
 def test_stall_triggers_coverage_then_back_to_reasoning():
