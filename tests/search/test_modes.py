@@ -245,6 +245,32 @@ def test_no_progress_stall_and_explored_threshold_trigger_coverage():
     assert g2.coverage.legs_left == 2  # the threshold trigger tours every region
 
 
+def test_after_a_stalls_coverage_leg_reasoning_decides_afresh():
+    """The stalled decision's local target is not taken: once the leg ends, the next reasoning
+    cycle asks the model again instead of driving back to where the robot stalled (which
+    stalled again: buildings seed 1 went back and forth for its last 150 s)."""
+    cfg = GetConfig(experienced=False, commit_distance_m=2.5, stall_window_m=3.0,
+                    stall_min_gain_m2_per_m=2.0, stall_unchecked_goal=False)  # fmt: skip
+    goals = [(float(i) + 2.0, 0.0) for i in range(10)]
+    reasoning = StubReasoning(goals)
+    cov = CoverageSearch(visit_radius_m=2.0, min_area_m2=1.0)
+    g = GetStrategy(cfg, reasoning, None, cov)
+    maps = StubMaps()
+    g.reset(TASK, maps)
+    i, d = 0, None
+    while d is None or d.mode != COVERAGE:  # 1 m per decision, no new area: a stall
+        c = ctx(maps, xy=(float(i), 0.0), i=i)
+        g.observe(c)
+        d = g.decide(c)
+        i += 1
+    assert g.committed_goal is None
+    calls = reasoning.calls
+    leg_end = d.goal_xy_m
+    d = g.decide(ctx(maps, xy=leg_end, i=i))  # the leg's region reached: reasoning again
+    assert d.mode == REASONING and reasoning.calls == calls + 1 and d.llm
+    np.testing.assert_allclose(d.goal_xy_m, goals[calls])  # a new target, not the stalled one
+
+
 def test_revisit_stall_tours_a_region_beyond_the_area_window():
     """Two DoUT decisions in a row into explored directions (C_r >= 0.9): stall:revisiting, and
     the coverage leg skips the regions nearer than stall_coverage_min_distance_m."""
