@@ -44,6 +44,7 @@ Grids are indexed ``[ix, iy]`` (axis 0 = world x); a cell's centre is
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -61,6 +62,8 @@ from get_jax.mapping import roadmap as rm
 from get_jax.mapping.grid2d import FREE, OCCUPIED, UNKNOWN, Grid2D
 from get_jax.perception import panorama as pano
 from get_jax.types import Observation
+
+log = logging.getLogger(__name__)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -226,6 +229,7 @@ class MapStack:
         self.local: Grid2D | None = None
         self.segments: SegmentObservation | None = None
         self.n_scans = 0
+        self.n_scans_refused = 0  # scans the octomap refused (block pool full): not integrated
         self.timings_ms: dict[str, float] = {}
         self._obstacle_jit = kernels.get("obstacle_map") or jax.jit(
             lambda state, center: oq.obstacle_map(
@@ -341,7 +345,13 @@ class MapStack:
         tm["perception_ms"] = (t1 - t0) * 1e3
         if self.n_scans % max(1, self.config.scan_stride) == 0 and n > 0:
             origin = self.lidar_origin_world(pos, yaw)
-            self._octomap_insert(self.octomap, pts, origin, np.asarray(labels[:n], np.int32))
+            try:
+                self._octomap_insert(self.octomap, pts, origin, np.asarray(labels[:n], np.int32))
+            except om.OctoMapError as exc:  # refused whole: the map is as it was
+                self.n_scans_refused += 1
+                if self.n_scans_refused == 1:
+                    log.warning("octomap: %s; the search goes on without this scan's update "
+                                "(counted as octomap_scans_refused)", exc)  # fmt: skip
         self.n_scans += 1
         t2 = time.perf_counter()
         tm["octomap_ms"] = (t2 - t1) * 1e3

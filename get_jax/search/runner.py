@@ -150,6 +150,7 @@ def run_episode(
     obs = episode.reset(seed if draw_seed is None else int(draw_seed), task=task, start=start)
     info = episode.info
     agent.reset(search_task(info.task))
+    refused0 = agent.maps.n_scans_refused  # the map may be kept from earlier episodes
     mode_time = {m: 0.0 for m in MODES}
     wall0 = time.perf_counter()
     wall_after_warmup, sim_after_warmup = None, None
@@ -197,6 +198,7 @@ def run_episode(
             "blocked_replans": agent.n_blocked_replans,
             "recoveries": agent.n_recoveries,
             "recovery_loops": agent.n_recovery_loops,
+            "octomap_scans_refused": agent.maps.n_scans_refused - refused0,
             "start_pose": info.start_pose.tolist(),
             "target_xy_m": info.task.position_world_m[:2].tolist(),
             "wall_s": wall,

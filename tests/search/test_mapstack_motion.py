@@ -90,3 +90,24 @@ def test_config_rejects_unknown_keys():
         MapStackConfig.from_config({"bogus": 1})
     with pytest.raises(ValueError, match="unknown"):
         MotionConfig.from_config({"bogus": 1})
+
+
+def test_a_full_block_pool_refuses_the_scan_and_the_search_goes_on(fast_cfg, caplog):
+    """A scan the octomap cannot take whole (its block pool is full) is refused and counted;
+    the map is as it was and the per-scan outputs are still made (the repeated campus runs
+    filled a 65536-block pool in the fourth episode and, before, the job stopped there)."""
+    cfg = {**fast_cfg, "search": {**fast_cfg["search"],
+                                  "map": {**fast_cfg["search"]["map"],
+                                          "octomap_capacity_blocks": 8}}}  # fmt: skip
+    ep = build_episode(fast_cfg, seed=0)
+    obs = ep.reset(0)
+    w = ep.scene.world
+    maps = MapStack(cfg, ep.scene.class_names, w.origin_xy_m, w.size_m)
+    before = np.asarray(maps.octomap.state.log_odds).copy()
+    with caplog.at_level("WARNING", logger="get_jax.search.mapstack"):
+        seg = maps.integrate(obs)
+        maps.integrate(obs)
+    assert maps.n_scans_refused == 2 and maps.n_scans == 2
+    assert sum("block pool exhausted" in r.getMessage() for r in caplog.records) == 1  # once
+    np.testing.assert_array_equal(np.asarray(maps.octomap.state.log_odds), before)
+    assert seg.class_histogram.shape == (maps.n_segments, len(ep.scene.class_names))
