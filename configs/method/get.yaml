@@ -16,7 +16,9 @@ fade_radius_m: 6.0  # components within this of a checked, empty target fade
 update_task_map: true  # after a success, record the target in the task map and save it
 # keep the current local target until this close, then decide again: about v_max times a model
 # cycle's latency (2.4 s, configs/sensor/latency.yaml), so the next target arrives as the robot
-# reaches this one (at 1.0 it stood still through every model decision: campus 0.75 m/s mean)
+# reaches this one (at 1.0 it stood still through every model decision: campus 0.75 m/s mean).
+# In the buildings 1.0 is better (seeds 0-19: 20/20 found against 18/20 at 2.5; a decision 2.5 m
+# before a door or junction is taken before the robot sees round it): docs/experiments.md
 commit_distance_m: 2.5
 # an approach to a candidate (or a recovery) drops the committed local target: it was chosen
 # from a pose left behind, and driving back to it cost the campus' failing seeds minutes
