@@ -106,16 +106,22 @@ def test_bad_input_is_named():
         ck.split_histogram(hist, np.zeros((H, W + 1)), seg, np.zeros(W, bool), 0)
 
 
-def test_the_proposer_sees_the_objects_the_agent_checked(monkeypatch):
-    """An unidentified detection of the target class close by is checked: the next DoUT
-    decision's histogram moves its pixels to ``checked_<class>``; a far one is not checked
-    (the searched ground is off here: the next test)."""
-    cfg = compose_search(["method.mark_searched_m=0"])
+def _agent_at_start(overrides):
+    """(episode, agent, first observation, task) of the small scene's seed 0, reset."""
+    cfg = compose_search(overrides)
     ep = build_episode(cfg, seed=0)
     agent = build_agent(cfg, ep, None)
     obs = ep.reset(0)
     task = search_task(ep.info.task)
     agent.reset(task)
+    return ep, agent, obs, task
+
+
+def test_the_proposer_sees_the_objects_the_agent_checked(monkeypatch):
+    """An unidentified detection of the target class close by is checked: the next DoUT
+    decision's histogram moves its pixels to ``checked_<class>``; a far one is not checked
+    (the searched ground is off here: the next test)."""
+    _, agent, obs, task = _agent_at_start(["method.mark_searched_m=0"])
     maps = agent.maps
     cls = task.target_class
     cid = maps.class_names.index(cls)
@@ -227,12 +233,7 @@ def test_shade_searched_darkens_only_the_searched_pixels_of_a_finer_image():
 def test_the_proposer_sees_the_ground_already_searched(monkeypatch):
     """With ``mark_searched_m`` the ground pixels around the robot's path move to the class
     ``searched`` (the target class's do not), and a VLM's image has them darkened."""
-    cfg = compose_search(["method.mark_searched_m=6.0"])
-    ep = build_episode(cfg, seed=0)
-    agent = build_agent(cfg, ep, None)
-    obs = ep.reset(0)
-    task = search_task(ep.info.task)
-    agent.reset(task)
+    _, agent, obs, task = _agent_at_start(["method.mark_searched_m=6.0"])
     maps = agent.maps
     cid = maps.class_names.index(task.target_class)
     seen, images = [], []
