@@ -352,6 +352,15 @@ class GetStrategy:
         return best
 
     def decide(self, ctx: StepContext) -> Decision:
+        d = self._decide(ctx)
+        if d.mode != REASONING:
+            # the committed local target holds only while reasoning drives: after a tour or
+            # coverage leg (a stall's too, whose reasoning target was not taken) the next
+            # reasoning cycle decides afresh instead of driving back to where it was chosen
+            self.committed_goal = None
+        return d
+
+    def _decide(self, ctx: StepContext) -> Decision:
         cfg = self.config
         if not self.experienced_done:
             exp = self.experienced
@@ -364,14 +373,12 @@ class GetStrategy:
         if self.coverage.active:
             d = self.coverage.decide(ctx)
             if d is not None:
-                self.committed_goal = None  # reasoning resumes from where the leg ends
                 return d
         if self.config.coverage_fallback and self.reasoning is not None:
             frac = ctx.maps.explored_fraction()
             if frac >= self.config.coverage_threshold:
                 d = self._coverage(ctx, "explored_fraction", None)
                 if d is not None:
-                    self.committed_goal = None
                     d.record["explored_fraction"] = frac
                     return d
         if self.reasoning is None:
@@ -423,9 +430,6 @@ class GetStrategy:
             self.stalls = 0
             self.progress.reset_window()
             if c is not None:
-                # the stalled decision's local target is not taken: after the leg, decide afresh
-                # (keeping it sent the robot back to where it stalled, and the stall repeated)
-                self.committed_goal = None
                 c.llm, c.calls, c.retries = d.llm, d.calls, d.retries
                 c.prompt_tokens, c.completion_tokens = d.prompt_tokens, d.completion_tokens
                 c.record["reasoning"] = d.record

@@ -138,18 +138,22 @@ def split_histogram(
     return out
 
 
+def _at_image_pixels(grid: np.ndarray, image_hw: tuple[int, int]) -> np.ndarray:
+    """``grid`` (h, w) sampled at every pixel of an (H', W') image (nearest cell)."""
+    g = np.asarray(grid)
+    hi, wi = image_hw
+    return g[(np.arange(hi) * g.shape[0]) // hi][:, (np.arange(wi) * g.shape[1]) // wi]
+
+
 def paint_checked(
     rgb: np.ndarray, mask: np.ndarray, columns_checked: np.ndarray, class_id: int
 ) -> np.ndarray:
     """A copy of ``rgb`` (H', W', 3) uint8 with the checked pixels of ``class_id`` grey. The
     mask (H, W) may be coarser than the image: it is sampled at each image pixel."""
     rgb = np.asarray(rgb)
-    mask = np.asarray(mask)
-    hi, wi = rgb.shape[:2]
-    hm, wm = mask.shape
-    rows = (np.arange(hi) * hm) // hi
-    cols = (np.arange(wi) * wm) // wi
-    sel = (mask[rows][:, cols] == class_id) & np.asarray(columns_checked, bool)[cols][None, :]
+    hw = rgb.shape[:2]
+    cols = np.asarray(columns_checked, bool)[None, :]
+    sel = (_at_image_pixels(mask, hw) == class_id) & _at_image_pixels(cols, hw)
     out = rgb.copy()
     out[sel] = CHECKED_GREY
     return out
@@ -270,9 +274,7 @@ def shade_searched(rgb: np.ndarray, searched: np.ndarray) -> np.ndarray:
     """A copy of ``rgb`` (H', W', 3) uint8 with the pixels on searched ground darkened to
     ``SEARCHED_SHADE``; ``searched`` (h, w) bool may be coarser (sampled at each pixel)."""
     rgb = np.asarray(rgb)
-    s = np.asarray(searched, bool)
-    hi, wi = rgb.shape[:2]
-    sel = s[(np.arange(hi) * s.shape[0]) // hi][:, (np.arange(wi) * s.shape[1]) // wi]
+    sel = _at_image_pixels(np.asarray(searched, bool), rgb.shape[:2])
     out = rgb.copy()
     out[sel] = (out[sel].astype(np.float32) * SEARCHED_SHADE).astype(np.uint8)
     return out

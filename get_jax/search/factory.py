@@ -70,17 +70,18 @@ def make_strategy(
         send_image = pcfg.get("kind") == "openai"
         from get_jax.perception.panorama import config_from_dict
 
+        perception = config_from_dict(cfg["perception"])
         reasoning = ReasoningSearch(
             proposer,
             Evaluator.from_config(dict(cfg["evaluator"])),
             LocalTargetPlanner.from_config(cfg["planner"]["local_target"]),
             LoopConfig.from_config(pcfg),
             send_image=send_image,
-            render_cfg=config_from_dict(cfg["perception"]).render,
+            render_cfg=perception.render,
             mark_checked=gcfg.mark_checked,
             checked_match_m=gcfg.checked_match_m,
             mark_searched_m=gcfg.mark_searched_m,
-            searched_max_range_m=config_from_dict(cfg["perception"]).params.max_range_m,
+            searched_max_range_m=perception.params.max_range_m,
         )
     experienced = ExperiencedSearch(
         store, tsp, gcfg.experienced_visit_radius_m, gcfg.fade_radius_m,
