@@ -17,6 +17,12 @@ agent goes back to reasoning search; the explored-fraction trigger tours them al
 large unexplored ground (a long road seen by the LiDAR, an open lot) rather than to the nearest
 sliver beside the ground the robot keeps wandering over. :meth:`CoverageSearch.start_points`
 visits given points instead (GET's stall goes first to unchecked objects of the target class).
+
+A point given up (:meth:`CoverageSearch.skip_current`: no path, or a loop of recoveries there)
+stays given up for the episode: a later tour leaves out the regions whose point lies within
+``visit_radius_m`` of it. Without this the explored-fraction trigger, which plans a new tour
+whenever none is active, sent the robot back to the region it had just given up (campus seed 4
+at ``coverage_threshold=0.2``: 1170 s pressed against a post 13 m from one region, 48 loops).
 """
 
 from __future__ import annotations
@@ -51,6 +57,7 @@ class CoverageSearch:
         self.trigger = ""
         self.n_tours = 0
         self.n_covered = 0
+        self.given_up_xy_m = np.zeros((0, 2))  # (G, 2) points skipped this episode, world m
 
     @property
     def active(self) -> bool:
@@ -66,9 +73,9 @@ class CoverageSearch:
         gain_offset_m: float = 10.0,
     ) -> bool:
         """Plan a tour over the current unexplored regions whose points lie farther than
-        ``max(visit_radius_m, min_distance_m)`` from the robot (straight line), first the one of
-        the best area per metre with ``by_gain`` (module docstring); False when there are
-        none."""
+        ``max(visit_radius_m, min_distance_m)`` from the robot (straight line) and not within
+        ``visit_radius_m`` of a point given up, first the one of the best area per metre with
+        ``by_gain`` (module docstring); False when there are none."""
         maps = ctx.maps
         reg = maps.unexplored_regions(self.min_area_m2, self.max_regions)
         n = len(reg["area_m2"])
@@ -86,7 +93,11 @@ class CoverageSearch:
         robot = np.asarray(ctx.pose_xy_yaw[:2], np.float64)
         dist = ctx.motion.distance_matrix_m(np.concatenate([robot[None], pts], 0), ctx.time_s)
         far = np.hypot(*(pts - robot).T) > max(self.visit_radius_m, float(min_distance_m))
-        ok = np.isfinite(dist[0, 1:]) & far
+        gave_up = np.zeros(n, bool)
+        if len(self.given_up_xy_m):
+            d_up = np.hypot(*(pts[:, None, :] - self.given_up_xy_m[None]).transpose(2, 0, 1))
+            gave_up = d_up.min(axis=1) <= self.visit_radius_m
+        ok = np.isfinite(dist[0, 1:]) & far & ~gave_up
         if not ok.any():
             self.legs_left = 0
             return False
@@ -118,10 +129,12 @@ class CoverageSearch:
         self.n_tours += 1
 
     def skip_current(self) -> None:
+        """Give the current point up, for the rest of the episode (module docstring)."""
         idx = np.flatnonzero(~self.done)
         if len(idx):
             self.done[idx[0]] = True
             self.legs_left -= 1
+            self.given_up_xy_m = np.concatenate([self.given_up_xy_m, self.points[idx[:1]]], 0)
 
     def decide(self, ctx: StepContext) -> Decision | None:
         if not self.active:
