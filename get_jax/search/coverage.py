@@ -22,7 +22,8 @@ A point given up (:meth:`CoverageSearch.skip_current`: no path, or a loop of rec
 stays given up for the episode: a later tour leaves out the regions whose point lies within
 ``visit_radius_m`` of it. Without this the explored-fraction trigger, which plans a new tour
 whenever none is active, sent the robot back to the region it had just given up (campus seed 4
-at ``coverage_threshold=0.2``: 1170 s pressed against a post 13 m from one region, 48 loops).
+at ``coverage_threshold=0.2``: from t = 170 s to the end at one spot beside a 0.4 m obstacle,
+13 m from the region, with 48 loops).
 """
 
 from __future__ import annotations
