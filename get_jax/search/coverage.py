@@ -31,6 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from get_jax.planning.tsp import TSPConfig, plain_tour
+from get_jax.search.checked import is_checked
 from get_jax.search.strategy import COVERAGE, Decision, StepContext
 
 
@@ -94,11 +95,8 @@ class CoverageSearch:
         robot = np.asarray(ctx.pose_xy_yaw[:2], np.float64)
         dist = ctx.motion.distance_matrix_m(np.concatenate([robot[None], pts], 0), ctx.time_s)
         far = np.hypot(*(pts - robot).T) > max(self.visit_radius_m, float(min_distance_m))
-        gave_up = np.zeros(n, bool)
-        if len(self.given_up_xy_m):
-            d_up = np.hypot(*(pts[:, None, :] - self.given_up_xy_m[None]).transpose(2, 0, 1))
-            gave_up = d_up.min(axis=1) <= self.visit_radius_m
-        ok = np.isfinite(dist[0, 1:]) & far & ~gave_up
+        gave_up = [is_checked(p, self.given_up_xy_m, self.visit_radius_m) for p in pts]
+        ok = np.isfinite(dist[0, 1:]) & far & ~np.asarray(gave_up, bool)
         if not ok.any():
             self.legs_left = 0
             return False

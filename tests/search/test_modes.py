@@ -246,9 +246,10 @@ def test_no_progress_stall_and_explored_threshold_trigger_coverage():
 
 
 def test_a_region_given_up_is_left_out_of_every_later_tour():
-    """The explored-fraction trigger plans a new tour whenever none is active: the region given
-    up (no path there) is not in the tour planned after the first one ends, so with the other
-    region reached nothing is left and reasoning goes on; a new episode forgets it."""
+    """The explored-fraction trigger plans a new tour whenever none is active: once the first
+    tour ends, the region given up (no path there) is left out of the next one, so with the
+    other region reached no tour is left to plan and reasoning goes on; a new episode forgets
+    what was given up."""
     g = GetStrategy(GetConfig(experienced=False, coverage_threshold=0.5), StubReasoning([]), None,
                     CoverageSearch(min_area_m2=1.0, visit_radius_m=2.0))  # fmt: skip
     maps = StubMaps(explored_fraction=0.9)
@@ -258,7 +259,7 @@ def test_a_region_given_up_is_left_out_of_every_later_tour():
     g.on_unreachable(COVERAGE)
     assert np.allclose(g.decide(ctx(maps, xy=robot)).goal_xy_m, [6.5, 42.5])
     assert g.coverage.given_up_xy_m.tolist() == [[42.5, 42.5]]
-    d = g.decide(ctx(maps, xy=(6.5, 42.5)))  # reached: the tour ends, a new one is planned
+    d = g.decide(ctx(maps, xy=(6.5, 42.5)))  # reached: the tour ends and no new one starts
     assert d.mode == REASONING and g.coverage.n_tours == 1
     g.reset(TASK, maps)
     assert np.allclose(g.decide(ctx(maps, xy=robot)).goal_xy_m, [42.5, 42.5])
