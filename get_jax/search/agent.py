@@ -155,6 +155,11 @@ class GetConfig:
     # checked position is that object.
     mark_checked: bool = True
     mark_searched_m: float = 20.0  # ground within this of the path is shown searched (0: off)
+    # the Evaluator's C_r on the ground searched more than this far back along the path (m;
+    # 0 = on the roadmap's explored band), over the scan's free space out to revisit_max_range_m
+    # (get_jax.search.revisit)
+    revisit_searched_after_m: float = 0.0
+    revisit_max_range_m: float = 20.0
     checked_match_m: float = 2.5
     # A stall first sends the robot to the nearest region of the semantic octomap labelled with
     # the target class (at least unchecked_min_cells cells) that no point of its path came within

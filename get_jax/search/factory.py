@@ -82,6 +82,8 @@ def make_strategy(
             checked_match_m=gcfg.checked_match_m,
             mark_searched_m=gcfg.mark_searched_m,
             searched_max_range_m=perception.params.max_range_m,
+            revisit_searched_after_m=gcfg.revisit_searched_after_m,
+            revisit_max_range_m=gcfg.revisit_max_range_m,
         )
     experienced = ExperiencedSearch(
         store, tsp, gcfg.experienced_visit_radius_m, gcfg.fade_radius_m,

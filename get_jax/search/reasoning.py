@@ -15,6 +15,10 @@ checked (seen up close, not the target; ``get_jax.search.checked``): their pixel
 gets. With ``mark_searched_m`` the ground within that range of the path so far (``observe`` adds
 every pose) moves to the class ``searched`` and is darkened in the image.
 
+With ``revisit_searched_after_m`` the Evaluator's repeated-exploration criterion C_r is measured
+on the ground searched more than that far back along the path (``get_jax.search.revisit``)
+instead of on the roadmap's explored band.
+
 Every decision's inputs are kept in the ``dout.sequence`` format (:meth:`ReasoningSearch.sequence`)
 so real episodes can be replayed by the DoUT experiments.
 """
@@ -35,6 +39,7 @@ from get_jax.perception import panorama as pano
 from get_jax.perception import render as pano_render
 from get_jax.planning.local_target import LocalTargetPlanner
 from get_jax.search import checked as checked_mod
+from get_jax.search import revisit as revisit_mod
 from get_jax.search.strategy import REASONING, Decision, SearchTask, StepContext
 
 
@@ -54,6 +59,9 @@ class ReasoningSearch:
       mark_searched_m: show the ground within this of the path as searched (0: off).
       searched_stride_px: the searched share is read from every this-many-th mask pixel.
       searched_max_range_m: ground farther from the camera than this is never searched.
+      revisit_searched_after_m: C_r on the ground searched more than this far back along the
+        path (0: on the roadmap's explored band; needs ``mark_searched_m`` > 0).
+      revisit_max_range_m: the range of the scan's free space C_r is measured over, m.
     """
 
     def __init__(
@@ -70,6 +78,8 @@ class ReasoningSearch:
         mark_searched_m: float = 0.0,
         searched_stride_px: int = 4,
         searched_max_range_m: float = 100.0,
+        revisit_searched_after_m: float = 0.0,
+        revisit_max_range_m: float = 20.0,
     ):
         self.proposer = proposer
         self.evaluator = evaluator
@@ -88,6 +98,16 @@ class ReasoningSearch:
         self.mark_searched_m = float(mark_searched_m)
         self.searched_stride_px = int(searched_stride_px)
         self.searched_max_range_m = float(searched_max_range_m)
+        if revisit_searched_after_m < 0 or not revisit_max_range_m > 0:
+            raise ValueError(
+                f"need revisit_searched_after_m >= 0 and revisit_max_range_m > 0, got "
+                f"{revisit_searched_after_m}, {revisit_max_range_m}"
+            )
+        if revisit_searched_after_m > 0 and self.mark_searched_m <= 0:
+            raise ValueError("revisit_searched_after_m > 0 needs mark_searched_m > 0")
+        self.revisit_searched_after_m = float(revisit_searched_after_m)
+        self.revisit_max_range_m = float(revisit_max_range_m)
+        self.searched_old: revisit_mod.OldSearchedArea | None = None  # for C_r
         self.searched: checked_mod.SearchedArea | None = None  # this episode's searched ground
         self._rays: tuple[Any, np.ndarray, np.ndarray] | None = None  # (spec, rays, segments)
         self.class_names: tuple[str, ...] | None = None  # the Proposer's (checked class last)
@@ -103,6 +123,7 @@ class ReasoningSearch:
         self.rows = []
         self.class_names = None
         self.searched = None
+        self.searched_old = None
 
     def observe(self, ctx: StepContext) -> None:
         """Every cycle (``GetStrategy.observe``): the robot's pose joins the searched ground."""
@@ -114,7 +135,12 @@ class ReasoningSearch:
             self.searched = checked_mod.SearchedArea(
                 m.global_origin_xy_m, extent, self.mark_searched_m
             )
+            if self.revisit_searched_after_m > 0:
+                old = checked_mod.SearchedArea(m.global_origin_xy_m, extent, self.mark_searched_m)
+                self.searched_old = revisit_mod.OldSearchedArea(old, self.revisit_searched_after_m)
         self.searched.add(ctx.pose_xy_yaw[:2])
+        if self.searched_old is not None:
+            self.searched_old.add(ctx.pose_xy_yaw[:2])
 
     def proposer_task(self) -> ProposerTask:
         t = self.task
@@ -147,10 +173,17 @@ class ReasoningSearch:
             obstacle_distance_m=seg.obstacle_distance_m,
             decision_id=ctx.decision_index,
         )
+        cover, overlap = seg.cover_area_m2, seg.overlap_area_m2
+        if self.searched_old is not None:
+            cover, overlap = revisit_mod.searched_segment_areas(
+                seg.segment_yaw_rad, ctx.pose_xy_yaw[:2], maps.global_values,
+                maps.global_origin_xy_m, maps.global_resolution_m, self.searched_old,
+                self.revisit_max_range_m,
+            )  # fmt: skip
         inputs = SegmentInputs(
             obstacle_distance_m=seg.obstacle_distance_m,
-            cover_area_m2=seg.cover_area_m2,
-            overlap_area_m2=seg.overlap_area_m2,
+            cover_area_m2=cover,
+            overlap_area_m2=overlap,
             segment_yaw_rad=seg.segment_yaw_rad,
             prev_heading_rad=float(prev),
         )
@@ -175,8 +208,8 @@ class ReasoningSearch:
             {
                 "class_histogram": hist,
                 "obstacle_distance_m": seg.obstacle_distance_m,
-                "cover_area_m2": seg.cover_area_m2,
-                "overlap_area_m2": seg.overlap_area_m2,
+                "cover_area_m2": cover,
+                "overlap_area_m2": overlap,
                 "segment_yaw_rad": seg.segment_yaw_rad,
                 "prev_heading_rad": float(prev),
             }
