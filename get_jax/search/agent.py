@@ -155,6 +155,9 @@ class GetConfig:
     # checked position is that object.
     mark_checked: bool = True
     mark_searched_m: float = 20.0  # ground within this of the path is shown searched (0: off)
+    # a detection of the target class farther than this from every one of the previous cycle
+    # is moving, not the parked target: shown checked too (m; 0 = off)
+    mark_moving_m: float = 0.0
     # the Evaluator's C_r on the ground searched more than this far back along the path (m;
     # 0 = on the roadmap's explored band), over the scan's free space out to revisit_max_range_m
     # (get_jax.search.revisit)

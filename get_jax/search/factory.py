@@ -81,6 +81,7 @@ def make_strategy(
             mark_checked=gcfg.mark_checked,
             checked_match_m=gcfg.checked_match_m,
             mark_searched_m=gcfg.mark_searched_m,
+            mark_moving_m=gcfg.mark_moving_m,
             searched_max_range_m=perception.params.max_range_m,
             revisit_searched_after_m=gcfg.revisit_searched_after_m,
             revisit_max_range_m=gcfg.revisit_max_range_m,
