@@ -86,6 +86,6 @@ mark_moving_m: 0.0
 # driving ago (m; 0 = on the roadmap's 2 m explored band), over the scan's free space out to
 # revisit_max_range_m (get_jax.search.revisit). Off: at 30 m, 30 campus seeds found the same
 # 23/30 as the default (34.6 m shorter mean path) and 20 buildings seeds 19/20 against 18/20
-# (docs/experiments.md); the repeated-search table was not measured with it
+# (docs/experiments.md), but the repeated campus search failed seeds 4 and 6 at every k = 0..3
 revisit_searched_after_m: 0.0
 revisit_max_range_m: 20.0
