@@ -80,7 +80,8 @@ checked_match_m: 2.5
 # `searched` and is darkened in a VLM's image (get_jax.search.checked.SearchedArea); 0 = off
 mark_searched_m: 20.0
 # a detection of the target class farther than mark_moving_m from every one of the previous cycle
-# is moving, not the parked target: shown checked too, as the agent does not chase it (m; 0 = off)
+# is moving, not the parked target: shown checked too, as the agent does not chase it (m; 0 = off).
+# Off: at 1 m, 30 campus seeds found the same 23/30 as the default (docs/experiments.md)
 mark_moving_m: 0.0
 # the Evaluator's C_r measured on the ground searched more than revisit_searched_after_m of
 # driving ago (m; 0 = on the roadmap's 2 m explored band), over the scan's free space out to
