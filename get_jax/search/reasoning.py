@@ -172,7 +172,7 @@ class ReasoningSearch:
             self.moving_xy_m = np.zeros((0, 2))
             return
         moved = [not checked_mod.is_checked(p, prev, self.mark_moving_m) for p in xy]
-        self.moving_xy_m = xy[np.asarray(moved, bool)] if len(xy) else np.zeros((0, 2))
+        self.moving_xy_m = xy[np.asarray(moved, bool).reshape(-1)]
 
     def proposer_task(self) -> ProposerTask:
         t = self.task
