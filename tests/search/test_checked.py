@@ -117,6 +117,19 @@ def _agent_at_start(overrides):
     return ep, agent, obs, task
 
 
+def _proposer_inputs(monkeypatch, agent) -> list:
+    """The list the ``ProposerObservation`` of each of the agent's DoUT decisions is appended
+    to; the agent reasons instead of approaching candidates."""
+    seen = []
+    proposer = agent.strategy.reasoning.proposer
+    orig = proposer.propose
+    monkeypatch.setattr(
+        proposer, "propose", lambda t, o, m, **k: seen.append(o) or orig(t, o, m, **k)
+    )
+    monkeypatch.setattr(agent, "_candidate", lambda *a, **k: None)
+    return seen
+
+
 def test_the_proposer_sees_the_objects_the_agent_checked(monkeypatch):
     """An unidentified detection of the target class close by is checked: the next DoUT
     decision's histogram moves its pixels to ``checked_<class>``; a far one is not checked
@@ -136,13 +149,7 @@ def test_the_proposer_sees_the_objects_the_agent_checked(monkeypatch):
         Detection(cls, np.array([*far, 0.5]), 30.0),
     )
     obs = type(obs)(**{**obs.__dict__, "panorama_mask": mask, "detections": dets})
-    seen = []
-    proposer = agent.strategy.reasoning.proposer
-    orig = proposer.propose
-    monkeypatch.setattr(
-        proposer, "propose", lambda t, o, m, **k: seen.append(o) or orig(t, o, m, **k)
-    )
-    monkeypatch.setattr(agent, "_candidate", lambda *a, **k: None)  # reason, do not approach
+    seen = _proposer_inputs(monkeypatch, agent)  # reason, do not approach
     agent.act(obs)
     assert len(agent.checked_xy_m) == 1
     np.testing.assert_allclose(agent.checked_xy_m[0], ahead)
@@ -236,16 +243,10 @@ def test_the_proposer_sees_the_ground_already_searched(monkeypatch):
     _, agent, obs, task = _agent_at_start(["method.mark_searched_m=6.0"])
     maps = agent.maps
     cid = maps.class_names.index(task.target_class)
-    seen, images = [], []
-    proposer = agent.strategy.reasoning.proposer
-    orig = proposer.propose
-    monkeypatch.setattr(
-        proposer, "propose", lambda t, o, m, **k: seen.append(o) or orig(t, o, m, **k)
-    )
+    seen, images = _proposer_inputs(monkeypatch, agent), []
     monkeypatch.setattr(reasoning_mod.pano_render, "render_for_vlm",
                         lambda rgb, *a: images.append(rgb) or b"")  # fmt: skip
     monkeypatch.setattr(agent.strategy.reasoning, "send_image", True)
-    monkeypatch.setattr(agent, "_candidate", lambda *a, **k: None)
     agent.act(obs)
     assert seen[-1].class_names == (*maps.class_names, "checked_" + task.target_class, "searched")
     hist = np.asarray(seen[-1].class_histogram)
@@ -288,13 +289,7 @@ def test_a_moving_detection_is_shown_checked_and_a_parked_one_is_not(monkeypatch
                 Detection(cls, np.array([*behind, 0.5]), 30.0))  # fmt: skip
         return type(obs)(**{**obs.__dict__, "panorama_mask": mask, "detections": dets})
 
-    seen = []
-    proposer = agent.strategy.reasoning.proposer
-    orig = proposer.propose
-    monkeypatch.setattr(
-        proposer, "propose", lambda t, o, m, **k: seen.append(o) or orig(t, o, m, **k)
-    )
-    monkeypatch.setattr(agent, "_candidate", lambda *a, **k: None)  # reason, do not approach
+    seen = _proposer_inputs(monkeypatch, agent)  # reason, do not approach
     agent.act(observation(ahead + 8.0 * heading[::-1]))  # the car ahead was 8 m off a cycle ago
     hist0 = np.asarray(seen[-1].class_histogram)
     assert np.all(hist0[:, -1] == 0)  # the first cycle knows of no motion
