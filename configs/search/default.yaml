@@ -25,12 +25,17 @@ motion:  # get_jax.search.motion.MotionConfig
 agent:  # get_jax.search.agent.AgentConfig
   approach_on_identified: true  # plan to the target once the detector identifies it
   approach_candidates: true  # drive towards unidentified detections of the target class
-  candidate_max_range_m: 40.0  # candidates farther than this are ignored
+  # candidates farther than this are ignored. 80 m, the detector's detect_range_m: any static
+  # vehicle the camera reports is worth driving to. At 40 m GET found 23 of 30 campus seeds; the
+  # failures included targets seen at 45-77 m for minutes and never approached (seeds 12, 18).
+  # At 80 m (with 50 decisions to get there): 28 of 30 (docs/experiments.md, "Candidates up to
+  # the detection range")
+  candidate_max_range_m: 80.0
   candidate_visit_radius_m: 15.0  # a candidate within this of a visited point is done (capped at 0.75 x identify range)
   candidate_checked_range_m: 16.0  # unidentified detections this close are checked (capped at 0.8 x identify range)
   candidate_static_m: 1.0  # a detection seen at the same place (within this) twice is static
   checked_merge_m: 2.0  # checked detections (static, close, not the target) this close: one object
-  candidate_max_decisions: 25  # a candidate pursued this long is given up
+  candidate_max_decisions: 50  # a candidate pursued this long is given up (~100 s: 80 m away)
   success_radius_m: 3.0  # stop within this of an identified target (the scene's, if given)
   # a loop of recoveries (stuck_repeats in a row within stuck_repeat_radius_m; 0 = off) gives the
   # goal up (tour target, coverage region, frontier) or approaches the identified target from a

@@ -67,12 +67,12 @@ class AgentConfig:
 
     approach_on_identified: bool = True  # plan to the target once identified
     approach_candidates: bool = True  # drive to unidentified detections of the target class
-    candidate_max_range_m: float = 40.0  # candidates farther than this are ignored
+    candidate_max_range_m: float = 80.0  # candidates farther than this are ignored
     candidate_visit_radius_m: float = 5.0  # a candidate this close to a visited point is done
     candidate_checked_range_m: float = 6.5  # detections this close, not identified, are done
     candidate_static_m: float = 1.0  # seen within this of a previous detection = not moving
     checked_merge_m: float = 2.0  # a checked detection this close to a checked one is that one
-    candidate_max_decisions: int = 25  # a candidate pursued this long is given up
+    candidate_max_decisions: int = 50  # a candidate pursued this long is given up
     success_radius_m: float = 3.0  # hold still within this of the identified target
     goal_snap_final_m: float = 6.0  # tour goals inside obstacles move to a free cell this near
     # A loop of recoveries: the stuck_repeats-th recovery in a row within stuck_repeat_radius_m

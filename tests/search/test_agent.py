@@ -122,3 +122,40 @@ def test_approaching_a_candidate_drops_the_strategys_committed_target(setup, mon
     monkeypatch.setattr(agent, "_candidate", lambda *a, **k: cand.copy())
     agent.act(obs)
     assert agent.last_mode == "approach" and agent.strategy.committed_goal is None
+
+
+def _with_detections(obs, class_name, *xy_m):
+    """``obs`` showing unidentified detections of ``class_name`` at the points ``xy_m``."""
+    robot = obs.pose.position_m[:2]
+    dets = tuple(Detection(class_name, np.array([*p, 0.7]), float(np.hypot(*(p - robot))), None)
+                 for p in map(np.asarray, xy_m))  # fmt: skip
+    return type(obs)(**{**obs.__dict__, "detections": dets})
+
+
+def test_a_candidate_is_a_static_detection_within_the_range_and_a_moving_one_is_not(setup):
+    ep, agent = setup
+    obs = _start(ep, agent)
+    xy, cls = obs.pose.position_m[:2], agent.task.target_class
+    rng = agent.config.candidate_max_range_m
+    assert rng >= 80.0  # the detector's detect_range_m: whatever static vehicle it reports
+    static, far = xy + [0.75 * rng, 0.0], xy + [rng + 5.0, 0.0]
+    moving = xy + [0.0, 20.0]  # nearer than the static one
+    assert agent._candidate(_with_detections(obs, cls, static, far, moving), xy) is None  # once
+    seen_again = _with_detections(obs, cls, static + [0.3, 0.0], far, moving + [5.0, 0.0])
+    assert np.allclose(agent._candidate(seen_again, xy), static + [0.3, 0.0])
+    obs = _start(ep, agent)
+    only_far = _with_detections(obs, cls, far)
+    assert agent._candidate(only_far, xy) is None and agent._candidate(only_far, xy) is None
+
+
+def test_a_candidate_not_reached_in_time_is_given_up(setup):
+    ep, agent = setup
+    obs = _start(ep, agent)
+    xy, cls = obs.pose.position_m[:2], agent.task.target_class
+    there = _with_detections(obs, cls, xy + [60.0, 0.0])
+    assert agent._candidate(there, xy) is None  # seen once
+    assert agent._candidate(there, xy) is not None  # seen again: chosen
+    for _ in range(agent.config.candidate_max_decisions):
+        assert agent._candidate(there, xy) is not None  # still pursued
+    assert agent._candidate(there, xy) is None  # given up: visited, not chosen again
+    assert agent._is_visited(xy + [60.0, 0.0], 1.0) and agent._candidate(there, xy) is None
