@@ -36,6 +36,9 @@ agent:  # get_jax.search.agent.AgentConfig
   candidate_static_m: 1.0  # a detection seen at the same place (within this) twice is static
   checked_merge_m: 2.0  # checked detections (static, close, not the target) this close: one object
   candidate_max_decisions: 50  # a candidate pursued this long is given up (~100 s: 80 m away)
+  # remember static detections until visited and choose the next candidate from them, in view or
+  # not (false: only those in view now; docs/experiments.md says what it measured)
+  candidate_memory: false
   success_radius_m: 3.0  # stop within this of an identified target (the scene's, if given)
   # a loop of recoveries (stuck_repeats in a row within stuck_repeat_radius_m; 0 = off) gives the
   # goal up (tour target, coverage region, frontier) or approaches the identified target from a

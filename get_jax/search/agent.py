@@ -73,6 +73,9 @@ class AgentConfig:
     candidate_static_m: float = 1.0  # seen within this of a previous detection = not moving
     checked_merge_m: float = 2.0  # a checked detection this close to a checked one is that one
     candidate_max_decisions: int = 50  # a candidate pursued this long is given up
+    # remember every static detection of the target class until it is visited: the next
+    # candidate is the nearest remembered one, in view or not (false: only those in view now)
+    candidate_memory: bool = False
     success_radius_m: float = 3.0  # hold still within this of the identified target
     goal_snap_final_m: float = 6.0  # tour goals inside obstacles move to a free cell this near
     # A loop of recoveries: the stuck_repeats-th recovery in a row within stuck_repeat_radius_m
@@ -514,6 +517,7 @@ class SearchAgent:
         self.candidate_xy_m: np.ndarray | None = None
         self.candidate_age = 0
         self.prev_detections: list[np.ndarray] = []
+        self.pending_xy_m = np.zeros((0, 2))  # (P, 2) remembered candidates (candidate_memory)
         self.blocked: dict[int, int] = {}  # segment -> decisions left
         self.records: list[dict[str, Any]] = []
         self.last_llm = False
@@ -595,7 +599,8 @@ class SearchAgent:
         """The nearest unvisited, *static* detection of the target class (seen at the same place,
         within ``candidate_static_m``, in the previous observation too: moving vehicles are not
         chased), that the strategy accepts (``accept_candidate``, e.g. GET's semantic context); a
-        candidate pursued for ``candidate_max_decisions`` is given up."""
+        candidate pursued for ``candidate_max_decisions`` is given up. With ``candidate_memory``
+        the static detections of every cycle are remembered and chosen from (``_remember``)."""
         c = self.config
         r_vis = c.candidate_visit_radius_m
         dets = [
@@ -604,6 +609,9 @@ class SearchAgent:
             if d.class_name == self.task.target_class and d.instance_id is None
         ]
         prev, self.prev_detections = self.prev_detections, dets
+        static = [p for p in dets if any(np.hypot(*(p - q)) <= c.candidate_static_m for q in prev)]
+        if c.candidate_memory:
+            static = self._remember(static, r_vis)
         if self.candidate_xy_m is not None:
             self.candidate_age += 1
             if (
@@ -616,11 +624,9 @@ class SearchAgent:
                 return self.candidate_xy_m
         best, best_r = None, math.inf
         accept = getattr(self.strategy, "accept_candidate", None)
-        for p in dets:
+        for p in static:
             r = float(np.hypot(*(p - xy)))
             if r > c.candidate_max_range_m or r >= best_r:
-                continue
-            if not any(np.hypot(*(p - q)) <= c.candidate_static_m for q in prev):
                 continue
             if self._is_visited(p, r_vis):
                 continue
@@ -630,6 +636,20 @@ class SearchAgent:
         self.candidate_age = 0
         self.candidate_xy_m = best
         return best
+
+    def _remember(self, static: list[np.ndarray], visited_m: float) -> list[np.ndarray]:
+        """``candidate_memory``: the remembered candidates (each a static detection of the target
+        class; one seen again within ``checked_merge_m`` takes its new position) less those
+        within ``visited_m`` of a visited point."""
+        keep = [q for q in self.pending_xy_m if not self._is_visited(q, visited_m)]
+        for p in static:
+            d = [float(np.hypot(*(p - q))) for q in keep]
+            if d and min(d) <= self.config.checked_merge_m:
+                keep[int(np.argmin(d))] = p
+            else:
+                keep.append(p)
+        self.pending_xy_m = np.reshape(np.asarray(keep, np.float64), (-1, 2))
+        return keep
 
     def _note_checked(self, obs: Observation, xy: np.ndarray) -> None:
         """Unidentified detections of the target class within ``candidate_checked_range_m`` are

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -159,3 +161,36 @@ def test_a_candidate_not_reached_in_time_is_given_up(setup):
         assert agent._candidate(there, xy) is not None  # still pursued
     assert agent._candidate(there, xy) is None  # given up: visited, not chosen again
     assert agent._is_visited(xy + [60.0, 0.0], 1.0) and agent._candidate(there, xy) is None
+
+
+def test_remembered_candidates_are_chosen_out_of_view_until_visited(setup, monkeypatch):
+    ep, agent = setup
+    obs = _start(ep, agent)
+    monkeypatch.setattr(agent, "config", replace(agent.config, candidate_memory=True))
+    xy, cls = obs.pose.position_m[:2], agent.task.target_class
+    near, far = xy + [20.0, 0.0], xy + [-50.0, 0.0]
+    both = _with_detections(obs, cls, near, far)
+    assert agent._candidate(both, xy) is None  # seen once
+    assert np.allclose(agent._candidate(both, xy), near)  # static: the nearer one
+    agent._visit(near)  # reached (or checked): the next is the remembered far one, not in view
+    agent.candidate_xy_m = None
+    assert np.allclose(agent._candidate(_with_detections(obs, cls), xy), far)
+    assert len(agent.pending_xy_m) == 1  # the visited one is forgotten
+    agent._visit(far)
+    agent.candidate_xy_m = None
+    assert agent._candidate(_with_detections(obs, cls), xy) is None
+    assert len(agent.pending_xy_m) == 0
+
+
+def test_without_memory_a_candidate_out_of_view_is_not_chosen(setup):
+    ep, agent = setup
+    obs = _start(ep, agent)
+    assert not agent.config.candidate_memory  # the default
+    xy, cls = obs.pose.position_m[:2], agent.task.target_class
+    near, far = xy + [20.0, 0.0], xy + [-50.0, 0.0]
+    both = _with_detections(obs, cls, near, far)
+    agent._candidate(both, xy)
+    assert np.allclose(agent._candidate(both, xy), near)
+    agent._visit(near)
+    agent.candidate_xy_m = None
+    assert agent._candidate(_with_detections(obs, cls), xy) is None
