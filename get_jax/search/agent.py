@@ -470,14 +470,6 @@ class GetStrategy:
             self.coverage.skip_current()
 
 
-def _near_any(points: list[np.ndarray], others: list[np.ndarray], radius_m: float) -> list:
-    """The points (each (2,)) within ``radius_m`` of at least one of ``others``."""
-    if not points or not others:
-        return []
-    d = np.hypot(*(np.asarray(points)[:, None, :] - np.asarray(others)[None]).transpose(2, 0, 1))
-    return [p for p, near in zip(points, d.min(axis=1) <= radius_m, strict=True) if near]
-
-
 def _dout_ms(record: Mapping[str, Any]) -> dict[str, float]:
     """The model and evaluator wall times of a reasoning decision's DoUT record (ms)."""
     rec = record.get("dout") or (record.get("reasoning") or {}).get("dout")
@@ -617,7 +609,8 @@ class SearchAgent:
             if d.class_name == self.task.target_class and d.instance_id is None
         ]
         prev, self.prev_detections = self.prev_detections, dets
-        static = _near_any(dets, prev, c.candidate_static_m)
+        near = checked_mod.near_mask(np.reshape(dets, (-1, 2)), prev, c.candidate_static_m)
+        static = [p for p, s in zip(dets, near, strict=True) if s]
         if c.candidate_memory:
             static = self._remember(static, r_vis)
         if self.candidate_xy_m is not None:
@@ -649,7 +642,8 @@ class SearchAgent:
         """``candidate_memory``: the remembered candidates (each a static detection of the target
         class; one seen again within ``checked_merge_m`` takes its new position) less those
         within ``visited_m`` of a visited point."""
-        keep = [q for q in self.pending_xy_m if not self._is_visited(q, visited_m)]
+        keep = list(self.pending_xy_m[~checked_mod.near_mask(self.pending_xy_m, self.visited,
+                                                             visited_m)])  # fmt: skip
         for p in static:
             d = np.hypot(*(np.reshape(keep, (-1, 2)) - p).T)
             if d.size and d.min() <= self.config.checked_merge_m:

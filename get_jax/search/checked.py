@@ -58,6 +58,17 @@ def is_checked(xy_m: np.ndarray, checked_xy_m: np.ndarray, match_m: float) -> bo
     return bool(d2.min() <= match_m * match_m)
 
 
+def near_mask(xy_m: np.ndarray, others_xy_m: np.ndarray, radius_m: float) -> np.ndarray:
+    """(N,) bool: whether each of the points ``(N, 2)`` lies within ``radius_m`` of one of
+    ``others_xy_m`` ``(M, 2)`` (``is_checked`` for N points at once)."""
+    xy = np.asarray(xy_m, np.float64).reshape(-1, 2)
+    others = np.asarray(others_xy_m, np.float64).reshape(-1, 2)
+    if len(xy) == 0 or len(others) == 0:
+        return np.zeros(len(xy), bool)
+    d2 = np.sum((xy[:, None, :] - others[None]) ** 2, axis=-1)
+    return d2.min(axis=1) <= radius_m * radius_m
+
+
 def checked_columns(
     width_px: int,
     T_world_camera: np.ndarray,

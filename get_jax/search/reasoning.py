@@ -171,8 +171,7 @@ class ReasoningSearch:
         if prev is None:
             self.moving_xy_m = np.zeros((0, 2))
             return
-        moved = [not checked_mod.is_checked(p, prev, self.mark_moving_m) for p in xy]
-        self.moving_xy_m = xy[np.asarray(moved, bool).reshape(-1)]
+        self.moving_xy_m = xy[~checked_mod.near_mask(xy, prev, self.mark_moving_m)]
 
     def proposer_task(self) -> ProposerTask:
         t = self.task

@@ -303,3 +303,13 @@ def test_a_moving_detection_is_shown_checked_and_a_parked_one_is_not(monkeypatch
     np.testing.assert_array_equal(agent.checked_xy_m.shape, (0, 2))  # nothing was checked
     with pytest.raises(ValueError, match="mark_moving_m"):
         _agent_at_start(["method.mark_moving_m=1.0", "method.mark_checked=false"])
+
+
+def test_near_mask_is_is_checked_for_many_points():
+    rng = np.random.default_rng(3)
+    xy, others = rng.uniform(0, 10, (40, 2)), rng.uniform(0, 10, (7, 2))
+    want = [ck.is_checked(p, others, 1.5) for p in xy]
+    np.testing.assert_array_equal(ck.near_mask(xy, others, 1.5), want)
+    assert 0 < sum(want) < len(want)  # both answers occur
+    assert ck.near_mask(np.zeros((0, 2)), others, 1.5).shape == (0,)
+    assert not ck.near_mask(xy, np.zeros((0, 2)), 1.5).any()
