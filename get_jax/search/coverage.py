@@ -23,7 +23,11 @@ stays given up for the episode: a later tour leaves out the regions whose point 
 ``visit_radius_m`` of it. Without this the explored-fraction trigger, which plans a new tour
 whenever none is active, sent the robot back to the region it had just given up (campus seed 4
 at ``coverage_threshold=0.2``: from t = 170 s to the end at one spot beside a 0.4 m obstacle,
-13 m from the region, with 48 loops).
+13 m from the region, with 48 loops). A point reached (the robot came within its radius) is
+left out of later tours the same way: a region the robot drove to and that is still not inside
+the explored band (the band is 2 m wide, the lot beside it stays "unexplored") keeps its point,
+and every stall sent the robot back to it (campus seed 24 at 80 m candidates: the same point
+(202, 12) eight times from t = 1010 s to the end of the budget).
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ from __future__ import annotations
 import numpy as np
 
 from get_jax.planning.tsp import TSPConfig, plain_tour
-from get_jax.search.checked import is_checked
+from get_jax.search.checked import near_mask
 from get_jax.search.strategy import COVERAGE, Decision, StepContext
 
 
@@ -60,6 +64,7 @@ class CoverageSearch:
         self.n_tours = 0
         self.n_covered = 0
         self.given_up_xy_m = np.zeros((0, 2))  # (G, 2) points skipped this episode, world m
+        self.reached_xy_m = np.zeros((0, 2))  # (R, 2) points the robot came within reach of
 
     @property
     def active(self) -> bool:
@@ -76,7 +81,7 @@ class CoverageSearch:
     ) -> bool:
         """Plan a tour over the current unexplored regions whose points lie farther than
         ``max(visit_radius_m, min_distance_m)`` from the robot (straight line) and not within
-        ``visit_radius_m`` of a point given up, first the one of the best area per metre with
+        ``visit_radius_m`` of a point given up or reached before, first the one of the best area per metre with
         ``by_gain`` (module docstring); False when there are none."""
         maps = ctx.maps
         reg = maps.unexplored_regions(self.min_area_m2, self.max_regions)
@@ -95,8 +100,8 @@ class CoverageSearch:
         robot = np.asarray(ctx.pose_xy_yaw[:2], np.float64)
         dist = ctx.motion.distance_matrix_m(np.concatenate([robot[None], pts], 0), ctx.time_s)
         far = np.hypot(*(pts - robot).T) > max(self.visit_radius_m, float(min_distance_m))
-        gave_up = [is_checked(p, self.given_up_xy_m, self.visit_radius_m) for p in pts]
-        ok = np.isfinite(dist[0, 1:]) & far & ~np.asarray(gave_up, bool)
+        left_out = np.concatenate([self.given_up_xy_m, self.reached_xy_m], 0)
+        ok = np.isfinite(dist[0, 1:]) & far & ~near_mask(pts, left_out, self.visit_radius_m)
         if not ok.any():
             self.legs_left = 0
             return False
@@ -150,6 +155,8 @@ class CoverageSearch:
         near = np.hypot(*(self.points - robot).T) <= self.radius_m
         new = (near | ex) & ~self.done
         if new.any():
+            reached = near & ~self.done
+            self.reached_xy_m = np.concatenate([self.reached_xy_m, self.points[reached]], 0)
             self.done |= new
             self.n_covered += int(new.sum())
             self.legs_left -= int(new.sum())

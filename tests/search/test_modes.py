@@ -265,6 +265,25 @@ def test_a_region_given_up_is_left_out_of_every_later_tour():
     assert np.allclose(g.decide(ctx(maps, xy=robot)).goal_xy_m, [42.5, 42.5])
 
 
+def test_a_region_reached_is_left_out_of_later_tours():
+    """A region the robot drove to but whose point the explored band does not cover stays in the
+    map's unexplored regions; once reached it is left out of every later tour of the episode, so
+    the next stall goes to the other region, and the one after has nothing to tour."""
+    cov = CoverageSearch(TSPConfig(), visit_radius_m=2.0, min_area_m2=1.0)
+    maps = StubMaps()
+    robot = (30.0, 42.5)
+    assert cov.start(ctx(maps, xy=robot), "stall", legs=1)
+    assert np.allclose(cov.decide(ctx(maps, xy=robot)).goal_xy_m, [42.5, 42.5])
+    assert cov.decide(ctx(maps, xy=(41.5, 42.5))) is None  # reached; the explored raster is empty
+    assert cov.reached_xy_m.tolist() == [[42.5, 42.5]]
+    assert cov.start(ctx(maps, xy=robot), "stall", legs=1)  # from where the first began
+    assert np.allclose(cov.points, [[6.5, 42.5]])
+    assert cov.decide(ctx(maps, xy=(6.5, 41.0))) is None
+    assert not cov.start(ctx(maps, xy=robot), "stall", legs=1)
+    cov.reset()  # a new episode
+    assert cov.start(ctx(maps, xy=robot), "stall", legs=1) and len(cov.points) == 2
+
+
 def test_after_a_stalls_coverage_leg_reasoning_decides_afresh():
     """The stalled decision's local target is not taken: once the leg ends, the next reasoning
     cycle asks the model again instead of driving back to where the robot stalled (which
