@@ -81,8 +81,8 @@ class CoverageSearch:
     ) -> bool:
         """Plan a tour over the current unexplored regions whose points lie farther than
         ``max(visit_radius_m, min_distance_m)`` from the robot (straight line) and not within
-        ``visit_radius_m`` of a point given up or reached before, first the one of the best area per metre with
-        ``by_gain`` (module docstring); False when there are none."""
+        ``visit_radius_m`` of a point given up or reached before, first the one of the best area
+        per metre with ``by_gain`` (module docstring); False when there are none."""
         maps = ctx.maps
         reg = maps.unexplored_regions(self.min_area_m2, self.max_regions)
         n = len(reg["area_m2"])
