@@ -39,6 +39,7 @@ agent:  # get_jax.search.agent.AgentConfig
   # remember static detections until visited and choose the next candidate from them, in view or
   # not (false: only those in view now; docs/experiments.md says what it measured)
   candidate_memory: false
+  candidate_memory_s: .inf  # with candidate_memory: one not seen for this long is forgotten (s)
   success_radius_m: 3.0  # stop within this of an identified target (the scene's, if given)
   # a loop of recoveries (stuck_repeats in a row within stuck_repeat_radius_m; 0 = off) gives the
   # goal up (tour target, coverage region, frontier) or approaches the identified target from a

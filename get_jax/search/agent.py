@@ -76,6 +76,7 @@ class AgentConfig:
     # remember every static detection of the target class until it is visited: the next
     # candidate is the nearest remembered one, in view or not (false: only those in view now)
     candidate_memory: bool = False
+    candidate_memory_s: float = math.inf  # a remembered candidate not seen for this long is dropped
     success_radius_m: float = 3.0  # hold still within this of the identified target
     goal_snap_final_m: float = 6.0  # tour goals inside obstacles move to a free cell this near
     # A loop of recoveries: the stuck_repeats-th recovery in a row within stuck_repeat_radius_m
@@ -518,6 +519,7 @@ class SearchAgent:
         self.candidate_age = 0
         self.prev_detections: list[np.ndarray] = []
         self.pending_xy_m = np.zeros((0, 2))  # (P, 2) remembered candidates (candidate_memory)
+        self.pending_seen_s = np.zeros(0)  # (P,) when each was last seen, simulated s
         self.blocked: dict[int, int] = {}  # segment -> decisions left
         self.records: list[dict[str, Any]] = []
         self.last_llm = False
@@ -612,7 +614,7 @@ class SearchAgent:
         near = checked_mod.near_mask(np.reshape(dets, (-1, 2)), prev, c.candidate_static_m)
         static = [p for p, s in zip(dets, near, strict=True) if s]
         if c.candidate_memory:
-            static = self._remember(static, r_vis)
+            static = self._remember(static, r_vis, float(obs.time_s))
         if self.candidate_xy_m is not None:
             self.candidate_age += 1
             if (
@@ -638,19 +640,26 @@ class SearchAgent:
         self.candidate_xy_m = best
         return best
 
-    def _remember(self, static: list[np.ndarray], visited_m: float) -> list[np.ndarray]:
+    def _remember(
+        self, static: list[np.ndarray], visited_m: float, time_s: float
+    ) -> list[np.ndarray]:
         """``candidate_memory``: the remembered candidates (each a static detection of the target
-        class; one seen again within ``checked_merge_m`` takes its new position) less those
-        within ``visited_m`` of a visited point."""
-        keep = list(self.pending_xy_m[~checked_mod.near_mask(self.pending_xy_m, self.visited,
-                                                             visited_m)])  # fmt: skip
+        class; one seen again within ``checked_merge_m`` takes its new position and time) less
+        those within ``visited_m`` of a visited point and those last seen more than
+        ``candidate_memory_s`` ago."""
+        drop = checked_mod.near_mask(self.pending_xy_m, self.visited, visited_m)
+        drop |= time_s - self.pending_seen_s > self.config.candidate_memory_s
+        keep, seen = list(self.pending_xy_m[~drop]), list(self.pending_seen_s[~drop])
         for p in static:
             d = np.hypot(*(np.reshape(keep, (-1, 2)) - p).T)
             if d.size and d.min() <= self.config.checked_merge_m:
-                keep[int(np.argmin(d))] = p
+                i = int(np.argmin(d))
+                keep[i], seen[i] = p, time_s
             else:
                 keep.append(p)
+                seen.append(time_s)
         self.pending_xy_m = np.reshape(np.asarray(keep, np.float64), (-1, 2))
+        self.pending_seen_s = np.asarray(seen, np.float64)
         return keep
 
     def _note_checked(self, obs: Observation, xy: np.ndarray) -> None:

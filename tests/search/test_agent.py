@@ -182,6 +182,28 @@ def test_remembered_candidates_are_chosen_out_of_view_until_visited(setup, monke
     assert len(agent.pending_xy_m) == 0
 
 
+def test_a_remembered_candidate_not_seen_for_candidate_memory_s_is_forgotten(setup, monkeypatch):
+    ep, agent = setup
+    obs = _start(ep, agent)
+    monkeypatch.setattr(
+        agent, "config", replace(agent.config, candidate_memory=True, candidate_memory_s=30.0)
+    )
+    xy, cls = obs.pose.position_m[:2], agent.task.target_class
+    near, far = xy + [20.0, 0.0], xy + [-50.0, 0.0]
+
+    def at(t, *p):
+        return type(obs)(**{**_with_detections(obs, cls, *p).__dict__, "time_s": t})
+
+    agent._candidate(at(0.0, near, far), xy)
+    assert np.allclose(agent._candidate(at(2.0, near, far), xy), near)
+    agent._visit(near)
+    agent.candidate_xy_m = None
+    assert np.allclose(agent._candidate(at(32.0), xy), far)  # seen 30 s ago: still remembered
+    agent.candidate_xy_m = None
+    assert agent._candidate(at(32.5), xy) is None  # 30.5 s: forgotten
+    assert len(agent.pending_xy_m) == 0 and len(agent.pending_seen_s) == 0
+
+
 def test_without_memory_a_candidate_out_of_view_is_not_chosen(setup):
     ep, agent = setup
     obs = _start(ep, agent)
