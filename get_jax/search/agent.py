@@ -87,6 +87,28 @@ class AgentConfig:
     stuck_repeat_radius_m: float = 1.5
     max_decisions: int = 100000
 
+    def __post_init__(self) -> None:
+        positive = (
+            "candidate_max_range_m",
+            "candidate_visit_radius_m",
+            "candidate_checked_range_m",
+            "candidate_static_m",
+            "checked_merge_m",
+            "candidate_memory_s",
+            "success_radius_m",
+            "goal_snap_final_m",
+            "stuck_repeat_radius_m",
+            "candidate_max_decisions",
+            "max_decisions",
+        )
+        bad = [f"{k}={getattr(self, k)!r}" for k in positive if not getattr(self, k) > 0]
+        if self.stuck_repeats < 0:
+            bad.append(f"stuck_repeats={self.stuck_repeats!r}")
+        if bad:
+            raise ValueError(
+                f"search.agent: {', '.join(bad)}: each must be > 0 (stuck_repeats >= 0)"
+            )
+
     @staticmethod
     def from_config(cfg: Mapping[str, Any] | None) -> AgentConfig:
         cfg = config_dict(AgentConfig, cfg, "search.agent")

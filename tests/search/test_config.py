@@ -30,3 +30,14 @@ def test_unknown_method_key_fails(tmp_path):
     cfg = compose_search(["+method.bogus=1", "run.png=false"])
     with pytest.raises(ValueError, match="bogus"):
         run_from_config(cfg, tmp_path)
+
+
+@pytest.mark.parametrize("override", ["search.agent.candidate_memory_s=-1",
+                                      "search.agent.candidate_max_range_m=0",
+                                      "search.agent.stuck_repeats=-2"])  # fmt: skip
+def test_a_bad_agent_value_fails_at_start_and_names_it(tmp_path, override):
+    cfg = compose_search([override, "run.png=false"])
+    key = override.split(".")[-1].split("=")[0]
+    with pytest.raises(ValueError, match=f"search.agent: {key}="):
+        run_from_config(cfg, tmp_path)
+    assert not (tmp_path / "episodes.jsonl").exists()
