@@ -98,10 +98,15 @@ class CoverageSearch:
             pts.append(xy[k])
         pts = np.asarray(pts, np.float64)
         robot = np.asarray(ctx.pose_xy_yaw[:2], np.float64)
-        dist = ctx.motion.distance_matrix_m(np.concatenate([robot[None], pts], 0), ctx.time_s)
         far = np.hypot(*(pts - robot).T) > max(self.visit_radius_m, float(min_distance_m))
         left_out = np.concatenate([self.given_up_xy_m, self.reached_xy_m], 0)
-        ok = np.isfinite(dist[0, 1:]) & far & ~near_mask(pts, left_out, self.visit_radius_m)
+        cand = far & ~near_mask(pts, left_out, self.visit_radius_m)  # A* only to these
+        pts, area = pts[cand], reg["area_m2"][cand]
+        if len(pts) == 0:
+            self.legs_left = 0
+            return False
+        dist = ctx.motion.distance_matrix_m(np.concatenate([robot[None], pts], 0), ctx.time_s)
+        ok = np.isfinite(dist[0, 1:])
         if not ok.any():
             self.legs_left = 0
             return False
@@ -109,7 +114,7 @@ class CoverageSearch:
         tour = plain_tour(dist[np.ix_(keep, keep)], self.tsp)
         order = np.asarray(tour.order[1:]) - 1
         if by_gain:
-            gain = reg["area_m2"][ok] / (dist[0, 1:][ok] + float(gain_offset_m))
+            gain = area[ok] / (dist[0, 1:][ok] + float(gain_offset_m))
             best = int(np.argmax(gain))
             order = np.concatenate([[best], order[order != best]])
         self._begin(pts[ok][order], self.visit_radius_m, trigger, legs)
