@@ -51,22 +51,30 @@ def checked_class_name(target_class: str) -> str:
 
 
 def is_checked(xy_m: np.ndarray, checked_xy_m: np.ndarray, match_m: float) -> bool:
-    """Whether ``xy_m`` (2,) lies within ``match_m`` of a checked position ``(C, 2)``."""
-    if len(checked_xy_m) == 0:
-        return False
-    d2 = np.sum((np.asarray(checked_xy_m)[:, :2] - np.asarray(xy_m)[:2]) ** 2, axis=1)
-    return bool(d2.min() <= match_m * match_m)
+    """Whether ``xy_m`` (2,) lies within ``match_m`` of a checked position ``(C, 2)``
+    (``near_mask`` for one point)."""
+    return bool(near_mask(np.asarray(xy_m)[:2], checked_xy_m, match_m)[0])
 
 
 def near_mask(xy_m: np.ndarray, others_xy_m: np.ndarray, radius_m: float) -> np.ndarray:
     """(N,) bool: whether each of the points ``(N, 2)`` lies within ``radius_m`` of one of
-    ``others_xy_m`` ``(M, 2)`` (``is_checked`` for N points at once)."""
-    xy = np.asarray(xy_m, np.float64).reshape(-1, 2)
-    others = np.asarray(others_xy_m, np.float64).reshape(-1, 2)
+    ``others_xy_m`` ``(M, 2)``."""
+    xy, others = _points_2d(xy_m, "xy_m"), _points_2d(others_xy_m, "others_xy_m")
     if len(xy) == 0 or len(others) == 0:
         return np.zeros(len(xy), bool)
     d2 = np.sum((xy[:, None, :] - others[None]) ** 2, axis=-1)
     return d2.min(axis=1) <= radius_m * radius_m
+
+
+def _points_2d(xy_m: np.ndarray, name: str) -> np.ndarray:
+    """``xy_m`` as (N, 2) float64: a single (2,) point is (1, 2), an empty input (0, 2)."""
+    a = np.asarray(xy_m, np.float64)
+    if a.size == 0:
+        return a.reshape(0, 2)
+    a = np.atleast_2d(a)
+    if a.ndim != 2 or a.shape[1] != 2:
+        raise ValueError(f"{name} must be (N, 2) world points, got shape {a.shape}")
+    return a
 
 
 def checked_columns(

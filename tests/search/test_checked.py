@@ -313,3 +313,5 @@ def test_near_mask_is_is_checked_for_many_points():
     assert 0 < sum(want) < len(want)  # both answers occur
     assert ck.near_mask(np.zeros((0, 2)), others, 1.5).shape == (0,)
     assert not ck.near_mask(xy, np.zeros((0, 2)), 1.5).any()
+    with pytest.raises(ValueError, match="others_xy_m"):
+        ck.near_mask(xy, np.zeros((4, 3)), 1.5)  # (x, y, z) rows are not silently reshaped
