@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None) -> dict:
     setup()
     jax.monitoring.register_event_duration_secs_listener(_listener)
     from get_jax.memory.store import TaskMapStore
-    from get_jax.search.runner import build_agent, build_episode, run_episode
+    from get_jax.sim.runner import build_agent, build_episode, run_episode
 
     with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):
         cfg = compose(config_name="config", overrides=[f"scene={args.scene}", *args.overrides])

@@ -1,4 +1,4 @@
-# Root config of the main job (experiments/search.py, `make demo`, get_jax.search.runner):
+# Root config of the main job (experiments/search.py, `make demo`, get_jax.sim.runner):
 # one reasoning-search episode of GET in the campus scene with the simulated proposer and the
 # paper's weights.
 # Examples: scene=small, method=get, proposer=gpt-4o, run.seeds=[0,1,2], run.episodes=3.

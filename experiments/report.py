@@ -6,7 +6,7 @@
 Importable as :func:`build_report` ``(paths, out_dir) -> Report``. It walks the given folders
 and reads:
 
-- search runs (``experiments/search.py`` / :func:`get_jax.search.runner.run_from_config`):
+- search runs (``experiments/search.py`` / :func:`get_jax.sim.runner.run_from_config`):
   ``episodes.jsonl``, ``summary.json``, ``decisions_<seed>_<k>.jsonl``, with the Hydra
   ``.hydra/config.yaml`` where there is one (``run.seeds`` x ``run.episodes`` = the expected
   episode count);

@@ -3,7 +3,7 @@
 The default is one reasoning-search episode of GET in the campus scene with the simulated
 proposer and the paper's weights (``configs/config.yaml``). Outputs go to the Hydra run folder
 (``outputs/<date>/<time>/``): ``episodes.jsonl``, ``summary.json``, a top-down PNG and the
-per-decision records of each episode (see ``get_jax.search.runner``).
+per-decision records of each episode (see ``get_jax.sim.runner``).
 
     python -m experiments.search                                  # the embedded default
     python -m experiments.search scene=buildings                  # find classroom in Scene 2
@@ -56,7 +56,7 @@ def _progress_printer() -> Any:
 def run(cfg: DictConfig, output_dir: Path) -> dict[str, Any]:
     """Run the composed config's episodes into ``output_dir``; returns the summary."""
     from experiments.logger import make_logger
-    from get_jax.search.runner import run_from_config
+    from get_jax.sim.runner import run_from_config
 
     resolved = OmegaConf.to_container(cfg, resolve=True)
     logger = make_logger(cfg.logger, output_dir, resolved)

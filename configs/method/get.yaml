@@ -1,5 +1,5 @@
 # GET (paper): experienced search first when a task map or labelled regions exist, then
-# reasoning search (DoUT), with the coverage fallback. get_jax.search.agent.GetStrategy.
+# reasoning search (DoUT), with the coverage fallback. get_jax.search.get.GetStrategy.
 name: get
 experienced: true  # Eq. (1) over task-map components, else Eq. (2) over labelled regions
 reasoning: true  # DoUT decisions (false: coverage only)
@@ -14,6 +14,7 @@ experienced_min_region_cells: 4
 experienced_max_regions: 12  # Eq. (2) tours the largest regions only
 fade_radius_m: 6.0  # components within this of a checked, empty target fade
 update_task_map: true  # after a success, record the target in the task map and save it
+approach_candidates: true  # drive to unidentified detections of the target class first (search.candidates)
 # keep the current local target until this close, then decide again: about v_max times a model
 # cycle's latency (2.4 s, configs/sensor/latency.yaml), so the next target arrives as the robot
 # reaches this one (at 1.0 it stood still through every model decision: campus 0.75 m/s mean).

@@ -22,24 +22,21 @@ motion:  # get_jax.search.motion.MotionConfig
   backoff_s: 2.0  # recovery: reverse this long
   backoff_mps: 0.3
   block_cycles: 4  # recovery: the blocked direction is avoided for this many decisions
-agent:  # get_jax.search.agent.AgentConfig
-  approach_on_identified: true  # plan to the target once the detector identifies it
-  approach_candidates: true  # drive towards unidentified detections of the target class
-  # candidates farther than this are ignored. 80 m, the detector's detect_range_m: any static
+candidates:  # get_jax.search.candidates.CandidateConfig: driving to unidentified detections
+  # of the target class (the baselines' rule; GET's addition method.approach_candidates).
+  # Farther than max_range_m they are ignored. 80 m, the detector's detect_range_m: any static
   # vehicle the camera reports is worth driving to. At 40 m GET found 23 of 30 campus seeds; the
   # failures included targets seen at 45-77 m for minutes and never approached (seeds 12, 18).
   # At 80 m (with 50 decisions to get there): 28 of 30 (docs/experiments.md, "Candidates up to
   # the detection range")
-  candidate_max_range_m: 80.0
-  candidate_visit_radius_m: 15.0  # a candidate within this of a visited point is done (capped at 0.75 x identify range)
-  candidate_checked_range_m: 16.0  # unidentified detections this close are checked (capped at 0.8 x identify range)
-  candidate_static_m: 1.0  # a detection seen at the same place (within this) twice is static
+  max_range_m: 80.0
+  visit_radius_m: 15.0  # a candidate within this of a visited point is done (capped at 0.75 x identify range)
+  static_m: 1.0  # a detection seen at the same place (within this) twice is static
+  max_decisions: 50  # a candidate pursued this long is given up (~100 s: 80 m away)
+agent:  # get_jax.search.agent.AgentConfig
+  approach_on_identified: true  # plan to the target once the detector identifies it
+  checked_range_m: 16.0  # unidentified detections this close are checked (capped at 0.8 x identify range)
   checked_merge_m: 2.0  # checked detections (static, close, not the target) this close: one object
-  candidate_max_decisions: 50  # a candidate pursued this long is given up (~100 s: 80 m away)
-  # remember static detections until visited and choose the next candidate from them, in view or
-  # not (false: only those in view now; docs/experiments.md says what it measured)
-  candidate_memory: false
-  candidate_memory_s: .inf  # with candidate_memory: one not seen for this long is forgotten (s)
   success_radius_m: 3.0  # stop within this of an identified target (the scene's, if given)
   # a loop of recoveries (stuck_repeats in a row within stuck_repeat_radius_m; 0 = off) gives the
   # goal up (tour target, coverage region, frontier) or approaches the identified target from a

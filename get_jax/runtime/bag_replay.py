@@ -221,7 +221,7 @@ def record_sim_episode(
     """Record one simulated episode of the resolved main-job config ``cfg`` (world, task and
     start drawn from ``seed``, as the runner does) through a synchronous runtime. The meta JSON
     holds the seed and the world, so :func:`runtime_for_recording` can rebuild the runtime."""
-    from get_jax.search.runner import build_episode, search_task  # imports the simulator
+    from get_jax.sim.runner import build_episode, search_task  # imports the simulator
 
     episode = build_episode(cfg, int(seed))
     obs = episode.reset(int(seed))

@@ -282,7 +282,7 @@ class SearchRuntime:
         runtime: RuntimeConfig | Mapping[str, Any] | None = None,
         clock: Callable[[], float] | None = None,
     ) -> SearchRuntime:
-        """Wrap an agent that is already built (e.g. ``search.runner.build_agent``)."""
+        """Wrap an agent that is already built (e.g. ``sim.runner.build_agent``)."""
         self = cls.__new__(cls)
         self._setup(agent, task, RuntimeConfig.from_config(runtime), clock)
         self.config_dict = None

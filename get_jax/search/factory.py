@@ -1,9 +1,14 @@
 """Builds a :class:`~get_jax.search.agent.SearchAgent` from a composed config, without the
-simulator: the runner (simulated episodes) and the robot runtime (``get_jax.runtime``) share it.
+simulator: the simulated episodes (``get_jax.sim.runner``) and the robot runtime
+(``get_jax.runtime``) share it.
 
 The config is the main job's (``configs/config.yaml`` composed, or the plain dict a bundle
 stores): groups ``method``, ``proposer``, ``evaluator``, ``planner``, ``perception``, ``tsp``,
 ``search`` and whatever :class:`~get_jax.search.mapstack.MapStack` reads.
+
+Methods are registered in :data:`METHODS` by their ``method.name``: GET
+(:func:`get_jax.search.get.build_get`) and the baselines (``get_jax.search.baselines``), each a
+builder ``(cfg, store, candidates, proposer, identify_range_m) -> Strategy``.
 """
 
 from __future__ import annotations
@@ -14,19 +19,45 @@ from typing import Any
 
 import numpy as np
 
-from get_jax.dout.evaluator import Evaluator
 from get_jax.dout.factory import make_proposer
-from get_jax.dout.loop import LoopConfig
 from get_jax.memory.store import TaskMapStore
-from get_jax.planning.local_target import LocalTargetPlanner
-from get_jax.planning.tsp import TSPConfig
-from get_jax.search.agent import AgentConfig, GetConfig, GetStrategy, SearchAgent
-from get_jax.search.coverage import CoverageSearch
-from get_jax.search.experienced import ExperiencedSearch
+from get_jax.search import baselines
+from get_jax.search.agent import AgentConfig, SearchAgent
+from get_jax.search.candidates import CandidateConfig
+from get_jax.search.get import build_get
 from get_jax.search.mapstack import MapStack
 from get_jax.search.motion import MotionConfig, MotionPlanner
-from get_jax.search.reasoning import ReasoningSearch
 from get_jax.search.strategy import Strategy
+
+Builder = Callable[..., Strategy]
+
+
+def _baseline(name: str) -> Builder:
+    def build(cfg, store, candidates, proposer=None, identify_range_m=None) -> Strategy:
+        del store, proposer, identify_range_m  # no task map, no model
+        return baselines.build_baseline(dict(cfg["method"]), cfg, candidates)
+
+    return build
+
+
+METHODS: dict[str, Builder] = {
+    "get": build_get,
+    **{name: _baseline(name) for name in baselines.BASELINES},
+}
+
+
+def method_name(cfg: Mapping[str, Any]) -> str:
+    """The configured method's name; ``ValueError`` naming the known ones if it is unknown."""
+    name = dict(cfg["method"]).get("name", "get")
+    if name not in METHODS:
+        raise ValueError(f"unknown method {name!r}; expected one of {sorted(METHODS)}")
+    return name
+
+
+def uses_proposer(cfg: Mapping[str, Any]) -> bool:
+    """Whether the configured method calls the Proposer (GET with reasoning search)."""
+    method = dict(cfg["method"])
+    return method_name(cfg) == "get" and bool(method.get("reasoning", True))
 
 
 def make_proposer_checked(cfg: Mapping[str, Any]):
@@ -35,65 +66,26 @@ def make_proposer_checked(cfg: Mapping[str, Any]):
     return make_proposer(dict(cfg["proposer"]))
 
 
+def candidate_config(cfg: Mapping[str, Any], identify_range_m: float | None) -> CandidateConfig:
+    """``search.candidates``, its visit radius capped at 0.75 x the detector's identification
+    range: a candidate counts as visited only well inside the range its identity is read at."""
+    c = CandidateConfig.from_config((cfg.get("search") or {}).get("candidates"))
+    if identify_range_m is None:
+        return c
+    return dataclasses.replace(
+        c, visit_radius_m=min(c.visit_radius_m, 0.75 * float(identify_range_m))
+    )
+
+
 def make_strategy(
     cfg: Mapping[str, Any],
-    maps: MapStack,
     store: TaskMapStore | None,
     proposer: Any = None,
     identify_range_m: float | None = None,
 ) -> Strategy:
-    """The ``method`` config's strategy: ``get`` here, anything else from
-    ``get_jax.search.baselines.make_baseline(name, cfg, maps, store)``. ``identify_range_m``
-    (the detector's) caps GET's searched-ground radius ``mark_searched_m``: ground farther
-    than a target can be identified at is not searched."""
-    method = dict(cfg["method"])
-    name = method.get("name", "get")
-    tsp = TSPConfig(**dict(cfg.get("tsp") or {}))
-    if name != "get":
-        from get_jax.search import baselines
-
-        factory = getattr(baselines, "make_baseline", None)
-        if factory is None:
-            raise ValueError(
-                f"unknown method {name!r}: get_jax.search.baselines has no baselines yet"
-            )
-        return factory(name, cfg, maps, store)
-    gcfg = GetConfig.from_config(method)
-    if identify_range_m is not None:
-        gcfg = dataclasses.replace(
-            gcfg, mark_searched_m=min(gcfg.mark_searched_m, float(identify_range_m))
-        )
-    reasoning = None
-    if gcfg.reasoning:
-        proposer = proposer if proposer is not None else make_proposer_checked(cfg)
-        pcfg = dict(cfg["proposer"])
-        send_image = pcfg.get("kind") == "openai"
-        from get_jax.perception.panorama import config_from_dict
-
-        perception = config_from_dict(cfg["perception"])
-        reasoning = ReasoningSearch(
-            proposer,
-            Evaluator.from_config(dict(cfg["evaluator"])),
-            LocalTargetPlanner.from_config(cfg["planner"]["local_target"]),
-            LoopConfig.from_config(pcfg),
-            send_image=send_image,
-            render_cfg=perception.render,
-            mark_checked=gcfg.mark_checked,
-            checked_match_m=gcfg.checked_match_m,
-            mark_searched_m=gcfg.mark_searched_m,
-            mark_moving_m=gcfg.mark_moving_m,
-            searched_max_range_m=perception.params.max_range_m,
-            revisit_searched_after_m=gcfg.revisit_searched_after_m,
-            revisit_max_range_m=gcfg.revisit_max_range_m,
-        )
-    experienced = ExperiencedSearch(
-        store, tsp, gcfg.experienced_visit_radius_m, gcfg.fade_radius_m,
-        gcfg.experienced_min_region_cells, gcfg.experienced_max_regions,
-    )  # fmt: skip
-    coverage = CoverageSearch(
-        tsp, gcfg.coverage_visit_radius_m, gcfg.coverage_min_area_m2, gcfg.coverage_max_regions
-    )
-    return GetStrategy(gcfg, reasoning, experienced, coverage, store)
+    """The ``method`` config's strategy from :data:`METHODS`."""
+    build = METHODS[method_name(cfg)]
+    return build(cfg, store, candidate_config(cfg, identify_range_m), proposer, identify_range_m)
 
 
 def make_agent(
@@ -112,24 +104,21 @@ def make_agent(
     (2,) in world metres.
 
     ``identify_range_m`` is the detector's identification range as the robot knows it: a
-    detection counts as checked, and a candidate as visited, only well inside it (door signs are
-    read at 4 m, vehicles at 8 m). ``success_radius_m`` overrides ``search.agent``'s.
-    ``kernels`` replaces the map stack's per-cycle kernels (``MapStack``; e.g. a bundle's)."""
+    detection counts as checked (``search.agent.checked_range_m``, capped at 0.8 x the range),
+    and a candidate as visited, only well inside it (door signs are read at 4 m, vehicles at
+    8 m). ``success_radius_m`` overrides ``search.agent``'s. ``kernels`` replaces the map
+    stack's per-cycle kernels (``MapStack``; e.g. a bundle's)."""
     origin = np.asarray(origin_xy_m, np.float64)
     size = np.asarray(size_m, np.float64)
     maps = MapStack(cfg, tuple(class_names), origin, size, seed=seed, kernels=kernels)
     scfg = cfg.get("search") or {}
     motion = MotionPlanner(MotionConfig.from_config(scfg.get("motion")), cfg["planner"], maps)
-    strategy = make_strategy(cfg, maps, store, proposer, identify_range_m)
+    strategy = make_strategy(cfg, store, proposer, identify_range_m)
     acfg = AgentConfig.from_config(scfg.get("agent"))
     if success_radius_m is not None:
         acfg = dataclasses.replace(acfg, success_radius_m=float(success_radius_m))
     if identify_range_m is not None:
-        ident = float(identify_range_m)
         acfg = dataclasses.replace(
-            acfg,
-            candidate_checked_range_m=min(acfg.candidate_checked_range_m, 0.8 * ident),
-            candidate_visit_radius_m=min(acfg.candidate_visit_radius_m, 0.75 * ident),
+            acfg, checked_range_m=min(acfg.checked_range_m, 0.8 * float(identify_range_m))
         )
-    update = bool(dict(cfg["method"]).get("update_task_map", True))
-    return SearchAgent(maps, motion, strategy, acfg, store, update_task_map=update)
+    return SearchAgent(maps, motion, strategy, acfg, store)

@@ -21,7 +21,8 @@ What a strategy receives (``StepContext``):
 - ``motion``: the shared planner (strategies may query path lengths, ``motion.path_length_m``);
 - ``blocked_segments``: segments stuck recovery asks to avoid for a while;
 - ``checked_xy_m`` (C, 2): world positions of objects of the target class seen up close and not
-  identified, i.e. checked and not the target (``get_jax.search.checked``).
+  identified, i.e. checked and not the target (``get_jax.search.checked``);
+  ``checked_now_xy_m`` (K, 2) those of this cycle's detections.
 
 Strategies never import ``get_jax.sim`` (DESIGN §2): all they know arrives through the context.
 """
@@ -78,6 +79,7 @@ class StepContext:
     decision_index: int  # running index of the agent's decisions
     blocked_segments: frozenset[int] = frozenset()  # segments recovery asks to avoid
     checked_xy_m: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 2)))
+    checked_now_xy_m: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 2)))
 
 
 @dataclasses.dataclass
@@ -106,18 +108,64 @@ class Decision:
 
 @runtime_checkable
 class Strategy(Protocol):
-    """A search method. ``reset`` once per episode, ``decide`` once per cycle."""
+    """A search method: every hook the agent calls (:class:`StrategyBase` gives no-op defaults).
+
+    Per episode ``reset``; per cycle ``observe`` (always, whatever the agent does this cycle) and,
+    when the agent leaves the choice to the method, ``decide``; ``on_interrupted`` when the agent
+    drives for its own reason this cycle (recovery, the identified target); ``on_unreachable`` when
+    the motion planner finds no path to the goal of a decision of mode ``mode``.
+    ``update_task_map``: after a success the agent records the target in the task map.
+    """
 
     name: str
+    update_task_map: bool
 
     def reset(self, task: SearchTask, maps: MapStack) -> None:
         """A new episode in ``maps`` (which may hold a previous episode's map)."""
+        ...
+
+    def observe(self, ctx: StepContext) -> None:
+        """Every cycle, before the agent chooses (bookkeeping of the path, detections, ...)."""
         ...
 
     def decide(self, ctx: StepContext) -> Decision:
         """The goal (or command) of this cycle and the mode that chose it."""
         ...
 
-    def on_success(self, ctx: StepContext, target_xy_m: np.ndarray) -> None:
-        """The episode ended in success with the target at ``target_xy_m`` (optional hook)."""
+    def on_interrupted(self, mode: str) -> None:
+        """The agent drove this cycle for its own reason (``mode``: recovery, approach)."""
         ...
+
+    def on_unreachable(self, mode: str) -> None:
+        """No path to the goal of this cycle's decision of mode ``mode``."""
+        ...
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-serialisable per-episode facts of the method (merged into its episode record)."""
+        ...
+
+    def decision_sequence(self, class_names: tuple[str, ...], source: str) -> Any:
+        """This episode's model decisions as a ``dout.sequence.DecisionSequence`` (or None)."""
+        ...
+
+
+class StrategyBase:
+    """No-op defaults of the optional hooks of :class:`Strategy`."""
+
+    name = "strategy"
+    update_task_map = False
+
+    def observe(self, ctx: StepContext) -> None:
+        pass
+
+    def on_interrupted(self, mode: str) -> None:
+        pass
+
+    def on_unreachable(self, mode: str) -> None:
+        pass
+
+    def summary(self) -> dict[str, Any]:
+        return {}
+
+    def decision_sequence(self, class_names: tuple[str, ...], source: str) -> Any:
+        return None

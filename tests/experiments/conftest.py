@@ -47,7 +47,7 @@ def _compose(overrides: list[str]):
 
 
 def _run(overrides: list[str], out: Path) -> dict:
-    from get_jax.search.runner import run_from_config
+    from get_jax.sim.runner import run_from_config
 
     cfg = _compose(overrides)
     return run_from_config(OmegaConf.to_container(cfg, resolve=True), out)

@@ -240,7 +240,7 @@ def _untimed(x):
 def test_agent_on_bundle_kernels_decides_as_the_default(bundle, cfg, tmp_path):
     from get_jax.memory.store import TaskMapStore
     from get_jax.search.factory import make_agent
-    from get_jax.search.runner import build_episode, search_task
+    from get_jax.sim.runner import build_episode, search_task
 
     def run(kernels, conf, name):
         ep = build_episode(cfg, 0)

@@ -24,8 +24,8 @@ from get_jax.runtime.loop import (
     decision_summary,
     trajectory_still_safe,
 )
-from get_jax.search.runner import build_agent, build_episode, search_task
 from get_jax.search.strategy import SearchTask
+from get_jax.sim.runner import build_agent, build_episode, search_task
 from get_jax.testing import FAST_SEARCH_OVERRIDES
 from get_jax.types import Command, Detection, Observation, Pose
 

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
 
-from get_jax.search.runner import build_agent, build_episode, search_task
 from get_jax.search.strategy import RECOVERY
+from get_jax.sim.runner import build_agent, build_episode, search_task
 from get_jax.types import Detection
 
 
@@ -121,98 +119,7 @@ def test_approaching_a_candidate_drops_the_strategys_committed_target(setup, mon
     obs = _start(ep, agent)
     agent.strategy.committed_goal = obs.pose.position_m[:2] + np.array([6.0, 0.0])
     cand = obs.pose.position_m[:2] + np.array([0.0, 8.0])
-    monkeypatch.setattr(agent, "_candidate", lambda *a, **k: cand.copy())
+    monkeypatch.setattr(agent.strategy.candidates, "choose", lambda *a, **k: cand.copy())
     agent.act(obs)
     assert agent.last_mode == "approach" and agent.strategy.committed_goal is None
-
-
-def _with_detections(obs, class_name, *xy_m):
-    """``obs`` showing unidentified detections of ``class_name`` at the points ``xy_m``."""
-    robot = obs.pose.position_m[:2]
-    dets = tuple(Detection(class_name, np.array([*p, 0.7]), float(np.hypot(*(p - robot))), None)
-                 for p in map(np.asarray, xy_m))  # fmt: skip
-    return type(obs)(**{**obs.__dict__, "detections": dets})
-
-
-def test_a_candidate_is_a_static_detection_within_the_range_and_a_moving_one_is_not(setup):
-    ep, agent = setup
-    obs = _start(ep, agent)
-    xy, cls = obs.pose.position_m[:2], agent.task.target_class
-    rng = agent.config.candidate_max_range_m
-    assert rng >= 80.0  # the detector's detect_range_m: whatever static vehicle it reports
-    static, far = xy + [0.75 * rng, 0.0], xy + [rng + 5.0, 0.0]
-    moving = xy + [0.0, 20.0]  # nearer than the static one
-    assert agent._candidate(_with_detections(obs, cls, static, far, moving), xy) is None  # once
-    seen_again = _with_detections(obs, cls, static + [0.3, 0.0], far, moving + [5.0, 0.0])
-    assert np.allclose(agent._candidate(seen_again, xy), static + [0.3, 0.0])
-    obs = _start(ep, agent)
-    only_far = _with_detections(obs, cls, far)
-    assert agent._candidate(only_far, xy) is None and agent._candidate(only_far, xy) is None
-
-
-def test_a_candidate_not_reached_in_time_is_given_up(setup):
-    ep, agent = setup
-    obs = _start(ep, agent)
-    xy, cls = obs.pose.position_m[:2], agent.task.target_class
-    there = _with_detections(obs, cls, xy + [60.0, 0.0])
-    assert agent._candidate(there, xy) is None  # seen once
-    assert agent._candidate(there, xy) is not None  # seen again: chosen
-    for _ in range(agent.config.candidate_max_decisions):
-        assert agent._candidate(there, xy) is not None  # still pursued
-    assert agent._candidate(there, xy) is None  # given up: visited, not chosen again
-    assert agent._is_visited(xy + [60.0, 0.0], 1.0) and agent._candidate(there, xy) is None
-
-
-def test_remembered_candidates_are_chosen_out_of_view_until_visited(setup, monkeypatch):
-    ep, agent = setup
-    obs = _start(ep, agent)
-    monkeypatch.setattr(agent, "config", replace(agent.config, candidate_memory=True))
-    xy, cls = obs.pose.position_m[:2], agent.task.target_class
-    near, far = xy + [20.0, 0.0], xy + [-50.0, 0.0]
-    both = _with_detections(obs, cls, near, far)
-    assert agent._candidate(both, xy) is None  # seen once
-    assert np.allclose(agent._candidate(both, xy), near)  # static: the nearer one
-    agent._visit(near)  # reached (or checked): the next is the remembered far one, not in view
-    agent.candidate_xy_m = None
-    assert np.allclose(agent._candidate(_with_detections(obs, cls), xy), far)
-    assert len(agent.pending_xy_m) == 1  # the visited one is forgotten
-    agent._visit(far)
-    agent.candidate_xy_m = None
-    assert agent._candidate(_with_detections(obs, cls), xy) is None
-    assert len(agent.pending_xy_m) == 0
-
-
-def test_a_remembered_candidate_not_seen_for_candidate_memory_s_is_forgotten(setup, monkeypatch):
-    ep, agent = setup
-    obs = _start(ep, agent)
-    monkeypatch.setattr(
-        agent, "config", replace(agent.config, candidate_memory=True, candidate_memory_s=30.0)
-    )
-    xy, cls = obs.pose.position_m[:2], agent.task.target_class
-    near, far = xy + [20.0, 0.0], xy + [-50.0, 0.0]
-
-    def at(t, *p):
-        return type(obs)(**{**_with_detections(obs, cls, *p).__dict__, "time_s": t})
-
-    agent._candidate(at(0.0, near, far), xy)
-    assert np.allclose(agent._candidate(at(2.0, near, far), xy), near)
-    agent._visit(near)
-    agent.candidate_xy_m = None
-    assert np.allclose(agent._candidate(at(32.0), xy), far)  # seen 30 s ago: still remembered
-    agent.candidate_xy_m = None
-    assert agent._candidate(at(32.5), xy) is None  # 30.5 s: forgotten
-    assert len(agent.pending_xy_m) == 0 and len(agent.pending_seen_s) == 0
-
-
-def test_without_memory_a_candidate_out_of_view_is_not_chosen(setup):
-    ep, agent = setup
-    obs = _start(ep, agent)
-    assert not agent.config.candidate_memory  # the default
-    xy, cls = obs.pose.position_m[:2], agent.task.target_class
-    near, far = xy + [20.0, 0.0], xy + [-50.0, 0.0]
-    both = _with_detections(obs, cls, near, far)
-    agent._candidate(both, xy)
-    assert np.allclose(agent._candidate(both, xy), near)
-    agent._visit(near)
-    agent.candidate_xy_m = None
-    assert agent._candidate(_with_detections(obs, cls), xy) is None
+    assert agent.records[-1]["approach"] == "candidate"

@@ -9,7 +9,7 @@ from search_cfg import compose_search
 from get_jax.perception import panorama as pano
 from get_jax.search import checked as ck
 from get_jax.search import reasoning as reasoning_mod
-from get_jax.search.runner import build_agent, build_episode, search_task
+from get_jax.sim.runner import build_agent, build_episode, search_task
 from get_jax.types import Detection
 
 W, H = 220, 20
@@ -126,7 +126,7 @@ def _proposer_inputs(monkeypatch, agent) -> list:
     monkeypatch.setattr(
         proposer, "propose", lambda t, o, m, **k: seen.append(o) or orig(t, o, m, **k)
     )
-    monkeypatch.setattr(agent, "_candidate", lambda *a, **k: None)
+    monkeypatch.setattr(agent.strategy.candidates, "choose", lambda *a, **k: None)
     return seen
 
 

@@ -6,7 +6,7 @@ import pytest
 from search_cfg import compose_search
 
 from get_jax.dout.openai_client import ProposerConfigError
-from get_jax.search.runner import run_from_config
+from get_jax.sim.runner import run_from_config
 
 
 def test_default_config_composes():
@@ -32,12 +32,12 @@ def test_unknown_method_key_fails(tmp_path):
         run_from_config(cfg, tmp_path)
 
 
-@pytest.mark.parametrize("override", ["search.agent.candidate_memory_s=-1",
-                                      "search.agent.candidate_max_range_m=0",
+@pytest.mark.parametrize("override", ["search.agent.checked_range_m=-1",
+                                      "search.candidates.max_range_m=0",
                                       "search.agent.stuck_repeats=-2"])  # fmt: skip
 def test_a_bad_agent_value_fails_at_start_and_names_it(tmp_path, override):
     cfg = compose_search([override, "run.png=false"])
-    key = override.split(".")[-1].split("=")[0]
-    with pytest.raises(ValueError, match=f"search.agent: {key}="):
+    group, key = override.split("=")[0].rsplit(".", 1)
+    with pytest.raises(ValueError, match=f"{group}: {key}="):
         run_from_config(cfg, tmp_path)
     assert not (tmp_path / "episodes.jsonl").exists()

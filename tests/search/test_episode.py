@@ -10,7 +10,7 @@ from search_cfg import compose_search
 
 from get_jax.dout.sequence import DecisionSequence
 from get_jax.memory.store import load_task_maps
-from get_jax.search.runner import run_from_config
+from get_jax.sim.runner import run_from_config
 
 
 @pytest.fixture(scope="module")
@@ -115,7 +115,7 @@ def test_changed_task_refuses_a_fixed_task(tmp_path):
 
 def test_the_simulated_proposer_is_seeded_per_world():
     """An episode's draws depend on its world seed, not on the seeds run before it."""
-    from get_jax.search.runner import make_proposer_checked, seed_proposer
+    from get_jax.sim.runner import make_proposer_checked, seed_proposer
 
     cfg = compose_search()
     p0 = make_proposer_checked(cfg)

@@ -8,7 +8,7 @@ import pytest
 from get_jax.mapping.grid2d import FREE, OCCUPIED
 from get_jax.search.mapstack import MapStack, MapStackConfig
 from get_jax.search.motion import MotionConfig, MotionPlanner, StuckMonitor, reference_at
-from get_jax.search.runner import build_episode
+from get_jax.sim.runner import build_episode
 from get_jax.types import Command
 
 

@@ -12,9 +12,9 @@ from get_jax.mapping import octomap_query as oq
 from get_jax.memory.gmm import GMMParams, GMMSpec
 from get_jax.memory.store import TaskMapStore
 from get_jax.planning.tsp import TSPConfig, experienced_tour
-from get_jax.search.agent import GetConfig, GetStrategy
 from get_jax.search.coverage import CoverageSearch
 from get_jax.search.experienced import SEMANTIC_MAP, TASK_MAP, ExperiencedSearch
+from get_jax.search.get import GetConfig, GetStrategy
 from get_jax.search.strategy import (
     COVERAGE,
     EXPERIENCED,

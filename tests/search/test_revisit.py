@@ -96,14 +96,14 @@ def test_the_evaluator_gets_c_r_on_the_ground_searched_earlier():
     ground's, not the roadmap band's; the decision sequence keeps what the Evaluator saw."""
     from search_cfg import compose_search
 
-    from get_jax.search.runner import build_agent, build_episode, search_task
+    from get_jax.sim.runner import build_agent, build_episode, search_task
 
     cfg = compose_search(
         [
             "method.revisit_searched_after_m=3.0",
             "method.mark_searched_m=6.0",
             "method.commit_distance_m=0",
-            "search.agent.approach_candidates=false",
+            "method.approach_candidates=false",
             "search.agent.approach_on_identified=false",
         ]
     )  # a DoUT decision every cycle, no approaches

@@ -11,9 +11,8 @@ what they do; each module's docstring says what it follows and how it differs:
   target-related semantics (after Sem).
 
 ``build_baseline(method_cfg, cfg)`` makes one from its ``configs/method/<name>.yaml`` node (the
-composed root config supplies ``tsp``); ``make_baseline(name, cfg, maps, store)`` is the hook
-the runner's ``make_strategy`` calls for every method other than ``get``. They never import
-``get_jax.sim``.
+composed root config supplies ``tsp`` and ``search.candidates``); ``get_jax.search.factory``
+registers them beside GET. They never import ``get_jax.sim``.
 """
 
 from __future__ import annotations
@@ -31,6 +30,7 @@ from get_jax.search.baselines.hierarchical_coverage import (
     HierarchicalCoverageConfig,
 )
 from get_jax.search.baselines.semantic_frontier import SemanticFrontier, SemanticFrontierConfig
+from get_jax.search.candidates import CandidateConfig
 
 BASELINES: dict[str, type[FrontierStrategy]] = {
     "frontier_nearest": FrontierNearest,
@@ -41,36 +41,26 @@ BASELINES: dict[str, type[FrontierStrategy]] = {
 
 
 def build_baseline(
-    method_cfg: Mapping[str, Any], cfg: Mapping[str, Any] | None = None
+    method_cfg: Mapping[str, Any],
+    cfg: Mapping[str, Any] | None = None,
+    candidates: CandidateConfig | None = None,
 ) -> FrontierStrategy:
     """The baseline named by ``method_cfg["name"]`` (a ``configs/method/*.yaml`` node).
 
     ``cfg`` is the composed root config; its ``tsp`` node (``TSPConfig`` fields) configures the
-    tour solvers. Raises ``ValueError`` for an unknown name or unknown keys.
+    tour solvers, ``candidates`` (default: its ``search.candidates`` node) the candidate rule.
+    Raises ``ValueError`` for an unknown name or unknown keys.
     """
     m = dict(method_cfg)
     name = m.get("name")
     if name not in BASELINES:
         raise ValueError(f"unknown baseline {name!r}; expected one of {sorted(BASELINES)}")
     cls = BASELINES[name]
-    config = cls.config_class.from_config(m)
-    if cls in (FrontierTsp, HierarchicalCoverage):
-        tsp = TSPConfig(**dict((cfg or {}).get("tsp") or {}))
-        return cls(config, tsp)
-    return cls(config)
-
-
-def make_baseline(
-    name: str, cfg: Mapping[str, Any], maps: Any = None, store: Any = None
-) -> FrontierStrategy:
-    """The runner's hook: the baseline ``name`` from the composed root config ``cfg`` (its
-    ``method`` node must carry the same name). ``maps`` and ``store`` are unused: baselines get
-    the map stack per episode through ``reset`` and keep no task map."""
-    method = dict(cfg["method"])
-    if method.get("name", name) != name:
-        raise ValueError(f"method config is {method.get('name')!r}, asked for {name!r}")
-    method["name"] = name
-    return build_baseline(method, cfg)
+    cfg = cfg or {}
+    tsp = TSPConfig(**dict(cfg.get("tsp") or {}))
+    if candidates is None:
+        candidates = CandidateConfig.from_config((cfg.get("search") or {}).get("candidates"))
+    return cls(cls.config_class.from_config(m), tsp, candidates)
 
 
 __all__ = [
@@ -90,5 +80,4 @@ __all__ = [
     "build_baseline",
     "extract_frontiers",
     "lazy_best",
-    "make_baseline",
 ]

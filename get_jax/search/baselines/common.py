@@ -1,9 +1,12 @@
 """What the frontier baselines share: config, goal bookkeeping, path-cost queries.
 
 Every baseline is a :class:`~get_jax.search.strategy.Strategy` on the agent's shared map stack
-and motion planner (the agent handles the identified target, unidentified candidates of the
-target class, stuck recovery and motion for every method alike). :class:`FrontierStrategy`
-adds the goal bookkeeping the frontier methods have in common:
+and motion planner (the agent handles the identified target, stuck recovery and motion for
+every method alike). The baselines have no reasoning: before their frontier choice they drive to
+unidentified detections of the target class (``approach_candidates``, the rule of
+:mod:`get_jax.search.candidates`, parameters in ``search.candidates``), so the detector can
+identify them. :class:`FrontierStrategy` adds the goal bookkeeping the frontier methods have in
+common:
 
 - a goal (a frontier viewpoint) is kept while it is *alive*: not reached (``reach_radius_m``),
   frontier cells still within ``keep_radius_m`` of it, held for less than ``max_goal_s``, and
@@ -32,9 +35,11 @@ from typing import Any
 
 import numpy as np
 
+from get_jax.planning.tsp import TSPConfig
 from get_jax.search.baselines.frontiers import FrontierConfig, Frontiers, extract_frontiers
+from get_jax.search.candidates import CandidateApproach, CandidateConfig
 from get_jax.search.mapstack import MapStack
-from get_jax.search.strategy import FRONTIER, Decision, SearchTask, StepContext
+from get_jax.search.strategy import FRONTIER, Decision, SearchTask, StepContext, StrategyBase
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,7 +54,8 @@ class FrontierStrategyConfig:
     max_goal_s: float = 60.0  # a goal held this long is given up (blacklisted)
     max_path_queries: int = 8  # A* queries per decision (lazy_best)
     retry_s: float = 30.0  # with nothing left, clear the blacklist at most this often
-    update_task_map: bool = False  # read by the runner: baselines do not feed the task map
+    update_task_map: bool = False  # baselines do not feed the task map
+    approach_candidates: bool = True  # drive to unidentified detections first (search.candidates)
 
     @classmethod
     def from_config(cls, cfg: Mapping[str, Any]):
@@ -110,14 +116,25 @@ def lazy_best(
     return best, best_v, costs
 
 
-class FrontierStrategy:
+class FrontierStrategy(StrategyBase):
     """Base of the frontier baselines (module docstring). Subclasses implement ``select``."""
 
     config_class = FrontierStrategyConfig
 
-    def __init__(self, config: FrontierStrategyConfig):
+    def __init__(
+        self,
+        config: FrontierStrategyConfig,
+        tsp: TSPConfig | None = None,
+        candidates: CandidateConfig | None = None,
+    ):
         self.config = config
+        self.tsp = tsp or TSPConfig()  # the tour solvers' settings (frontier_tsp, hierarchical)
         self.name = config.name
+        self.update_task_map = config.update_task_map
+        self.candidates = (
+            CandidateApproach(candidates or CandidateConfig()) if config.approach_candidates
+            else None
+        )  # fmt: skip
         self.task: SearchTask | None = None
         self.maps: MapStack | None = None
 
@@ -132,12 +149,21 @@ class FrontierStrategy:
         self._cache: tuple[Any, Frontiers] | None = None
         self.n_selections = 0
         self.n_blacklisted = 0
+        if self.candidates is not None:
+            self.candidates.reset(task.target_class)
 
-    def on_success(self, ctx: StepContext, target_xy_m: np.ndarray) -> None:
-        pass
+    def observe(self, ctx: StepContext) -> None:
+        if self.candidates is not None:
+            self.candidates.observe(ctx)
+
+    def on_interrupted(self, mode: str) -> None:
+        if self.candidates is not None:
+            self.candidates.on_interrupted(mode)
 
     def on_unreachable(self, mode: str) -> None:
         """The motion planner found no path to the current goal: blacklist it."""
+        if self.candidates is not None:
+            self.candidates.on_unreachable(mode)
         if self.goal is not None:
             self._blacklist(self.goal)
             self.goal = None
@@ -206,6 +232,10 @@ class FrontierStrategy:
 
     # ------------------------------------------------------------------ the cycle
     def decide(self, ctx: StepContext) -> Decision:
+        if self.candidates is not None:
+            d = self.candidates.decision(ctx)
+            if d is not None:
+                return d
         t0 = time.perf_counter()
         fr = self.frontiers(ctx)
         rec: dict[str, Any] = {"n_frontiers": fr.n, "n_blacklisted": len(self.blacklist)}

@@ -24,7 +24,7 @@ import dataclasses
 
 import numpy as np
 
-from get_jax.planning.tsp import TSPConfig, plain_tour
+from get_jax.planning.tsp import plain_tour
 from get_jax.search.baselines.common import FrontierStrategy, FrontierStrategyConfig
 from get_jax.search.baselines.frontiers import FrontierConfig, Frontiers
 from get_jax.search.strategy import StepContext
@@ -44,10 +44,6 @@ class FrontierTsp(FrontierStrategy):
     """Open TSP tour over frontier viewpoints, first viewpoint as the goal (module docstring)."""
 
     config_class = FrontierTspConfig
-
-    def __init__(self, config: FrontierTspConfig, tsp: TSPConfig | None = None):
-        super().__init__(config)
-        self.tsp = tsp or TSPConfig()
 
     def reset(self, task, maps) -> None:
         super().reset(task, maps)

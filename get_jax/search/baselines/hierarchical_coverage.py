@@ -37,7 +37,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
 from get_jax.mapping.grid2d import UNKNOWN
-from get_jax.planning.tsp import TSPConfig, plain_tour
+from get_jax.planning.tsp import plain_tour
 from get_jax.search.baselines.common import FrontierStrategy, FrontierStrategyConfig, world_rect
 from get_jax.search.baselines.frontiers import FrontierConfig, Frontiers, box_sum, summed_area
 from get_jax.search.strategy import StepContext
@@ -92,10 +92,6 @@ class HierarchicalCoverage(FrontierStrategy):
     """Local detailed tour + global coarse subspace tour (module docstring)."""
 
     config_class = HierarchicalCoverageConfig
-
-    def __init__(self, config: HierarchicalCoverageConfig, tsp: TSPConfig | None = None):
-        super().__init__(config)
-        self.tsp = tsp or TSPConfig()
 
     def reset(self, task, maps) -> None:
         super().reset(task, maps)

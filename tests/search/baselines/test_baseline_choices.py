@@ -6,6 +6,8 @@ by a constructed layout, so the shared motion planner's A* and the strategies se
 
 from __future__ import annotations
 
+import types
+
 import numpy as np
 import pytest
 
@@ -21,8 +23,8 @@ from get_jax.search.baselines import (
     SemanticFrontier,
     SemanticFrontierConfig,
     build_baseline,
-    make_baseline,
 )
+from get_jax.search.factory import make_strategy
 from get_jax.search.mapstack import MapStack
 from get_jax.search.motion import MotionConfig, MotionPlanner
 from get_jax.search.strategy import FRONTIER, SearchTask, StepContext, Strategy
@@ -64,7 +66,8 @@ class Layout:
 def _ctx(maps, motion, robot_xy, layout: Layout, t=0.0):
     maps.global_values[...] = layout.v
     motion.reset()
-    return StepContext(observation=None, maps=maps, motion=motion, task=TASK,
+    no_detections = types.SimpleNamespace(detections=())
+    return StepContext(observation=no_detections, maps=maps, motion=motion, task=TASK,
                        pose_xy_yaw=np.array([robot_xy[0], robot_xy[1], 0.0]), time_s=t,
                        cycle_s=1.0, decision_index=0)  # fmt: skip
 
@@ -215,12 +218,12 @@ def test_no_frontier_holds_still(stack):
         assert d.goal_xy_m is None and d.command is None
 
 
-def test_runner_hook(fast_cfg):
+def test_the_factory_builds_every_baseline_from_its_registry(fast_cfg):
     cfg = dict(fast_cfg)
     for name in BASELINES:
         cfg["method"] = {"name": name}
-        s = make_baseline(name, cfg, None, None)
-        assert s.name == name and not s.config.update_task_map
-    cfg["method"] = {"name": "frontier_tsp"}
-    with pytest.raises(ValueError, match="asked for"):
-        make_baseline("frontier_nearest", cfg)
+        s = make_strategy(cfg, None)
+        assert s.name == name and not s.update_task_map and s.candidates is not None
+    cfg["method"] = {"name": "frontier_nope"}
+    with pytest.raises(ValueError, match="unknown method 'frontier_nope'"):
+        make_strategy(cfg, None)

@@ -18,8 +18,8 @@ from omegaconf import OmegaConf
 from get_jax.search.baselines import BASELINES, build_baseline
 from get_jax.search.mapstack import MapStack
 from get_jax.search.motion import MotionConfig, MotionPlanner
-from get_jax.search.runner import build_episode
 from get_jax.search.strategy import FRONTIER, SearchTask
+from get_jax.sim.runner import build_episode
 
 CONFIGS = Path(__file__).resolve().parents[3] / "configs"
 FAST = [
@@ -56,7 +56,6 @@ def test_short_episode_of_each_baseline():
     agent_mod = pytest.importorskip("get_jax.search.agent")
     cfg = _compose("frontier_nearest")
     acfg = dict(cfg["search"]["agent"])
-    acfg["approach_candidates"] = False  # let the strategy drive (vehicles are everywhere here)
     ep = build_episode(cfg, seed=1)
     w = ep.scene.world
     for method in sorted(BASELINES):
@@ -65,7 +64,8 @@ def test_short_episode_of_each_baseline():
         maps = MapStack(mcfg, ep.scene.class_names, w.origin_xy_m, w.size_m)
         motion = MotionPlanner(MotionConfig.from_config(mcfg["search"]["motion"]),
                                mcfg["planner"], maps)  # fmt: skip
-        strategy = build_baseline(mcfg["method"], mcfg)
+        # approach_candidates off: the frontier choice drives (vehicles are everywhere here)
+        strategy = build_baseline({**mcfg["method"], "approach_candidates": False}, mcfg)
         agent = agent_mod.SearchAgent(maps, motion, strategy,
                                       agent_mod.AgentConfig.from_config(acfg))  # fmt: skip
         t = ep.info.task

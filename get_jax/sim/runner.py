@@ -1,7 +1,8 @@
 """Runs search episodes against the simulator and writes their metrics and pictures.
 
-This is the only module of ``get_jax.search`` that imports the simulator (DESIGN §2): the agent
-sees :class:`~get_jax.types.Observation` and returns :class:`~get_jax.types.Command`.
+It joins the simulator and a search agent, a layer above both (DESIGN §2): the agent
+(``get_jax.search``, which never imports ``get_jax.sim``) sees
+:class:`~get_jax.types.Observation` and returns :class:`~get_jax.types.Command`.
 
 Entry point for the main job: :func:`run_from_config` (``configs/config.yaml`` composed,
 with groups ``scene``, ``sensor`` (lidar, camera, detector, robot, latency), ``method``,
@@ -40,7 +41,7 @@ import numpy as np
 from get_jax.io import atomic_write_bytes, atomic_write_text
 from get_jax.memory.store import TaskMapStore
 from get_jax.search.agent import SearchAgent
-from get_jax.search.factory import make_agent, make_proposer_checked, make_strategy
+from get_jax.search.factory import make_agent, make_proposer_checked, uses_proposer
 from get_jax.search.strategy import MODES, SearchTask
 from get_jax.sim.camera import CameraSpec
 from get_jax.sim.detector import DetectorSpec
@@ -51,8 +52,8 @@ from get_jax.sim.scene import generate
 from get_jax.sim.scene_spec import SceneSpec
 
 ProgressFn = Callable[[dict[str, Any]], None]
-__all__ = ["build_agent", "build_episode", "make_proposer_checked", "make_strategy",
-           "run_episode", "run_from_config", "search_task", "seed_proposer"]  # fmt: skip
+__all__ = ["build_agent", "build_episode", "run_episode", "run_from_config", "search_task",
+           "seed_proposer"]  # fmt: skip
 CHANGED_TASK_SEED_STRIDE = 7919  # run.change_task: episode k draws its task with seed + k * this
 PROPOSER_TARGETS = {"door": "classroom"}  # task class -> simulated proposer relevance key
 
@@ -208,13 +209,7 @@ def run_episode(
             else None,
         }
     )
-    strat = agent.strategy
-    exp = getattr(strat, "experienced", None)
-    if exp is not None and exp.source is not None:
-        rec["experienced"] = exp.summary()
-    cov = getattr(strat, "coverage", None)
-    if cov is not None:
-        rec["coverage"] = {"tours": cov.n_tours, "regions_covered": cov.n_covered}
+    rec.update(agent.strategy.summary())
     return rec
 
 
@@ -359,7 +354,7 @@ def run_from_config(
     run = dict(cfg.get("run") or {})
     method = dict(cfg["method"]).get("name", "get")
     proposer = None
-    if method == "get" and dict(cfg["method"]).get("reasoning", True):
+    if uses_proposer(cfg):
         proposer = make_proposer_checked(cfg)  # fails here, not mid-episode, without a key
     seeds = list(run.get("seeds") or [0])
     n_eps = int(run.get("episodes", 1))
@@ -404,9 +399,9 @@ def run_from_config(
                 dec_path, "".join(json.dumps(_jsonable(r)) + "\n" for r in agent.records)
             )
             files["decisions"].append(str(dec_path))
-            reasoning = getattr(agent.strategy, "reasoning", None)
-            if run.get("record_sequence", True) and reasoning is not None:
-                seq = reasoning.sequence(agent.maps.class_names, f"search episode {label}")
+            if run.get("record_sequence", True):
+                seq = agent.strategy.decision_sequence(agent.maps.class_names,
+                                                       f"search episode {label}")  # fmt: skip
                 if seq is not None:
                     p = out / f"sequence_{seed}_{k}.npz"
                     seq.save(p)
