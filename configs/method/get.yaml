@@ -36,12 +36,6 @@ stall_cell_m: 5.0
 stall_revisit_after_m: 30.0
 stall_max_revisit_share: 0.7  # > 1 switches this rule off
 stall_coverage_legs: 1
-# true: the stall's leg goes to the unexplored region of the largest area per metre of path,
-# area / (d + stall_gain_offset_m), not the tour's nearest (FAEL's gain over cost). Off: in the
-# buildings it sent the robot to the courtyards' lawns and back (seed 2: found in 186 m with the
-# nearest region, not found in 692 m by gain); the campus gained nothing we could tell from noise
-stall_coverage_by_gain: false
-stall_gain_offset_m: 10.0
 # a stall first goes to the nearest region of the semantic map labelled with the target class
 # that the path never came within unchecked_seen_m of and no checked object is at (cars seen by
 # the LiDAR far off); only when there is none, the coverage leg
@@ -49,18 +43,6 @@ stall_unchecked_goal: true
 unchecked_min_cells: 10
 unchecked_seen_m: 12.0
 unchecked_visit_m: 8.0
-# search progress: this far driven (m) without checking one more object of the target class =
-# stall:no_new_checks (0 = off, the default: at 50 m, 10 campus seeds found 2 targets instead
-# of 7, the extra coverage legs bouncing between a lawn and the parking lot already checked)
-stall_no_check_m: 0.0
-# revisiting: this many DoUT decisions in a row whose chosen direction has C_r >= stall_revisit_cr
-# (its LiDAR-covered free space already explored) = stall; the coverage leg then goes to a
-# region beyond stall_coverage_min_distance_m (outside the Evaluator's 40 m area window).
-# 0 = off, the default: on (3) the buildings' paths grew (seed 0: 85 -> 401 m; the robot was
-# sent off and came back), and the campus' wandering seeds still failed
-stall_revisit_decisions: 0
-stall_revisit_cr: 0.9
-stall_coverage_min_distance_m: 25.0
 # semantic context of target-class detections ("" = off): in the buildings scene a door nearest
 # to another building's sign is not approached; scenes without sign_building_* classes are
 # unaffected (no region matches)
@@ -80,14 +62,3 @@ checked_match_m: 2.5
 # (capped at the detector's identification range: campus 20 m, buildings 4 m) moves to class
 # `searched` and is darkened in a VLM's image (get_jax.search.checked.SearchedArea); 0 = off
 mark_searched_m: 20.0
-# a detection of the target class farther than mark_moving_m from every one of the previous cycle
-# is moving, not the parked target: shown checked too, as the agent does not chase it (m; 0 = off).
-# Off: at 1 m, 30 campus seeds found the same 23/30 as the default (docs/experiments.md)
-mark_moving_m: 0.0
-# the Evaluator's C_r measured on the ground searched more than revisit_searched_after_m of
-# driving ago (m; 0 = on the roadmap's 2 m explored band), over the scan's free space out to
-# revisit_max_range_m (get_jax.search.revisit). Off: at 30 m, 30 campus seeds found the same
-# 23/30 as the default (34.6 m shorter mean path) and 20 buildings seeds 19/20 against 18/20
-# (docs/experiments.md), but the repeated campus search failed seeds 4 and 6 at every k = 0..3
-revisit_searched_after_m: 0.0
-revisit_max_range_m: 20.0

@@ -11,11 +11,8 @@ the robot comes within ``visit_radius_m`` of its point or the explored raster co
 
 :meth:`CoverageSearch.decide` returns None when the tour is done (or there is nothing to cover);
 ``legs`` bounds how many regions one activation covers (a stall covers one region, then the
-agent goes back to reasoning search; the explored-fraction trigger tours them all). With
-``by_gain`` the tour starts at the region of the largest area per metre of path,
-``area / (d + gain_offset_m)`` (FAEL's gain over cost): a stall's one leg then goes to the
-large unexplored ground (a long road seen by the LiDAR, an open lot) rather than to the nearest
-sliver beside the ground the robot keeps wandering over. :meth:`CoverageSearch.start_points`
+agent goes back to reasoning search; the explored-fraction trigger tours them all).
+:meth:`CoverageSearch.start_points`
 visits given points instead (GET's stall goes first to unchecked objects of the target class).
 
 A point given up (:meth:`CoverageSearch.skip_current`: no path, or a loop of recoveries there)
@@ -75,14 +72,10 @@ class CoverageSearch:
         ctx: StepContext,
         trigger: str,
         legs: int | None = None,
-        min_distance_m: float = 0.0,
-        by_gain: bool = False,
-        gain_offset_m: float = 10.0,
     ) -> bool:
         """Plan a tour over the current unexplored regions whose points lie farther than
-        ``max(visit_radius_m, min_distance_m)`` from the robot (straight line) and not within
-        ``visit_radius_m`` of a point given up or reached before, first the one of the best area
-        per metre with ``by_gain`` (module docstring); False when there are none."""
+        ``visit_radius_m`` from the robot (straight line) and not within ``visit_radius_m`` of
+        a point given up or reached before (module docstring); False when there are none."""
         maps = ctx.maps
         reg = maps.unexplored_regions(self.min_area_m2, self.max_regions)
         n = len(reg["area_m2"])
@@ -98,10 +91,10 @@ class CoverageSearch:
             pts.append(xy[k])
         pts = np.asarray(pts, np.float64)
         robot = np.asarray(ctx.pose_xy_yaw[:2], np.float64)
-        far = np.hypot(*(pts - robot).T) > max(self.visit_radius_m, float(min_distance_m))
+        far = np.hypot(*(pts - robot).T) > self.visit_radius_m
         left_out = np.concatenate([self.given_up_xy_m, self.reached_xy_m], 0)
         cand = far & ~near_mask(pts, left_out, self.visit_radius_m)  # A* only to these
-        pts, area = pts[cand], reg["area_m2"][cand]
+        pts = pts[cand]
         if len(pts) == 0:
             self.legs_left = 0
             return False
@@ -113,10 +106,6 @@ class CoverageSearch:
         keep = np.concatenate([[True], ok])
         tour = plain_tour(dist[np.ix_(keep, keep)], self.tsp)
         order = np.asarray(tour.order[1:]) - 1
-        if by_gain:
-            gain = area[ok] / (dist[0, 1:][ok] + float(gain_offset_m))
-            best = int(np.argmax(gain))
-            order = np.concatenate([[best], order[order != best]])
         self._begin(pts[ok][order], self.visit_radius_m, trigger, legs)
         return True
 

@@ -79,20 +79,6 @@ class GetConfig:
     stall_revisit_after_m: float = 30.0
     stall_max_revisit_share: float = 0.7
     stall_coverage_legs: int = 1
-    # a stall's legs start at the unexplored region of the largest area per metre of path,
-    # area / (d + stall_gain_offset_m) (false, the default: the tour's nearest region;
-    # configs/method/get.yaml says what it measured)
-    stall_coverage_by_gain: bool = False
-    stall_gain_offset_m: float = 10.0
-    # Revisiting: stall_revisit_decisions DoUT decisions in a row whose chosen direction has
-    # C_r >= stall_revisit_cr (its LiDAR-covered free space already explored: every direction
-    # the Evaluator let through leads back over explored ground) = stall. 0 switches it off
-    # (the default: configs/method/get.yaml says what it measured).
-    stall_revisit_decisions: int = 0
-    stall_revisit_cr: float = 0.9
-    # ... answered by covering a region beyond the Evaluator's area window (its C_r said the
-    # nearer ground is explored): regions nearer than this (m, straight line) are not toured
-    stall_coverage_min_distance_m: float = 25.0
     # Semantic context of candidates: a detection of the target class whose nearest context
     # region (the semantic octomap's regions of the classes matching the pattern with
     # "{instance_prefix}" -> "*") names another instance prefix is not approached, e.g. a door
@@ -111,14 +97,6 @@ class GetConfig:
     # checked position is that object.
     mark_checked: bool = True
     mark_searched_m: float = 20.0  # ground within this of the path is shown searched (0: off)
-    # a detection of the target class farther than this from every one of the previous cycle
-    # is moving, not the parked target: shown checked too (m; 0 = off)
-    mark_moving_m: float = 0.0
-    # the Evaluator's C_r on the ground searched more than this far back along the path (m;
-    # 0 = on the roadmap's explored band), over the scan's free space out to revisit_max_range_m
-    # (get_jax.search.revisit)
-    revisit_searched_after_m: float = 0.0
-    revisit_max_range_m: float = 20.0
     checked_match_m: float = 2.5
     # A stall first sends the robot to the nearest region of the semantic octomap labelled with
     # the target class (at least unchecked_min_cells cells) that no point of its path came within
@@ -129,11 +107,6 @@ class GetConfig:
     unchecked_min_cells: int = 10
     unchecked_seen_m: float = 12.0
     unchecked_visit_m: float = 8.0
-    # Search progress: stall_no_check_m driven (m, 0 = off) without checking one more object of
-    # the target class (SearchAgent.checked_xy_m) is a stall too (stall:no_new_checks), however
-    # much new ground the LiDAR maps on the way: across lawns and along empty roads. Off: at 50 m
-    # the campus' stall legs bounced between the lawn and the checked lot (configs/method/get.yaml)
-    stall_no_check_m: float = 0.0
 
     @staticmethod
     def from_config(cfg: Mapping[str, Any]) -> GetConfig:
@@ -167,15 +140,10 @@ class GetStrategy(StrategyBase):
         self.task = task
         self.prior_map = maps.n_scans > 0  # the octomap holds earlier episodes
         self.stalls = 0
-        self.revisits = 0  # DoUT decisions in a row into explored directions (C_r >= threshold)
         self.committed_goal: np.ndarray | None = None
         self.context_reached: list[np.ndarray] = []  # context regions reached or unreachable
         self.context_target: np.ndarray | None = None
         self.path_xy_m = np.zeros((0, 2))  # the robot's path, a point every 2 m
-        self.driven_m = 0.0  # odometer of the episode (straight lines between cycles)
-        self.n_checked = 0  # objects checked so far ...
-        self.checked_at_m = 0.0  # ... and the odometer when the last was (or the rule fired)
-        self.last_xy_m: np.ndarray | None = None
         self.unchecked_goals: list[np.ndarray] = []  # unchecked regions sent to (done or not)
         c = self.config
         self.progress = ExplorationProgress(c.stall_window_m, c.stall_min_gain_m2_per_m,
@@ -190,19 +158,10 @@ class GetStrategy(StrategyBase):
         if self.candidates is not None:
             self.candidates.reset(task.target_class)
 
-    def _coverage(
-        self,
-        ctx: StepContext,
-        trigger: str,
-        legs: int | None,
-        min_distance_m: float = 0.0,
-        by_gain: bool = False,
-    ) -> Decision | None:
-        c = self.config
-        if not c.coverage_fallback:
+    def _coverage(self, ctx: StepContext, trigger: str, legs: int | None) -> Decision | None:
+        if not self.config.coverage_fallback:
             return None
-        if not self.coverage.start(ctx, trigger, legs, min_distance_m, by_gain,
-                                   c.stall_gain_offset_m):  # fmt: skip
+        if not self.coverage.start(ctx, trigger, legs):
             return None
         return self.coverage.decide(ctx)
 
@@ -288,11 +247,6 @@ class GetStrategy(StrategyBase):
         the unchecked regions."""
         self.progress.update(ctx.pose_xy_yaw[:2])
         xy = np.asarray(ctx.pose_xy_yaw[:2], np.float64)
-        if self.last_xy_m is not None:
-            self.driven_m += float(np.hypot(*(xy - self.last_xy_m)))
-        self.last_xy_m = xy
-        if len(ctx.checked_xy_m) > self.n_checked:
-            self.n_checked, self.checked_at_m = len(ctx.checked_xy_m), self.driven_m
         if len(self.path_xy_m) == 0 or np.hypot(*(self.path_xy_m[-1] - xy)) >= 2.0:
             self.path_xy_m = np.concatenate([self.path_xy_m, xy[None]], 0)
         if self.reasoning is not None:
@@ -380,20 +334,11 @@ class GetStrategy(StrategyBase):
             d.record["context_demoted"] = sorted(demoted)
         self.committed_goal = None if d.goal_xy_m is None else np.asarray(d.goal_xy_m).copy()
         self.stalls = 0 if d.goal_xy_m is not None else self.stalls + 1
-        cr = d.record.get("chosen_revisit")
-        self.revisits = self.revisits + 1 if cr is not None and cr >= cfg.stall_revisit_cr else 0
         self.progress.record(ctx.maps.known_area_m2())
         wandering, measured = self.progress.wandering()
         d.record.update(measured)
-        revisiting = 0 < cfg.stall_revisit_decisions <= self.revisits
-        no_checks = 0 < cfg.stall_no_check_m <= self.driven_m - self.checked_at_m
-        if self.stalls >= cfg.stall_decisions or wandering or revisiting or no_checks:
-            trigger = ("stall:no_local_target" if self.stalls else
-                       "stall:revisiting" if revisiting else
-                       "stall:no_progress" if wandering else "stall:no_new_checks")  # fmt: skip
-            self.checked_at_m = self.driven_m
-            self.revisits = 0
-            far = cfg.stall_coverage_min_distance_m if revisiting else 0.0
+        if self.stalls >= cfg.stall_decisions or wandering:
+            trigger = "stall:no_local_target" if self.stalls else "stall:no_progress"
             goal = self._unchecked_goal(ctx) if cfg.stall_unchecked_goal else None
             if goal is not None and cfg.coverage_fallback:
                 self.unchecked_goals.append(goal)
@@ -401,8 +346,7 @@ class GetStrategy(StrategyBase):
                 self.coverage.start_points(goal[None], why, cfg.unchecked_visit_m)
                 c = self.coverage.decide(ctx)
             else:
-                c = self._coverage(ctx, trigger, cfg.stall_coverage_legs, far,
-                                   cfg.stall_coverage_by_gain)  # fmt: skip
+                c = self._coverage(ctx, trigger, cfg.stall_coverage_legs)
             self.stalls = 0
             self.progress.reset_window()
             if c is not None:
@@ -487,10 +431,7 @@ def build_get(
             mark_checked=gcfg.mark_checked,
             checked_match_m=gcfg.checked_match_m,
             mark_searched_m=gcfg.mark_searched_m,
-            mark_moving_m=gcfg.mark_moving_m,
             searched_max_range_m=perception.params.max_range_m,
-            revisit_searched_after_m=gcfg.revisit_searched_after_m,
-            revisit_max_range_m=gcfg.revisit_max_range_m,
         )
     experienced = ExperiencedSearch(
         store, tsp, gcfg.experienced_visit_radius_m, gcfg.fade_radius_m,

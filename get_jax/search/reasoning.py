@@ -12,15 +12,8 @@ Segments that stuck recovery blocks are moved to the end of D*.
 With ``mark_checked`` the Proposer is shown which objects of the target class were already
 checked (seen up close, not the target; ``get_jax.search.checked``): their pixels move to the
 ``checked_<class>`` histogram class, and are painted grey in the image a vision-language model
-gets. With ``mark_moving_m`` a detection of the target class farther than that from every one of
-the previous cycle is moving, so not the parked target (the agent's candidates follow the same
-rule), and is marked as checked too. With ``mark_searched_m`` the ground within that range of
-the path so far (``observe`` adds every pose) moves to the class ``searched`` and is darkened in
-the image.
-
-With ``revisit_searched_after_m`` the Evaluator's repeated-exploration criterion C_r is measured
-on the ground searched more than that far back along the path (``get_jax.search.revisit``)
-instead of on the roadmap's explored band.
+gets. With ``mark_searched_m`` the ground within that range of the path so far (``observe``
+adds every pose) moves to the class ``searched`` and is darkened in the image.
 
 Every decision's inputs are kept in the ``dout.sequence`` format (:meth:`ReasoningSearch.sequence`)
 so real episodes can be replayed by the DoUT experiments.
@@ -42,7 +35,6 @@ from get_jax.perception import panorama as pano
 from get_jax.perception import render as pano_render
 from get_jax.planning.local_target import LocalTargetPlanner
 from get_jax.search import checked as checked_mod
-from get_jax.search import revisit as revisit_mod
 from get_jax.search.strategy import REASONING, Decision, SearchTask, StepContext
 
 
@@ -60,13 +52,8 @@ class ReasoningSearch:
       mark_checked: show the Proposer the checked objects (module docstring).
       checked_match_m: a detection this close to a checked position is that object.
       mark_searched_m: show the ground within this of the path as searched (0: off).
-      mark_moving_m: show detections that moved more than this since the previous cycle as
-        checked (0: off; needs ``mark_checked``).
       searched_stride_px: the searched share is read from every this-many-th mask pixel.
       searched_max_range_m: ground farther from the camera than this is never searched.
-      revisit_searched_after_m: C_r on the ground searched more than this far back along the
-        path (0: on the roadmap's explored band; needs ``mark_searched_m`` > 0).
-      revisit_max_range_m: the range of the scan's free space C_r is measured over, m.
     """
 
     def __init__(
@@ -81,11 +68,8 @@ class ReasoningSearch:
         mark_checked: bool = True,
         checked_match_m: float = 2.5,
         mark_searched_m: float = 0.0,
-        mark_moving_m: float = 0.0,
         searched_stride_px: int = 4,
         searched_max_range_m: float = 100.0,
-        revisit_searched_after_m: float = 0.0,
-        revisit_max_range_m: float = 20.0,
     ):
         self.proposer = proposer
         self.evaluator = evaluator
@@ -102,24 +86,8 @@ class ReasoningSearch:
                 f" got {mark_searched_m}, {searched_stride_px}, {searched_max_range_m}"
             )
         self.mark_searched_m = float(mark_searched_m)
-        if mark_moving_m < 0 or (mark_moving_m > 0 and not self.mark_checked):
-            raise ValueError(f"mark_moving_m must be >= 0 and needs mark_checked, got "
-                             f"{mark_moving_m}, mark_checked={self.mark_checked}")  # fmt: skip
-        self.mark_moving_m = float(mark_moving_m)
-        self.prev_detections_xy_m: np.ndarray | None = None  # (D, 2) of the previous cycle
-        self.moving_xy_m = np.zeros((0, 2))  # (M, 2) this cycle's moving detections
         self.searched_stride_px = int(searched_stride_px)
         self.searched_max_range_m = float(searched_max_range_m)
-        if revisit_searched_after_m < 0 or not revisit_max_range_m > 0:
-            raise ValueError(
-                f"need revisit_searched_after_m >= 0 and revisit_max_range_m > 0, got "
-                f"{revisit_searched_after_m}, {revisit_max_range_m}"
-            )
-        if revisit_searched_after_m > 0 and self.mark_searched_m <= 0:
-            raise ValueError("revisit_searched_after_m > 0 needs mark_searched_m > 0")
-        self.revisit_searched_after_m = float(revisit_searched_after_m)
-        self.revisit_max_range_m = float(revisit_max_range_m)
-        self.searched_old: revisit_mod.OldSearchedArea | None = None  # for C_r
         self.searched: checked_mod.SearchedArea | None = None  # this episode's searched ground
         self._rays: tuple[Any, np.ndarray, np.ndarray] | None = None  # (spec, rays, segments)
         self.class_names: tuple[str, ...] | None = None  # the Proposer's (checked class last)
@@ -135,15 +103,9 @@ class ReasoningSearch:
         self.rows = []
         self.class_names = None
         self.searched = None
-        self.searched_old = None
-        self.prev_detections_xy_m = None
-        self.moving_xy_m = np.zeros((0, 2))
 
     def observe(self, ctx: StepContext) -> None:
-        """Every cycle (``GetStrategy.observe``): the moving detections of the target class are
-        found, and the robot's pose joins the searched ground."""
-        if self.mark_moving_m > 0:
-            self._moving(ctx)
+        """Every cycle (``GetStrategy.observe``): the robot's pose joins the searched ground."""
         if self.mark_searched_m <= 0:
             return
         if self.searched is None:
@@ -152,26 +114,7 @@ class ReasoningSearch:
             self.searched = checked_mod.SearchedArea(
                 m.global_origin_xy_m, extent, self.mark_searched_m
             )
-            if self.revisit_searched_after_m > 0:
-                old = checked_mod.SearchedArea(m.global_origin_xy_m, extent, self.mark_searched_m)
-                self.searched_old = revisit_mod.OldSearchedArea(old, self.revisit_searched_after_m)
         self.searched.add(ctx.pose_xy_yaw[:2])
-        if self.searched_old is not None:
-            self.searched_old.add(ctx.pose_xy_yaw[:2])
-
-    def _moving(self, ctx: StepContext) -> None:
-        """This cycle's unidentified detections of the target class with none of the previous
-        cycle's within ``mark_moving_m`` (none on the first cycle)."""
-        cls = ctx.task.target_class
-        xy = np.asarray(
-            [d.position_world_m[:2] for d in ctx.observation.detections
-             if d.class_name == cls and d.instance_id is None], np.float64,
-        ).reshape(-1, 2)  # fmt: skip
-        prev, self.prev_detections_xy_m = self.prev_detections_xy_m, xy
-        if prev is None:
-            self.moving_xy_m = np.zeros((0, 2))
-            return
-        self.moving_xy_m = xy[~checked_mod.near_mask(xy, prev, self.mark_moving_m)]
 
     def proposer_task(self) -> ProposerTask:
         t = self.task
@@ -205,12 +148,6 @@ class ReasoningSearch:
             decision_id=ctx.decision_index,
         )
         cover, overlap = seg.cover_area_m2, seg.overlap_area_m2
-        if self.searched_old is not None:
-            cover, overlap = revisit_mod.searched_segment_areas(
-                seg.segment_yaw_rad, ctx.pose_xy_yaw[:2], maps.global_values,
-                maps.global_origin_xy_m, maps.global_resolution_m, self.searched_old,
-                self.revisit_max_range_m,
-            )  # fmt: skip
         inputs = SegmentInputs(
             obstacle_distance_m=seg.obstacle_distance_m,
             cover_area_m2=cover,
@@ -262,8 +199,6 @@ class ReasoningSearch:
             record["checked_columns"] = n_checked
         goal = None
         if choice.found:
-            # C_r of the direction taken: how much of its LiDAR-covered free space was explored
-            record["chosen_revisit"] = float(res.evaluation.revisit[choice.segment])
             goal = choice.target_xy_m
             th = float(seg.segment_yaw_rad[choice.segment]) + choice.angle_offset_rad
             self.prev_heading_rad = math.atan2(math.sin(th), math.cos(th))
@@ -292,11 +227,8 @@ class ReasoningSearch:
         n_checked = 0
         if self.mark_checked:
             mask = np.asarray(obs.panorama_mask)
-            done = ctx.checked_xy_m
-            if len(self.moving_xy_m):
-                done = np.concatenate([np.reshape(done, (-1, 2)), self.moving_xy_m], 0)
             cols = checked_mod.checked_columns(
-                mask.shape[1], maps.T_world_camera, obs.detections, cls, done,
+                mask.shape[1], maps.T_world_camera, obs.detections, cls, ctx.checked_xy_m,
                 0.5 * ctx.task.size_m, self.checked_match_m,
             )  # fmt: skip
             hist = checked_mod.split_histogram(

@@ -268,43 +268,6 @@ def test_the_proposer_sees_the_ground_already_searched(monkeypatch):
     assert sub.any() and not np.any(sub & far) and not np.any(sub & (ids == cid))
 
 
-def test_a_moving_detection_is_shown_checked_and_a_parked_one_is_not(monkeypatch):
-    """With ``mark_moving_m`` a detection with none of the previous cycle's within that distance
-    moved: its pixels go to ``checked_<class>``; one seen at the same place both cycles stays."""
-    _, agent, obs, task = _agent_at_start(["method.mark_searched_m=0", "method.mark_moving_m=1.0"])
-    maps = agent.maps
-    cls = task.target_class
-    cid = maps.class_names.index(cls)
-    pose = obs.pose.as_se2()
-    heading = np.array([np.cos(pose[2]), np.sin(pose[2])])
-    ahead, behind = pose[:2] + 30.0 * heading, pose[:2] - 30.0 * heading  # beyond the checked range
-    mask = np.array(obs.panorama_mask)
-    w = mask.shape[1]
-    mask[mask.shape[0] // 2 :, w // 2 - 3 : w // 2 + 3] = cid  # the car ahead
-    mask[mask.shape[0] // 2 :, :3] = cid  # the car behind (the panorama's seam)
-    mask[mask.shape[0] // 2 :, -3:] = cid
-
-    def observation(ahead_xy):
-        dets = (Detection(cls, np.array([*ahead_xy, 0.5]), 30.0),
-                Detection(cls, np.array([*behind, 0.5]), 30.0))  # fmt: skip
-        return type(obs)(**{**obs.__dict__, "panorama_mask": mask, "detections": dets})
-
-    seen = _proposer_inputs(monkeypatch, agent)  # reason, do not approach
-    agent.act(observation(ahead + 8.0 * heading[::-1]))  # the car ahead was 8 m off a cycle ago
-    hist0 = np.asarray(seen[-1].class_histogram)
-    assert np.all(hist0[:, -1] == 0)  # the first cycle knows of no motion
-    agent.strategy.committed_goal = None
-    agent.act(observation(ahead))
-    hist = np.asarray(seen[-1].class_histogram)
-    centre, n = maps.n_segments // 2, maps.n_segments
-    assert hist[centre, -1] > 0 and hist[centre, cid] == 0  # the moving car ahead: checked
-    assert hist[0, cid] > 0 and hist[n - 1, cid] > 0  # the parked car behind: not
-    assert hist[0, -1] == 0 and hist[n - 1, -1] == 0
-    np.testing.assert_array_equal(agent.checked_xy_m.shape, (0, 2))  # nothing was checked
-    with pytest.raises(ValueError, match="mark_moving_m"):
-        _agent_at_start(["method.mark_moving_m=1.0", "method.mark_checked=false"])
-
-
 def test_near_mask_is_is_checked_for_many_points():
     rng = np.random.default_rng(3)
     xy, others = rng.uniform(0, 10, (40, 2)), rng.uniform(0, 10, (7, 2))

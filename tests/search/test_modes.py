@@ -310,49 +310,6 @@ def test_after_a_stalls_coverage_leg_reasoning_decides_afresh():
     np.testing.assert_allclose(d.goal_xy_m, goals[calls])  # a new target, not the stalled one
 
 
-def test_revisit_stall_tours_a_region_beyond_the_area_window():
-    """Two DoUT decisions in a row into explored directions (C_r >= 0.9): stall:revisiting, and
-    the coverage leg skips the regions nearer than stall_coverage_min_distance_m."""
-    cfg = GetConfig(experienced=False, commit_distance_m=0.0, stall_revisit_decisions=2,
-                    stall_revisit_cr=0.9, stall_coverage_min_distance_m=30.0,
-                    stall_max_revisit_share=2.0, stall_min_gain_m2_per_m=0.0)  # fmt: skip
-    # robot at (40, 40): region 1 (42.5, 42.5) is 3.5 m away, region 2 (6.5, 42.5) 33.6 m
-    for cr, expect in ((0.95, [REASONING, COVERAGE]), (0.5, [REASONING, REASONING])):
-        g = GetStrategy(cfg, StubReasoning([(41.0, 40.0)] * 4, chosen_revisit=cr), None,
-                        CoverageSearch(min_area_m2=1.0, visit_radius_m=1.0))  # fmt: skip
-        maps = StubMaps()
-        g.reset(TASK, maps)
-        modes = [g.decide(ctx(maps, xy=(40.0, 40.0))).mode for _ in range(2)]
-        assert modes == expect
-        if cr > 0.9:
-            assert g.coverage.trigger == "stall:revisiting"
-            assert np.allclose(g.coverage.points, [[6.5, 42.5]])  # only the far region
-
-
-def test_stall_leg_by_gain_goes_to_the_large_region_not_the_near_sliver():
-    """Region 1 (42.5, 42.5): 400 m², 42.6 m away; region 2 (6.5, 42.5): 15 m², 6.9 m away. The
-    open tour from (0, 40) takes region 2 first; by gain (area per metre + 10 m) region 1."""
-
-    class WideMaps(StubMaps):
-        def unexplored_regions(self, min_area_m2, max_regions):
-            reg = super().unexplored_regions(min_area_m2, max_regions)
-            return {**reg, "area_m2": np.array([400.0, 15.0])}
-
-    maps = WideMaps()
-    for by_gain, first in ((False, [6.5, 42.5]), (True, [42.5, 42.5])):
-        cov = CoverageSearch(TSPConfig(), visit_radius_m=1.0, min_area_m2=1.0)
-        assert cov.start(ctx(maps, xy=(0.0, 40.0)), "stall:no_progress", 1, by_gain=by_gain)
-        np.testing.assert_allclose(cov.points[0], first)
-        assert len(cov.points) == 2 and cov.legs_left == 1
-    for by_gain, first in ((False, [6.5, 42.5]), (True, [42.5, 42.5])):
-        cfg = GetConfig(experienced=False, stall_decisions=1, commit_distance_m=0.0,
-                        stall_coverage_by_gain=by_gain)  # fmt: skip
-        g = GetStrategy(cfg, StubReasoning([None]), None, CoverageSearch(min_area_m2=1.0))
-        g.reset(TASK, maps)
-        d = g.decide(ctx(maps, xy=(0.0, 40.0)))  # GET's stall leg
-        assert d.mode == COVERAGE and np.allclose(d.goal_xy_m, first)
-
-
 def test_stall_goes_first_to_an_unchecked_object_of_the_target_class():
     """Labelled regions of the target class: one beside the robot (seen), one at a checked car,
     one near the path, one far and unchecked: the stall's goal is the last; once reached (within
@@ -374,26 +331,6 @@ def test_stall_goes_first_to_an_unchecked_object_of_the_target_class():
     d = g.decide(dataclasses.replace(c0, pose_xy_yaw=np.array([63.0, 0.0, 0.0])))
     assert d.mode == COVERAGE and g.coverage.trigger == "stall:no_local_target"
     assert g.unchecked_goals[0].tolist() == [70.0, 0.0] and len(g.unchecked_goals) == 1
-
-
-def test_driving_on_without_checking_an_object_is_a_stall():
-    """stall_no_check_m = 50: 10 m per decision; a new checked object at 30 m restarts the count,
-    so the rule fires at 80 m (and the count restarts from there)."""
-    cfg = GetConfig(experienced=False, commit_distance_m=0.0, stall_no_check_m=50.0,
-                    stall_min_gain_m2_per_m=0.0, stall_max_revisit_share=2.0)  # fmt: skip
-    g = GetStrategy(cfg, StubReasoning([(1.0, 0.0)] * 20), None, CoverageSearch(min_area_m2=1.0))
-    maps = StubMaps()
-    g.reset(TASK, maps)
-    modes = []
-    for i in range(10):
-        checked = np.zeros((0 if i < 3 else 1, 2))
-        c = dataclasses.replace(ctx(maps, xy=(10.0 * i, 0.0), i=i), checked_xy_m=checked)
-        g.observe(c)
-        modes.append(g.decide(c).mode)
-        if modes[-1] == COVERAGE:
-            assert g.coverage.trigger == "stall:no_new_checks"
-            g.coverage.reset()  # the leg done: reasoning again
-    assert modes == [REASONING] * 8 + [COVERAGE, REASONING]
 
 
 class SignMaps(StubMaps):
