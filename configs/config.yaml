@@ -27,7 +27,7 @@ defaults:
 planner:
   local_target:
     params:
-      # d* = v_max * latency: with the commitment rule (method.commit_distance_m) the robot
+      # d* = v_max * latency: with the commitment rule (method.additions.commit_distance_m) the robot
       # decides again only near its local target, so the target sits at the planner's 8 m cap
       decision_latency_s: 8.0
 

@@ -17,6 +17,10 @@ presence_fraction: 0.002  # pixel fraction of a segment at which a class is 63 %
 relevance_floor: 0.1      # relevance spread below this gives no preference
 cue_bonus: 5.0            # extra (standardised) relevance where the instance's own cue shows
 cue_presence_fraction: 0.0002  # cues ("Building A" sign) are noticed at a few far-off pixels
+# text (building signs) is read only where it spans legible_rows_px rows of the 768-row image a
+# VLM is sent: the 8 m x 1.8 m roof sign to about 55 m, the corridor-end sign to about 45 m
+text_classes: ["sign_building_*"]
+legible_rows_px: 8.0
 # Commonsense relevance of visible classes per target (keys are the scenes' class names, case
 # does not matter); "{instance_prefix}" is replaced by the task instance's prefix in lower case
 # ("A-105" -> "a"); a key with "*" is a pattern for the classes no plain key names.

@@ -21,6 +21,7 @@ pedestrian_radius_m: 0.3
 pedestrian_height_m: 1.7
 # the classroom is identified by its door sign, readable only near the door
 target_class: door
+target_noun: classroom  # the task: "Find the target classroom A-105."
 # prior over the building that holds the target classroom (tags A-D)
 target_prior: {A: 0.4, B: 0.3, C: 0.2, D: 0.1}
 n_trees: 40

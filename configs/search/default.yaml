@@ -23,7 +23,7 @@ motion:  # get_jax.search.motion.MotionConfig
   backoff_mps: 0.3
   block_cycles: 4  # recovery: the blocked direction is avoided for this many decisions
 candidates:  # get_jax.search.candidates.CandidateConfig: driving to unidentified detections
-  # of the target class (the baselines' rule; GET's addition method.approach_candidates).
+  # of the target class (the baselines' rule; GET's addition method.additions.approach_candidates).
   # Farther than max_range_m they are ignored. 80 m, the detector's detect_range_m: any static
   # vehicle the camera reports is worth driving to. At 40 m GET found 23 of 30 campus seeds; the
   # failures included targets seen at 45-77 m for minutes and never approached (seeds 12, 18).

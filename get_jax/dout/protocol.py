@@ -54,6 +54,9 @@ class ProposerObservation:
     image_mime: str = "image/jpeg"
     class_histogram: np.ndarray | None = None  # (N, K) float32, pixel fraction of class k in D_i
     class_names: tuple[str, ...] = ()  # K names, index = class label
+    # (N, K) float32: rows of the image a VLM is sent that class k spans in D_i (its apparent
+    # height; the simulated proposer reads a sign's text only when it is tall enough)
+    class_rows_px: np.ndarray | None = None
     obstacle_distance_m: np.ndarray | None = None  # (N,) float32, d_i; simulated sees it noisily
     decision_id: int = 0  # running index of the decision (for feedback bookkeeping)
 

@@ -18,6 +18,12 @@ It ranks segments from what the panorama shows, with an LLM's typical weaknesses
   ``*`` is a pattern (``fnmatch``, case-insensitive) for the classes no plain key names, e.g.
   ``sign_building_*: -0.3``: another building's sign points away from the target. Negative
   relevance is allowed.
+- **Reading.** Classes whose pixels carry text (``text_classes``: the building signs) are read
+  only where they span at least ``legible_rows_px`` rows of the image a vision-language model is
+  sent (``ProposerObservation.class_rows_px``; 8 rows of the 768-row panorama: an 8 m x 1.8 m
+  roof sign is read out to about 55 m, a 4 m x 1.5 m corridor-end sign to about 45 m). A sign
+  too small to read shows as an unreadable board: relevance 0 and no cue. Without row counts
+  (synthetic or replayed sequences) every sign is legible.
 - **Poor distance sense.** It sees ``d~_i = d_i * exp(distance_noise * eps)`` (log-normal, so
   "how far" is only roughly known) through the feature ``near_i = exp(-d~_i / 1 m)``.
 - **No exploration history.** It never sees S_cover / S_overlap (the Evaluator's C_r).
@@ -99,6 +105,8 @@ class SimulatedProposerConfig:
     relevance_floor: float = 0.1  # relevance spread under this gives no preference
     cue_bonus: float = 5.0  # extra standardised relevance where the instance's own cue shows
     cue_presence_fraction: float = 0.0002  # a cue (a sign, a few px far off) is noticed sooner
+    text_classes: tuple[str, ...] = ("sign_building_*",)  # fnmatch patterns of text classes
+    legible_rows_px: float = 8.0  # a text class is read where it spans this many image rows
     prompt: str = "dout_v1"  # prompt template name (for tokens and the cassette key)
     chars_per_token: float = 4.0  # token estimate of the prompt and reply
 
@@ -106,7 +114,7 @@ class SimulatedProposerConfig:
     def from_config(cfg: Mapping[str, Any]) -> SimulatedProposerConfig:
         names = {f.name for f in dataclasses.fields(SimulatedProposerConfig)}
         kw = {k: v for k, v in dict(cfg).items() if k in names}
-        for k in ("w0", "error_kinds"):
+        for k in ("w0", "error_kinds", "text_classes"):
             if k in kw:
                 kw[k] = tuple(kw[k])
         if "relevance" in kw and kw["relevance"] is not None:
@@ -183,6 +191,20 @@ class SimulatedProposer:
         }
         return np.array([1.0 if c.lower() in keys else 0.0 for c in class_names])
 
+    def legible(self, obs: ProposerObservation) -> np.ndarray:
+        """(N, K) bool: where each class can be read (text classes tall enough, module
+        docstring); every other class everywhere."""
+        k = len(obs.class_names)
+        pats = [p.lower() for p in self.config.text_classes]
+        text = np.array([any(fnmatch.fnmatchcase(c.lower(), p) for p in pats)
+                         for c in obs.class_names], bool)  # fmt: skip
+        if obs.class_rows_px is None or not text.any():
+            return np.ones((obs.num_segments, k), bool)
+        rows = np.asarray(obs.class_rows_px, np.float64)
+        if rows.shape != (obs.num_segments, k):
+            raise ValueError(f"class_rows_px must be ({obs.num_segments}, {k}), got {rows.shape}")
+        return ~text[None, :] | (rows >= self.config.legible_rows_px)
+
     def features(self, task: Task, obs: ProposerObservation, noise: bool = True) -> np.ndarray:
         """(N, 3) standardised (rel, near, turn) as this proposer perceives them (draws distance
         noise unless ``noise=False``)."""
@@ -193,6 +215,7 @@ class SimulatedProposer:
                 raise ValueError(
                     f"class_histogram must be ({n}, {len(obs.class_names)}), got {hist.shape}"
                 )
+            hist = np.where(self.legible(obs), hist, 0.0)  # an unreadable sign: no relevance
             seen = 1.0 - np.exp(
                 -np.maximum(np.nan_to_num(hist), 0.0) / self.config.presence_fraction
             )

@@ -1,22 +1,29 @@
-"""Persistent task probability maps: GMM layers keyed by class name, saved after every success.
+"""Persistent task probability maps: one GMM layer per search target, saved after every success.
+
+The paper's task probability map has one GMM per search target ("each GMM corresponding to the
+historical positions of a specific search target"): a layer is keyed by the target's name as
+tasks name it (``vehicle-17``, ``A-105``), so a task for another vehicle finds no layer and
+tours the semantic map's labelled regions (Eq. (2)) instead of the old vehicle's place (Eq. (1)).
 
 :class:`TaskMapStore` is the host-side shell around :mod:`get_jax.memory.gmm`: it validates
-inputs, keeps one layer per target class (stacked along a leading axis, in the order the classes
-were first seen), runs the jitted kernels, and saves the whole map after every change with
+inputs, keeps one layer per target (stacked along a leading axis, in the order the targets
+were first found), runs the jitted kernels, and saves the whole map after every change with
 :func:`get_jax.io.atomic_write_bytes` (temporary file, fsync, rename), so a crash leaves either
 the previous file or the new one.
 
 File format (JSON, UTF-8)::
 
-    {"schema": "get_jax.task_maps", "schema_version": 1,
+    {"schema": "get_jax.task_maps", "schema_version": 2,
      "spec": {"capacity": M, "dim": k, "overflow": ..., "merge_rule": ...},
-     "classes": {"<name>": {"weight": [M], "mean_m": [M][k], "cov_m2": [M][k][k],
+     "targets": {"<name>": {"weight": [M], "mean_m": [M][k], "cov_m2": [M][k][k],
                             "valid": [M], "n_updates": int, "n_overflow": int}, ...},
      "sha256": "<hex digest of the canonical JSON of every other key>"}
 
 Every float32 value round-trips exactly (JSON holds its float64 expansion). Loading checks the
 schema and version, the checksum, the spec, and every layer (:func:`gmm.check_gmm`); any problem
-raises :class:`TaskMapFileError` naming the file and the problem.
+raises :class:`TaskMapFileError` naming the file and the problem. Version 1 files (layers under
+``"classes"``, keyed by class name) load with their layers kept under those names: nothing is
+lost, and no task names a class, so they are not toured; the next save writes version 2.
 """
 
 from __future__ import annotations
@@ -38,7 +45,8 @@ from get_jax.io import atomic_write_bytes
 from get_jax.memory import gmm as G
 
 SCHEMA = "get_jax.task_maps"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+_LAYERS_KEY = {1: "classes", 2: "targets"}  # where each version keeps its layers
 _LAYER_KEYS = ("weight", "mean_m", "cov_m2", "valid", "n_updates", "n_overflow")
 
 log = logging.getLogger(__name__)
@@ -53,8 +61,8 @@ class TaskMaps:
     """A snapshot of every layer (host-side value)."""
 
     spec: G.GMMSpec
-    class_names: tuple[str, ...]  # layer l holds class class_names[l]
-    layers: G.GMM  # stacked: weight (L, M), mean_m (L, M, k), ...; L = len(class_names)
+    target_names: tuple[str, ...]  # layer l holds target target_names[l]
+    layers: G.GMM  # stacked: weight (L, M), mean_m (L, M, k), ...; L = len(target_names)
 
 
 def _canonical(body: Mapping[str, Any]) -> bytes:
@@ -63,12 +71,12 @@ def _canonical(body: Mapping[str, Any]) -> bytes:
 
 def encode(maps: TaskMaps) -> bytes:
     """Serialise ``maps`` to the file format (bytes)."""
-    classes = {}
-    for i, name in enumerate(maps.class_names):
+    targets = {}
+    for i, name in enumerate(maps.target_names):
         layer = jax.tree.map(lambda a, i=i: np.asarray(a[i]), maps.layers)
         valid = layer.valid.astype(bool)
         eye = np.broadcast_to(np.eye(maps.spec.dim, dtype=np.float32), layer.cov_m2.shape)
-        classes[name] = {  # invalid slots are written as (0, 0, I): stale values never persist
+        targets[name] = {  # invalid slots are written as (0, 0, I): stale values never persist
             "weight": np.where(valid, layer.weight, 0).astype(np.float32).tolist(),
             "mean_m": np.where(valid[:, None], layer.mean_m, 0).astype(np.float32).tolist(),
             "cov_m2": np.where(valid[:, None, None], layer.cov_m2, eye).astype(np.float32).tolist(),
@@ -80,7 +88,7 @@ def encode(maps: TaskMaps) -> bytes:
         "schema": SCHEMA,
         "schema_version": SCHEMA_VERSION,
         "spec": dataclasses.asdict(maps.spec),
-        "classes": classes,
+        "targets": targets,
     }
     digest = hashlib.sha256(_canonical(body)).hexdigest()
     return json.dumps({**body, "sha256": digest}, indent=1, allow_nan=False).encode()
@@ -103,11 +111,13 @@ def decode(data: bytes, source: str = "<bytes>", spec: G.GMMSpec | None = None) 
     if doc.get("schema") != SCHEMA:
         raise fail(f"schema is {doc.get('schema')!r}, expected {SCHEMA!r}")
     version = doc.get("schema_version")
-    if version != SCHEMA_VERSION:
+    if version not in _LAYERS_KEY:
         newer = isinstance(version, int) and version > SCHEMA_VERSION
         hint = " (written by a newer get_jax)" if newer else ""
-        raise fail(f"schema_version {version!r} is not supported{hint}; expected {SCHEMA_VERSION}")
-    missing = {"spec", "classes", "sha256"} - doc.keys()
+        raise fail(f"schema_version {version!r} is not supported{hint}; expected "
+                   f"{sorted(_LAYERS_KEY)}")  # fmt: skip
+    key = _LAYERS_KEY[version]
+    missing = {"spec", key, "sha256"} - doc.keys()
     if missing:
         raise fail(f"missing keys {sorted(missing)}")
     body = {k: v for k, v in doc.items() if k != "sha256"}
@@ -123,13 +133,13 @@ def decode(data: bytes, source: str = "<bytes>", spec: G.GMMSpec | None = None) 
         raise fail(f"bad spec {doc['spec']!r}: {e}") from None
     if spec is not None and stored != spec:
         raise fail(f"stored spec {stored} differs from the configured {spec}")
-    classes = doc["classes"]
-    if not isinstance(classes, dict):
-        raise fail("'classes' is not an object")
+    entries = doc[key]
+    if not isinstance(entries, dict):
+        raise fail(f"{key!r} is not an object")
     layers = []
-    for name, entry in classes.items():
+    for name, entry in entries.items():
         if not isinstance(entry, dict) or set(entry) != set(_LAYER_KEYS):
-            raise fail(f"class {name!r}: expected keys {sorted(_LAYER_KEYS)}")
+            raise fail(f"target {name!r}: expected keys {sorted(_LAYER_KEYS)}")
         try:
             layer = G.GMM(
                 weight=np.asarray(entry["weight"], np.float32),
@@ -140,13 +150,13 @@ def decode(data: bytes, source: str = "<bytes>", spec: G.GMMSpec | None = None) 
                 n_overflow=np.asarray(entry["n_overflow"], np.int32),
             )
         except (TypeError, ValueError) as e:
-            raise fail(f"class {name!r}: malformed arrays: {e}") from None
+            raise fail(f"target {name!r}: malformed arrays: {e}") from None
         try:
-            G.check_gmm(stored, layer, where=f"class {name!r}")
+            G.check_gmm(stored, layer, where=f"target {name!r}")
         except ValueError as e:
             raise fail(str(e)) from None
         layers.append(layer)
-    return TaskMaps(spec=stored, class_names=tuple(classes), layers=_stack(stored, layers))
+    return TaskMaps(spec=stored, target_names=tuple(entries), layers=_stack(stored, layers))
 
 
 def _stack(spec: G.GMMSpec, layers: list[G.GMM]) -> G.GMM:
@@ -171,7 +181,7 @@ def load_task_maps(path: str | os.PathLike[str], spec: G.GMMSpec | None = None) 
 
 
 class TaskMapStore:
-    """Task probability maps keyed by class name; saves after every change when ``path`` is set.
+    """Task probability maps keyed by target name; saves after every change when ``path`` is set.
 
     ``TaskMapStore(spec, params, path)`` loads ``path`` if it exists (refusing a corrupt file
     with :class:`TaskMapFileError` rather than starting over silently), else starts empty.
@@ -191,7 +201,7 @@ class TaskMapStore:
         self._layers = G.empty(spec, n_layers=0)
         if self.path is not None and self.path.exists():
             maps = load_task_maps(self.path, spec)
-            self._names = list(maps.class_names)
+            self._names = list(maps.target_names)
             self._layers = maps.layers
 
     @classmethod
@@ -201,29 +211,29 @@ class TaskMapStore:
 
     # ------------------------------------------------------------------ queries
     @property
-    def class_names(self) -> tuple[str, ...]:
+    def target_names(self) -> tuple[str, ...]:
         return tuple(self._names)
 
-    def __contains__(self, class_name: str) -> bool:
-        return class_name in self._names
+    def __contains__(self, target: str) -> bool:
+        return target in self._names
 
     def snapshot(self) -> TaskMaps:
         """All layers, stacked (for vmapped kernels)."""
-        return TaskMaps(self.spec, self.class_names, self._layers)
+        return TaskMaps(self.spec, self.target_names, self._layers)
 
-    def layer(self, class_name: str) -> G.GMM | None:
-        """The layer of ``class_name``, or ``None`` if it was never found."""
-        if class_name not in self._names:
+    def layer(self, target: str) -> G.GMM | None:
+        """The layer of ``target``, or ``None`` if it was never found."""
+        if target not in self._names:
             return None
-        i = self._names.index(class_name)
+        i = self._names.index(target)
         return jax.tree.map(lambda a: a[i], self._layers)
 
-    def targets(self, class_name: str) -> tuple[np.ndarray, np.ndarray]:
-        """Valid components of a class as TSP targets: ``(means (m, k), weights (m,))``.
+    def components(self, target: str) -> tuple[np.ndarray, np.ndarray]:
+        """Valid components of a target as TSP targets: ``(means (m, k), weights (m,))``.
 
-        Heaviest first; empty arrays when the class has no layer.
+        Heaviest first; empty arrays when the target has no layer.
         """
-        layer = self.layer(class_name)
+        layer = self.layer(target)
         if layer is None:
             return np.zeros((0, self.spec.dim), np.float32), np.zeros((0,), np.float32)
         valid = np.asarray(layer.valid)
@@ -231,18 +241,18 @@ class TaskMapStore:
         order = np.argsort(-w, kind="stable")
         return np.asarray(layer.mean_m)[valid][order], w[order]
 
-    def log_density(self, class_name: str, points_m: np.ndarray) -> np.ndarray:
-        """(N,) log p(x) of ``points_m`` (N, k) under a class's layer (``-inf`` if none)."""
+    def log_density(self, target: str, points_m: np.ndarray) -> np.ndarray:
+        """(N,) log p(x) of ``points_m`` (N, k) under a target's layer (``-inf`` if none)."""
         pts = self._points(points_m, "points_m")
-        layer = self.layer(class_name)
+        layer = self.layer(target)
         if layer is None:
             return np.full(pts.shape[0], -np.inf, np.float32)
         return np.asarray(G.log_density_jit(layer, jnp.asarray(pts)))
 
     # ------------------------------------------------------------------ updates
-    def record_success(self, class_name: str, position_m: np.ndarray, size_m: float) -> G.GMM:
-        """The target of ``class_name`` was found at ``position_m`` (k,): update, then save."""
-        self._check_name(class_name)
+    def record_success(self, target: str, position_m: np.ndarray, size_m: float) -> G.GMM:
+        """Target ``target`` was found at ``position_m`` (k,): update, then save."""
+        self._check_name(target)
         p = np.asarray(position_m, np.float64)
         if p.shape != (self.spec.dim,) or not np.all(np.isfinite(p)):
             raise ValueError(
@@ -251,12 +261,12 @@ class TaskMapStore:
         if not (np.isfinite(size_m) and size_m >= 0):
             raise ValueError(f"size_m must be finite and >= 0, got {size_m!r}")
         names, layers = list(self._names), self._layers
-        if class_name not in names:
-            names.append(class_name)
+        if target not in names:
+            names.append(target)
             layers = jax.tree.map(
                 lambda a, b: jnp.concatenate([a, b[None]]), layers, G.empty(self.spec)
             )
-        i = names.index(class_name)
+        i = names.index(target)
         old = jax.tree.map(lambda a: a[i], layers)
         new = G.add_observation_jit(
             self.spec, self.params, old, jnp.asarray(p, jnp.float32), jnp.float32(size_m)
@@ -265,7 +275,7 @@ class TaskMapStore:
             rule = self.spec.overflow.replace("_", " ")
             log.warning(
                 "task map %r is full (%d components): %s (overflow #%d)",
-                class_name,
+                target,
                 self.spec.capacity,
                 rule,
                 int(new.n_overflow),
@@ -273,20 +283,18 @@ class TaskMapStore:
         self._commit(names, layers, i, new)
         return new
 
-    def record_empty_search(
-        self, class_name: str, points_m: np.ndarray, radius_m: float
-    ) -> np.ndarray:
-        """Fade the components of ``class_name`` within ``radius_m`` of the searched points.
+    def record_empty_search(self, target: str, points_m: np.ndarray, radius_m: float) -> np.ndarray:
+        """Fade the components of ``target`` within ``radius_m`` of the searched points.
 
-        Returns the (M,) bool mask of faded components (all False when the class is unknown).
+        Returns the (M,) bool mask of faded components (all False when the target is unknown).
         Saves when anything changed.
         """
         pts = self._points(points_m, "points_m", finite=False)  # NaN rows are ignored
         if not (np.isfinite(radius_m) and radius_m >= 0):
             raise ValueError(f"radius_m must be finite and >= 0, got {radius_m!r}")
-        if class_name not in self._names:
+        if target not in self._names:
             return np.zeros(self.spec.capacity, bool)
-        i = self._names.index(class_name)
+        i = self._names.index(target)
         old = jax.tree.map(lambda a: a[i], self._layers)
         searched = G.searched_components_jit(old, jnp.asarray(pts), jnp.float32(radius_m))
         mask = np.asarray(searched)
@@ -318,6 +326,6 @@ class TaskMapStore:
         return pts
 
     @staticmethod
-    def _check_name(class_name: str) -> None:
-        if not isinstance(class_name, str) or not class_name:
-            raise ValueError(f"class_name must be a non-empty string, got {class_name!r}")
+    def _check_name(target: str) -> None:
+        if not isinstance(target, str) or not target:
+            raise ValueError(f"target must be a non-empty string, got {target!r}")

@@ -571,8 +571,27 @@ def segment_class_histogram_kernel(
     return counts / pixels[:, None]
 
 
+def segment_class_rows_kernel(spec: PanoramaSpec, mask: jax.Array, n_classes: int) -> jax.Array:
+    """(N, K) int32: the number of pixel rows of ``mask`` (H, W) in which class k shows within
+    segment i's columns: the apparent height of what the class shows there (a sign's rows tell a
+    reader whether its text is legible). Ids outside ``0..K-1`` are ignored."""
+    mask = jnp.asarray(mask)
+    _check_mask(spec, mask)
+    if n_classes < 1:
+        raise ValueError(f"n_classes must be >= 1, got {n_classes}")
+    m = mask.astype(jnp.int32)
+    h, n = spec.height_px, spec.n_segments
+    col_seg = jnp.asarray(column_segments(spec))
+    known = (m >= 0) & (m < n_classes)
+    row = jnp.arange(h, dtype=jnp.int32)[:, None]
+    flat = jnp.where(known, (row * n + col_seg[None, :]) * n_classes + m, h * n * n_classes)
+    counts = jnp.bincount(flat.ravel(), length=h * n * n_classes + 1)[:-1]
+    return (counts.reshape(h, n, n_classes) > 0).sum(axis=0).astype(jnp.int32)
+
+
 label_points = jax.jit(label_points_kernel)
 segment_obstacle_distance = jax.jit(segment_obstacle_distance_kernel)
 segment_class_histogram = jax.jit(
     segment_class_histogram_kernel, static_argnames=("n_classes", "elevation_band_rad", "normalize")
 )
+segment_class_rows = jax.jit(segment_class_rows_kernel, static_argnums=(0, 2))

@@ -1,8 +1,8 @@
 """Record an episode through the runtime as a ROS 2 bag, and replay a bag through a runtime.
 
 **Recording** (:func:`record_episode_bag`). A simulated episode (anything with the simulator's
-``Episode`` interface: ``step(command, llm=...) -> Observation`` and ``info.done``) runs through a
-*synchronous* :class:`~get_jax.runtime.loop.SearchRuntime`. Every observation is written with
+``Episode`` interface: ``step(command, model_calls=...) -> Observation`` and ``info.done``)
+runs through a *synchronous* :class:`~get_jax.runtime.loop.SearchRuntime`. Every observation is written with
 :mod:`~get_jax.runtime.rosbag_io` (PointCloud2, Image, Odometry, detections) as the simulator
 gave it, and handed to the runtime in the form the bag gives it back (:func:`bag_observation`:
 one write-read round trip; a second one would not be a no-op, since the quaternion round trip of
@@ -174,7 +174,7 @@ def record_episode_bag(
             writer.write(obs)  # as the simulator gave it: the reader applies one round trip
             n_obs += 1
             cmd = runtime.step(bag_observation(obs, topics))  # ... and so does the live run
-            obs = episode.step(cmd, llm=bool(getattr(runtime.agent, "last_llm", True)))
+            obs = episode.step(cmd, model_calls=runtime.agent.last_model_calls)
     decisions = [dict(d) for d in runtime.decisions[n0:]]
     dpath = write_decisions(decisions_path_for(bag), decisions)
     task = runtime.task
@@ -226,7 +226,7 @@ def record_sim_episode(
     episode = build_episode(cfg, int(seed))
     obs = episode.reset(int(seed))
     world = _world_of(episode)
-    task = search_task(episode.info.task)
+    task = search_task(episode)
     with SearchRuntime.from_config(cfg, world, task, runtime={"synchronous": True},
                                    seed=int(seed)) as rt:  # fmt: skip
         return record_episode_bag(

@@ -131,6 +131,7 @@ class SearchAgent:
         self.blocked: dict[int, int] = {}  # segment -> decisions left
         self.records: list[dict[str, Any]] = []
         self.last_llm = False
+        self.last_model_calls = 0  # model calls of the last cycle (the latency model charges each)
         self.last_mode = ""
         self.usage = {"calls": 0, "retries": 0, "prompt_tokens": 0, "completion_tokens": 0,
                       "proposer_latency_ms": 0.0, "decisions_llm": 0}  # fmt: skip
@@ -213,7 +214,8 @@ class SearchAgent:
 
     # ------------------------------------------------------------------ the cycle
     def act(self, obs: Observation) -> Command:
-        """One decision cycle (module docstring). Sets ``last_llm`` and ``last_mode``."""
+        """One decision cycle (module docstring). Sets ``last_llm``, ``last_model_calls`` and
+        ``last_mode``."""
         assert self.task is not None, "reset(task) first"
         t_start = time.perf_counter()
         self.motion.timings_ms = {}
@@ -333,6 +335,7 @@ class SearchAgent:
         self.prev_command = self.motion.last_command if decision.command is None else cmd
         self.last_time_s = ctx.time_s
         self.last_llm = bool(decision.llm)
+        self.last_model_calls = int(decision.calls)
         self.last_mode = decision.mode
         u = self.usage
         u["calls"] += decision.calls
@@ -365,9 +368,10 @@ class SearchAgent:
         self.decision_index += 1
 
     def record_success(self, target_xyz_m: np.ndarray, size_m: float) -> bool:
-        """After a successful episode: update and (atomically) save the task map."""
+        """After a successful episode: update and (atomically) save the task map's layer of this
+        target (keyed by the task's instance name)."""
         if self.store is None or not self.strategy.update_task_map:
             return False
-        self.store.record_success(self.task.target_class, np.asarray(target_xyz_m, np.float64),
+        self.store.record_success(self.task.instance_name, np.asarray(target_xyz_m, np.float64),
                                   float(size_m))  # fmt: skip
         return True

@@ -3,11 +3,13 @@ Search", DESIGN §4.5).
 
 Targets of the tour (``T_0`` = the robot):
 
-- **Task map** (the class has a layer in the ``memory.store.TaskMapStore``): ``T_i`` = the means of
+- **Task map** (the task's target has a layer in the ``memory.store.TaskMapStore``: it was found
+  before): ``T_i`` = the means of
   the Gaussian components, and the open tour minimises Eq. (1)
   ``sum d(T_i, T_j) (1 - beta pi_j)`` (``planning.tsp.experienced_tour``), heavier components
   pulled forward.
-- **Semantic map** (no layer, but the octomap holds regions labelled with the target class, e.g.
+- **Semantic map** (no layer for this target, but the octomap holds regions labelled with the
+  target's class, e.g.
   from a previous episode in the same world): ``T_i`` = the centroids of the ``max_regions``
   largest regions, and the tour
   minimises Eq. (2) ``sum d(T_i, T_j)`` (``planning.tsp.plain_tour``).
@@ -65,9 +67,9 @@ class ExperiencedSearch:
         self, ctx: StepContext, allow_regions: bool
     ) -> tuple[str | None, np.ndarray, np.ndarray]:
         """``(source, targets (n, 3), weights (n,))`` before ordering."""
-        cls = ctx.task.target_class
-        if self.store is not None and cls in self.store:
-            means, w = self.store.targets(cls)
+        cls, target = ctx.task.target_class, ctx.task.instance_name
+        if self.store is not None and target in self.store:
+            means, w = self.store.components(target)
             if len(means):
                 return TASK_MAP, np.asarray(means, np.float64), np.asarray(w, np.float64)
         if allow_regions:
@@ -120,7 +122,7 @@ class ExperiencedSearch:
         self.searched |= new
         if self.source == TASK_MAP and self.store is not None:
             pts = self.targets_xyz[new]
-            self.store.record_empty_search(ctx.task.target_class, pts, self.fade_radius_m)
+            self.store.record_empty_search(ctx.task.instance_name, pts, self.fade_radius_m)
             self.faded.extend(pts.tolist())
 
     def skip_current(self) -> None:

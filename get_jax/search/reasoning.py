@@ -77,6 +77,9 @@ class ReasoningSearch:
         self.loop_config = loop_config if loop_config is not None else LoopConfig()
         self.send_image = bool(send_image)
         self.render_cfg = render_cfg
+        # the image a VLM is sent is render_cfg.out_height_px rows (the proposer's class rows
+        # are counted in them); 768 (perception's default) without a render config
+        self.image_height_px = 768 if render_cfg is None else int(render_cfg.out_height_px)
         self.memory_size = int(memory_size)
         self.mark_checked = bool(mark_checked)
         self.checked_match_m = float(checked_match_m)
@@ -119,9 +122,8 @@ class ReasoningSearch:
     def proposer_task(self) -> ProposerTask:
         t = self.task
         assert t is not None, "reset() first"
-        desc = t.description or f"Find the target {t.target_class} {t.instance_name}."
-        prefix = t.instance_name if t.relevance_key == "classroom" else None
-        return ProposerTask(target=t.relevance_key, description=desc, instance=prefix)
+        desc = t.description or f"Find the target {t.noun} {t.instance_name}."
+        return ProposerTask(target=t.noun, description=desc, instance=t.instance_name or None)
 
     def decide(self, ctx: StepContext) -> Decision:
         """One DoUT decision and its local target; ``goal_xy_m`` is None when every ranked
@@ -133,6 +135,11 @@ class ReasoningSearch:
         prev = yaw if self.prev_heading_rad is None else self.prev_heading_rad
         hist, names, rgb, n_checked = self._marked(ctx)
         self.class_names = names
+        rows = np.asarray(
+            pano.segment_class_rows(maps.pano_spec, np.asarray(ctx.observation.panorama_mask),
+                                    maps.n_classes), np.float32,
+        ) * (self.image_height_px / maps.pano_spec.height_px)  # fmt: skip
+        rows = np.pad(rows, ((0, 0), (0, hist.shape[1] - rows.shape[1])))  # marks: no rows
         image = None
         if self.send_image:
             rc = self.render_cfg
@@ -144,6 +151,7 @@ class ReasoningSearch:
             image=image,
             class_histogram=hist,
             class_names=names,
+            class_rows_px=rows,
             obstacle_distance_m=seg.obstacle_distance_m,
             decision_id=ctx.decision_index,
         )

@@ -58,11 +58,11 @@ class SearchTask:
     instance_name: str  # e.g. "vehicle-17", "A-105": what the detector reports once identified
     description: str = ""  # the prompt text, e.g. "Find the target vehicle vehicle-17."
     size_m: float = 1.0  # object size (the task map's sigma^2 grows with it)
-    proposer_target: str = ""  # key of the simulated proposer's relevance table ("" = class)
+    target_noun: str = ""  # what the task calls the target, e.g. "classroom" ("" = the class)
 
     @property
-    def relevance_key(self) -> str:
-        return self.proposer_target or self.target_class
+    def noun(self) -> str:
+        return self.target_noun or self.target_class
 
 
 @dataclasses.dataclass

@@ -60,19 +60,24 @@ class LatencySpec:
         cfg = config_dict(cls, cfg, "latency config")
         return cls(**dict(cfg))
 
-    def parts_ms(self, llm: bool = True) -> dict[str, float]:
+    def parts_ms(self, model_calls: int = 1) -> dict[str, float]:
+        """The parts of one cycle; the network round trip and the model's response are charged
+        once per model call (a re-ask after a format error, DoT's four roles)."""
+        if model_calls < 0:
+            raise ValueError(f"model_calls must be >= 0, got {model_calls}")
         parts = {
             "segmentation_ms": self.segmentation_ms,
             "semantic_match_ms": self.semantic_match_ms,
             "trajectory_ms": self.trajectory_ms,
         }
-        if llm:
-            parts.update(network_ms=self.network_ms, model_response_ms=self.model_response_ms)
+        if model_calls:
+            parts.update(network_ms=model_calls * self.network_ms,
+                         model_response_ms=model_calls * self.model_response_ms)  # fmt: skip
         return parts
 
-    def cycle_ms(self, llm: bool = True, rng: np.random.Generator | None = None) -> float:
-        """Latency of one decision cycle (with or without a language-model call)."""
-        parts = np.array(list(self.parts_ms(llm).values()))
+    def cycle_ms(self, model_calls: int = 1, rng: np.random.Generator | None = None) -> float:
+        """Latency of one decision cycle with ``model_calls`` language-model calls."""
+        parts = np.array(list(self.parts_ms(model_calls).values()))
         if self.jitter_fraction > 0 and rng is not None:
             parts = parts * (
                 1 + rng.uniform(-self.jitter_fraction, self.jitter_fraction, parts.size)
@@ -266,19 +271,24 @@ class Episode:
 
     # -- stepping -------------------------------------------------------------------------
     def step(
-        self, command: Command, latency_ms: float | None = None, llm: bool = True
+        self, command: Command, latency_ms: float | None = None, model_calls: int = 1
     ) -> Observation:
         """Advance one decision cycle (see module doc) and return the next observation.
 
-        ``latency_ms`` overrides the model's cycle latency (e.g. a measured one); ``llm=False``
-        leaves out the network and model-response parts (a cycle without a model call).
+        ``latency_ms`` overrides the model's cycle latency (e.g. a measured one); otherwise the
+        latency model charges ``model_calls`` network round trips and model responses (0: a
+        cycle without a model call).
         """
         if self.info is None:
             raise RuntimeError("call reset() before step()")
         if self.info.done:
             raise RuntimeError("the episode is over; call reset()")
         _check_command(command)
-        lat = self.latency.cycle_ms(llm, self.rng) if latency_ms is None else float(latency_ms)
+        lat = (
+            self.latency.cycle_ms(int(model_calls), self.rng)
+            if latency_ms is None
+            else float(latency_ms)
+        )
         if not (np.isfinite(lat) and lat > 0):
             raise ValueError(f"latency_ms must be positive and finite, got {latency_ms}")
         dur = lat / 1000.0

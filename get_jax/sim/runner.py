@@ -55,7 +55,6 @@ ProgressFn = Callable[[dict[str, Any]], None]
 __all__ = ["build_agent", "build_episode", "run_episode", "run_from_config", "search_task",
            "seed_proposer"]  # fmt: skip
 CHANGED_TASK_SEED_STRIDE = 7919  # run.change_task: episode k draws its task with seed + k * this
-PROPOSER_TARGETS = {"door": "classroom"}  # task class -> simulated proposer relevance key
 
 
 def _plain(cfg: Any) -> dict:
@@ -124,14 +123,17 @@ def seed_proposer(cfg: Mapping[str, Any], seed: int, proposer: Any) -> Any:
     return make_proposer_checked({**cfg, "proposer": pcfg})
 
 
-def search_task(task: Any) -> SearchTask:
-    """The agent's view of a simulator task (no position)."""
+def search_task(episode: Episode) -> SearchTask:
+    """The agent's view of the episode's task (no position), named as the scene names it
+    (``target_noun``, e.g. "Find the target classroom A-105.")."""
+    task = episode.info.task
+    noun = episode.scene.spec.target_noun or task.class_name
     return SearchTask(
         target_class=task.class_name,
         instance_name=task.instance_name,
-        description=f"Find the target {task.class_name} {task.instance_name}.",
+        description=f"Find the target {noun} {task.instance_name}.",
         size_m=float(task.size_m),
-        proposer_target=PROPOSER_TARGETS.get(task.class_name, task.class_name),
+        target_noun=noun,
     )
 
 
@@ -150,7 +152,7 @@ def run_episode(
     ``draw_seed`` (default ``seed``) draws the task and start when they are not given."""
     obs = episode.reset(seed if draw_seed is None else int(draw_seed), task=task, start=start)
     info = episode.info
-    agent.reset(search_task(info.task))
+    agent.reset(search_task(episode))
     refused0 = agent.maps.n_scans_refused  # the map may be kept from earlier episodes
     mode_time = {m: 0.0 for m in MODES}
     wall0 = time.perf_counter()
@@ -159,7 +161,7 @@ def run_episode(
     while not info.done and n < agent.config.max_decisions:
         cmd = agent.act(obs)
         t_prev = obs.time_s
-        obs = episode.step(cmd, llm=agent.last_llm)
+        obs = episode.step(cmd, model_calls=agent.last_model_calls)
         mode_time[agent.last_mode] = mode_time.get(agent.last_mode, 0.0) + (obs.time_s - t_prev)
         n += 1
         if n == 3:  # compile excluded: speed measured from the third cycle on
@@ -273,8 +275,8 @@ def episode_picture(
             c = px(np.asarray(r["pose"][:2]))
             cv2.circle(bgr, (int(c[0]), int(c[1])), 2, (0, 0, 0), -1)
     # task-map components shaded by weight
-    if store is not None and info.task.class_name in store:
-        means, wts = store.targets(info.task.class_name)
+    if store is not None and info.task.instance_name in store:
+        means, wts = store.components(info.task.instance_name)
         wmax = max(float(np.max(wts)), 1e-9) if len(wts) else 1.0
         for m, wt in zip(means, wts, strict=True):
             c = px(np.asarray(m[:2]))

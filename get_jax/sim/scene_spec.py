@@ -95,6 +95,7 @@ class SceneSpec:
     pedestrian_height_m: float = 1.7
     # targets
     target_class: str = "vehicle"  # class of the searchable instances
+    target_noun: str = ""  # what a task calls the target ("classroom"; "" = target_class)
     target_prior: tuple[tuple[str, float], ...] = (("parking", 0.85), ("roadside", 0.15))
     n_trees: int = 80  # trees placed on lawns
     identify_class: str = ""  # class whose pixels identify the target ("" = target_class)

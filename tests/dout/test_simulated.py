@@ -161,3 +161,34 @@ def test_the_instances_own_cue_outranks_generic_relevance():
     assert p.ranking(task, obs)[0] == 4
     assert p.cue_vector(task, names).tolist() == [0, 0, 0, 1, 0]
     assert p.cue_vector(Task("vehicle", "Find the target vehicle."), names).sum() == 0
+
+
+def test_a_sign_is_read_only_where_it_is_tall_enough_in_the_image():
+    """Building A's sign in D2 and building C's in D8, same pixel share: with both legible the
+    own sign's direction wins; with A's sign too short to read, D2 is no better than the rest,
+    and C's (legible, another building) is ranked below them."""
+    p = SimulatedProposer(
+        SimulatedProposerConfig(score_noise=0.0, format_error_rate=0.0, w0=(-1.0, 0.0, 0.0))
+    )
+    from get_jax.dout.protocol import ProposerObservation
+
+    names = ("floor", "sign_building_A", "sign_building_C")
+    hist = np.zeros((11, 3), np.float32)
+    hist[:, 0] = 0.5
+    hist[2, 1] = hist[8, 2] = 0.003
+    task = Task("classroom", "Find the target classroom A-105.", "A-105")
+    rows = np.zeros((11, 3), np.float32)
+    rows[2, 1] = rows[8, 2] = 12.0
+    tall = ProposerObservation(11, class_histogram=hist, class_names=names, class_rows_px=rows)
+    assert p.ranking(task, tall)[0] == 2 and p.ranking(task, tall)[-1] == 8
+    rows[2, 1] = 5.0  # A's sign spans 5 rows: unreadable
+    short = ProposerObservation(11, class_histogram=hist, class_names=names, class_rows_px=rows)
+    order = p.ranking(task, short)
+    assert order[0] != 2 and order[-1] == 8
+    z = p.features(task, short, noise=False)
+    assert z[2, 0] == pytest.approx(z[0, 0])  # D2 reads like a segment without a sign
+    assert p.legible(short)[2].tolist() == [True, False, False]  # floor only
+    assert p.legible(short)[8].tolist() == [True, False, True]  # C's sign, 12 rows
+    with pytest.raises(ValueError, match="class_rows_px must be"):
+        p.features(task, ProposerObservation(11, class_histogram=hist, class_names=names,
+                                             class_rows_px=rows[:, :2]))  # fmt: skip

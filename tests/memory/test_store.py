@@ -29,7 +29,7 @@ def fill(store: S.TaskMapStore, seed: int = 0, n: int = 6) -> None:
 
 
 def assert_same(a: S.TaskMaps, b: S.TaskMaps) -> None:
-    assert a.class_names == b.class_names and a.spec == b.spec
+    assert a.target_names == b.target_names and a.spec == b.spec
     for x, y in zip(
         (a.layers.weight, a.layers.mean_m, a.layers.cov_m2, a.layers.valid, a.layers.n_updates),
         (b.layers.weight, b.layers.mean_m, b.layers.cov_m2, b.layers.valid, b.layers.n_updates),
@@ -42,19 +42,19 @@ def test_saved_after_every_success_and_round_trips(tmp_path):
     path = tmp_path / "maps.json"
     store = S.TaskMapStore(SPEC, PARAMS, path)
     store.record_success("chair", np.array([1.0, 2.0, 0.5]), 0.8)
-    assert S.load_task_maps(path).class_names == ("chair",)
+    assert S.load_task_maps(path).target_names == ("chair",)
     fill(store)
     loaded = S.load_task_maps(path, SPEC)
     assert_same(loaded, store.snapshot())
     assert loaded.layers.weight.shape == (2, 4)
     reopened = S.TaskMapStore(SPEC, PARAMS, path)
-    assert reopened.class_names == ("chair", "door")
+    assert reopened.target_names == ("chair", "door")
     x = np.random.default_rng(1).uniform(0, 10, (50, 3))
     np.testing.assert_array_equal(reopened.log_density("door", x), store.log_density("door", x))
     assert np.all(store.log_density("sofa", x) == -np.inf)
-    means, w = store.targets("chair")
+    means, w = store.components("chair")
     assert means.shape[1] == 3 and np.all(np.diff(w) <= 0) and abs(w.sum() - 1) < 1e-6
-    assert store.targets("sofa")[0].shape == (0, 3)
+    assert store.components("sofa")[0].shape == (0, 3)
     doc = json.loads(path.read_text())
     assert doc["schema"] == S.SCHEMA and doc["schema_version"] == S.SCHEMA_VERSION
 
@@ -102,7 +102,7 @@ def test_process_killed_mid_save_keeps_previous_maps(tmp_path):
     leftovers = [p for p in tmp_path.iterdir() if p.name != "maps.json"]
     assert len(leftovers) == 1 and leftovers[0].name.endswith(".tmp")  # the interrupted write
     assert_same(S.load_task_maps(path), before)
-    assert S.TaskMapStore(SPEC, PARAMS, path).class_names == ("chair", "door")
+    assert S.TaskMapStore(SPEC, PARAMS, path).target_names == ("chair", "door")
 
 
 def _saved(tmp_path) -> Path:
@@ -126,7 +126,7 @@ def _resign(doc: dict) -> bytes:
         (lambda b: b"", "empty"),
         (lambda b: b"\x00\xff garbage", "not valid JSON"),
         (lambda b: b.replace(b'"n_updates": 3', b'"n_updates": 4', 1), "checksum mismatch"),
-        (lambda b: b.replace(b'"schema_version": 1', b'"schema_version": 7'), "newer"),
+        (lambda b: b.replace(b'"schema_version": 2', b'"schema_version": 7'), "newer"),
         (lambda b: b.replace(b'"get_jax.task_maps"', b'"other"'), "schema is 'other'"),
     ],
 )
@@ -152,7 +152,7 @@ def test_corrupt_files_fail_naming_file_and_problem(tmp_path, corrupt, match):
 def test_validation_on_load_even_with_a_valid_checksum(tmp_path, edit, match):
     path = _saved(tmp_path)
     doc = json.loads(path.read_text())
-    edit(doc["classes"])
+    edit(doc["targets"])
     path.write_bytes(_resign(doc))
     with pytest.raises(S.TaskMapFileError, match=match) as e:
         S.load_task_maps(path)
@@ -172,7 +172,7 @@ def test_empty_search_fades_and_saves(tmp_path):
     store.record_success("cup", np.array([5.0, 0.0, 0.0]), 1.0)
     mask = store.record_empty_search("cup", np.array([[0.2, 0.0, 0.0], [np.nan] * 3]), 1.0)
     assert mask.sum() == 1
-    _, w = S.load_task_maps(path).class_names, np.asarray(S.load_task_maps(path).layers.weight)
+    _, w = S.load_task_maps(path).target_names, np.asarray(S.load_task_maps(path).layers.weight)
     np.testing.assert_allclose(np.sort(w[0][w[0] > 0]), [0.5, 0.5], rtol=1e-6)
     assert not store.record_empty_search("sofa", np.zeros((1, 3)), 1.0).any()
 
@@ -185,7 +185,7 @@ def test_bad_inputs_are_refused(tmp_path):
         store.record_success("chair", np.array([0.0, 0.0]), 1.0)
     with pytest.raises(ValueError, match="size_m"):
         store.record_success("chair", np.zeros(3), -1.0)
-    with pytest.raises(ValueError, match="class_name"):
+    with pytest.raises(ValueError, match="target must be a non-empty string"):
         store.record_success("", np.zeros(3), 1.0)
     with pytest.raises(ValueError, match="non-finite"):
         store.log_density("chair", np.array([[np.inf, 0, 0]]))
@@ -212,3 +212,25 @@ def test_memory_config_group_instantiates(tmp_path):
     assert store.spec == G.GMMSpec(**cfg.memory.spec)
     store.record_success("chair", np.zeros(store.spec.dim), 0.5)
     assert (tmp_path / "from_cfg.json").exists()
+
+
+def test_a_version_1_file_loads_with_its_layers_kept_and_saves_as_version_2(tmp_path):
+    """Version 1 kept layers under "classes" (keyed by class name): they load under those names
+    (nothing lost), and the next save writes version 2 with "targets"."""
+    import hashlib
+    import json
+
+    path = _saved(tmp_path)
+    doc = json.loads(path.read_text())
+    body = {k: v for k, v in doc.items() if k != "sha256"}
+    body["schema_version"] = 1
+    body["classes"] = body.pop("targets")
+    canon = json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
+    path.write_text(json.dumps({**body, "sha256": hashlib.sha256(canon).hexdigest()}))
+    old = S.load_task_maps(path)
+    store = S.TaskMapStore(SPEC, PARAMS, path)
+    assert store.target_names == old.target_names and len(old.target_names) > 0
+    store.record_success("vehicle-3", np.zeros(3), 1.0)
+    new = json.loads(path.read_text())
+    assert new["schema_version"] == 2 and "classes" not in new
+    assert set(new["targets"]) == {*old.target_names, "vehicle-3"}

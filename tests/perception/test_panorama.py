@@ -472,3 +472,18 @@ def test_config_composes_and_builds():
     T_wc = np.asarray(pn.camera_pose_world(pc.camera, jnp.array([1.0, 2.0, 0.0]), np.pi / 2))
     np.testing.assert_allclose(T_wc[:3, 3], [1.0, 2.0, 0.6], atol=1e-6)
     np.testing.assert_allclose(T_wc[:3, 0], [0.0, 1.0, 0.0], atol=1e-6)  # camera x = heading
+
+
+def test_segment_class_rows_counts_the_rows_a_class_spans_per_segment():
+    """Against a direct NumPy count on a random mask (ids -1..K, K and -1 ignored)."""
+    spec = pn.PanoramaSpec(width_px=64, height_px=20, n_segments=11)
+    rng = np.random.default_rng(3)
+    k = 4
+    mask = rng.integers(-1, k + 1, size=(20, 64)).astype(np.int32)
+    mask[:, 5:9] = np.where(rng.random((20, 4)) < 0.9, -1, 2)
+    got = np.asarray(pn.segment_class_rows(spec, mask, k))
+    seg = np.asarray(pn.column_segments(spec))
+    want = np.array([[np.any(mask[:, seg == i] == c, axis=1).sum() for c in range(k)]
+                     for i in range(11)])  # fmt: skip
+    np.testing.assert_array_equal(got, want)
+    assert got.dtype == np.int32 and got.max() <= 20

@@ -252,12 +252,12 @@ def test_agent_on_bundle_kernels_decides_as_the_default(bundle, cfg, tmp_path):
             success_radius_m=float(ep.scene.spec.success_radius_m), kernels=kernels,
         )  # fmt: skip
         obs = ep.reset(0)
-        agent.reset(search_task(ep.info.task))
+        agent.reset(search_task(ep))
         cmds = []
         for _ in range(4):
             cmd = agent.act(obs)
             cmds.append(cmd)
-            obs = ep.step(cmd, llm=agent.last_llm)
+            obs = ep.step(cmd, model_calls=agent.last_model_calls)
         recs = [_untimed(r) for r in agent.records]
         return cmds, recs, agent
 

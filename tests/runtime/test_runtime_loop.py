@@ -90,14 +90,14 @@ def live():
     ep = build_episode(cfg, seed=0)
     agent = build_agent(cfg, ep, _store(cfg))
     obs = ep.reset(0)
-    task = search_task(ep.info.task)
+    task = search_task(ep)
     agent.reset(task)
     observations, commands = [], []
     for _ in range(N_STEPS):
         cmd = agent.act(obs)
         observations.append(obs)
         commands.append(cmd)
-        obs = ep.step(cmd, llm=agent.last_llm)
+        obs = ep.step(cmd, model_calls=agent.last_model_calls)
     observations.append(obs)  # one more, never decided on by the live agent
     return {"cfg": cfg, "ep": ep, "task": task, "obs": observations, "cmds": commands,
             "records": list(agent.records)}  # fmt: skip
@@ -285,7 +285,7 @@ def test_from_bundle_decides_as_the_in_process_runtime(tmp_path):
     bdir = B.export_bundle(cfg, tmp_path / "bundle", world, platforms=("cpu",))
     ep = build_episode(cfg, seed=0)
     obs = ep.reset(0)
-    task = search_task(ep.info.task)
+    task = search_task(ep)
     sync = {"synchronous": True}
     with (
         SearchRuntime.from_config(cfg, world, task, runtime=sync) as a,
@@ -296,7 +296,7 @@ def test_from_bundle_decides_as_the_in_process_runtime(tmp_path):
             ca = a.step(obs)
             cb = b.step(obs)
             assert cb.reason == ca.reason
-            obs = ep.step(ca, llm=a.agent.last_llm)
+            obs = ep.step(ca, model_calls=a.agent.last_model_calls)
         assert b.decisions == a.decisions
         assert b.agent.store.path is None  # the bundle is never written to
 

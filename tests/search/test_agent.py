@@ -19,21 +19,21 @@ def setup(fast_cfg):
 
 def _start(ep, agent):
     obs = ep.reset(0)
-    agent.reset(search_task(ep.info.task))
+    agent.reset(search_task(ep))
     return obs
 
 
 def test_stuck_robot_backs_off_and_avoids_the_direction(setup, monkeypatch):
     ep, agent = setup
     obs = _start(ep, agent)
-    obs = ep.step(agent.act(obs), llm=agent.last_llm)
+    obs = ep.step(agent.act(obs), model_calls=agent.last_model_calls)
     monkeypatch.setattr(agent.monitor, "update", lambda *a, **k: (False, True))
     cmd = agent.act(obs)
     assert agent.last_mode == RECOVERY and cmd.v_mps < 0 and cmd.trajectory_xy_m is None
     assert agent.n_recoveries == 1
     assert agent.maps.n_segments // 2 in agent.blocked
     monkeypatch.undo()
-    obs = ep.step(cmd, llm=agent.last_llm)
+    obs = ep.step(cmd, model_calls=agent.last_model_calls)
     agent.act(obs)  # next decision: not looping in recovery, the blocked segment is passed on
     assert agent.last_mode != RECOVERY
 
@@ -41,7 +41,7 @@ def test_stuck_robot_backs_off_and_avoids_the_direction(setup, monkeypatch):
 def test_blocked_robot_rebuilds_the_esdf(setup, monkeypatch):
     ep, agent = setup
     obs = _start(ep, agent)
-    obs = ep.step(agent.act(obs), llm=agent.last_llm)
+    obs = ep.step(agent.act(obs), model_calls=agent.last_model_calls)
     calls = []
     orig = agent.maps.rebuild_esdf
     monkeypatch.setattr(agent.maps, "rebuild_esdf", lambda xy: calls.append(xy) or orig(xy))
@@ -114,8 +114,13 @@ def test_a_loop_of_recoveries_on_the_target_approaches_it_from_another_side(setu
     assert agent.last_mode == "approach" and agent.records[-1]["approach"] == "via"
 
 
-def test_approaching_a_candidate_drops_the_strategys_committed_target(setup, monkeypatch):
-    ep, agent = setup
+def test_approaching_a_candidate_drops_the_strategys_committed_target(monkeypatch):
+    """With GET's addition approach_candidates the candidate rule comes first."""
+    from search_cfg import compose_search
+
+    cfg = compose_search(["method.additions.approach_candidates=true"])
+    ep = build_episode(cfg, seed=0)
+    agent = build_agent(cfg, ep, None)
     obs = _start(ep, agent)
     agent.strategy.committed_goal = obs.pose.position_m[:2] + np.array([6.0, 0.0])
     cand = obs.pose.position_m[:2] + np.array([0.0, 8.0])

@@ -112,21 +112,21 @@ def _agent_at_start(overrides):
     ep = build_episode(cfg, seed=0)
     agent = build_agent(cfg, ep, None)
     obs = ep.reset(0)
-    task = search_task(ep.info.task)
+    task = search_task(ep)
     agent.reset(task)
     return ep, agent, obs, task
 
 
 def _proposer_inputs(monkeypatch, agent) -> list:
     """The list the ``ProposerObservation`` of each of the agent's DoUT decisions is appended
-    to; the agent reasons instead of approaching candidates."""
+    to (GET's default: no candidate approach, DoUT decides)."""
     seen = []
     proposer = agent.strategy.reasoning.proposer
     orig = proposer.propose
     monkeypatch.setattr(
         proposer, "propose", lambda t, o, m, **k: seen.append(o) or orig(t, o, m, **k)
     )
-    monkeypatch.setattr(agent.strategy.candidates, "choose", lambda *a, **k: None)
+    assert agent.strategy.candidates is None
     return seen
 
 
@@ -134,7 +134,7 @@ def test_the_proposer_sees_the_objects_the_agent_checked(monkeypatch):
     """An unidentified detection of the target class close by is checked: the next DoUT
     decision's histogram moves its pixels to ``checked_<class>``; a far one is not checked
     (the searched ground is off here: the next test)."""
-    _, agent, obs, task = _agent_at_start(["method.mark_searched_m=0"])
+    _, agent, obs, task = _agent_at_start(["method.additions.mark_searched_m=0"])
     maps = agent.maps
     cls = task.target_class
     cid = maps.class_names.index(cls)
@@ -240,7 +240,7 @@ def test_shade_searched_darkens_only_the_searched_pixels_of_a_finer_image():
 def test_the_proposer_sees_the_ground_already_searched(monkeypatch):
     """With ``mark_searched_m`` the ground pixels around the robot's path move to the class
     ``searched`` (the target class's do not), and a VLM's image has them darkened."""
-    _, agent, obs, task = _agent_at_start(["method.mark_searched_m=6.0"])
+    _, agent, obs, task = _agent_at_start(["method.additions.mark_searched_m=6.0"])
     maps = agent.maps
     cid = maps.class_names.index(task.target_class)
     seen, images = _proposer_inputs(monkeypatch, agent), []

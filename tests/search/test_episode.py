@@ -57,7 +57,7 @@ def test_task_map_learnt_and_repeated_search_uses_it(two_episodes):
     out, summary, _ = two_episodes
     r0, r1 = summary["records"]
     maps = load_task_maps(out / "task_maps_seed0.json")
-    assert "vehicle" in maps.class_names
+    assert maps.target_names == (r0["task"],)  # one layer per search target
     layer = maps.layers
     valid = np.asarray(layer.valid)[0]
     means = np.asarray(layer.mean_m)[0][valid]
@@ -81,7 +81,7 @@ def test_target_identified_in_the_last_observation_is_recorded(tmp_path):
     r0 = summary["records"][0]
     assert r0["success"], r0
     maps = load_task_maps(tmp_path / "task_maps_seed0.json")
-    assert "vehicle" in maps.class_names
+    assert maps.target_names == (r0["task"],)  # one layer per search target
     means = np.asarray(maps.layers.mean_m)[0][np.asarray(maps.layers.valid)[0]]
     assert np.hypot(*(means[:, :2] - np.asarray(r0["target_xy_m"])).T).min() < 3.0
 

@@ -103,10 +103,34 @@ class StubReasoning:
                         llm=True, calls=1, record=rec)  # fmt: skip
 
 
+def gcfg(
+    experienced=True,
+    commit=2.5,
+    stall_decisions=3,
+    coverage_threshold=0.85,
+    stall_unchecked=True,
+    stall_no_progress=True,
+) -> GetConfig:
+    """A GetConfig with the nested groups set from flat test arguments."""
+    g = GetConfig()
+    return dataclasses.replace(
+        g,
+        experienced=dataclasses.replace(g.experienced, enabled=experienced),
+        coverage=dataclasses.replace(g.coverage, stall_decisions=stall_decisions,
+                                     threshold=coverage_threshold),
+        additions=dataclasses.replace(g.additions, commit_distance_m=commit,
+                                      stall_unchecked=stall_unchecked,
+                                      stall_no_progress=stall_no_progress),
+    )  # fmt: skip
+
+
+SHORT_WINDOW = (3.0, 2.0, 5.0, 30.0, 0.7)  # progress over 3 m instead of 40 m
+
+
 def store_with(tmp_path, points):
     s = TaskMapStore(GMMSpec(capacity=8), GMMParams(), tmp_path / "tm.json")
     for p in points:
-        s.record_success("vehicle", np.asarray(p, np.float64), 1.0)
+        s.record_success("vehicle-1", np.asarray(p, np.float64), 1.0)
     return s
 
 
@@ -122,7 +146,7 @@ def test_experienced_tour_follows_eq1_and_fades(tmp_path):
     maps = StubMaps()
     assert exp.plan(ctx(maps), allow_regions=False)
     assert exp.source == TASK_MAP
-    means, w = store.targets("vehicle")
+    means, w = store.components("vehicle-1")
     # reference: the Eq. (1) tour on the same distances
     all_pts = np.concatenate([[[0.0, 0.0]], means[:, :2]], 0)
     ref = experienced_tour(StubMotion().distance_matrix_m(all_pts), w / w.sum(), TSPConfig())
@@ -133,7 +157,7 @@ def test_experienced_tour_follows_eq1_and_fades(tmp_path):
     # reaching the first target without finding anything fades that component
     d = exp.decide(ctx(maps, xy=first.goal_xy_m))
     assert exp.searched[0]
-    means2, w2 = store.targets("vehicle")
+    means2, w2 = store.components("vehicle-1")
     w_after = dict(zip(map(tuple, np.round(means2[:, :2], 3)), w2, strict=True))
     key = tuple(np.round(first.goal_xy_m, 3))
     assert w_after.get(key, 0.0) < w_before[key]
@@ -171,8 +195,7 @@ def test_get_switches_experienced_then_reasoning(tmp_path):
 
 def test_reasoning_commits_to_its_local_target():
     reasoning = StubReasoning([(10.0, 0.0), (20.0, 0.0)])
-    g = GetStrategy(GetConfig(experienced=False, commit_distance_m=2.5), reasoning, None,
-                    CoverageSearch())  # fmt: skip
+    g = GetStrategy(gcfg(experienced=False, commit=2.5), reasoning, None, CoverageSearch())
     maps = StubMaps()
     g.reset(TASK, maps)
     d0 = g.decide(ctx(maps))
@@ -183,27 +206,34 @@ def test_reasoning_commits_to_its_local_target():
 
 
 def test_an_approach_drops_the_committed_local_target():
-    """After the agent's own motion (an approach to a candidate) the committed local target lies
-    behind the robot: the next cycle asks the model again instead of driving back to it."""
-    for recommit, calls in ((True, 2), (False, 1)):
-        reasoning = StubReasoning([(10.0, 0.0), (30.0, 20.0)])
-        cfg = GetConfig(experienced=False, commit_distance_m=1.0, recommit_after_interrupt=recommit)
-        g = GetStrategy(cfg, reasoning, None, CoverageSearch())
-        maps = StubMaps()
-        g.reset(TASK, maps)
-        g.decide(ctx(maps))
-        g.on_interrupted("approach")  # the robot drove to a candidate at (25, 20) ...
-        d = g.decide(ctx(maps, xy=(25.0, 20.0)))
-        assert reasoning.calls == calls
-        want = (30.0, 20.0) if recommit else (10.0, 0.0)  # ... not back to (10, 0)
-        assert np.allclose(d.goal_xy_m, want)
+    """After the agent's own motion (the identified target, a recovery) the committed local
+    target lies behind the robot: the next cycle asks the model again instead of driving back."""
+    reasoning = StubReasoning([(10.0, 0.0), (30.0, 20.0)])
+    g = GetStrategy(gcfg(experienced=False, commit=1.0), reasoning, None, CoverageSearch())
+    maps = StubMaps()
+    g.reset(TASK, maps)
+    g.decide(ctx(maps))
+    g.on_interrupted("recovery")  # the robot backed off and turned at (25, 20) ...
+    d = g.decide(ctx(maps, xy=(25.0, 20.0)))
+    assert reasoning.calls == 2 and np.allclose(d.goal_xy_m, (30.0, 20.0))  # ... not (10, 0)
+
+
+def test_every_goal_names_its_source():
+    """Records say which mode or addition chose the goal (the shares the issue reports)."""
+    reasoning = StubReasoning([(10.0, 0.0), None, None, None])
+    g = GetStrategy(gcfg(experienced=False, commit=2.5, stall_decisions=3, stall_unchecked=False),
+                    reasoning, None, CoverageSearch(min_area_m2=1.0))  # fmt: skip
+    maps = StubMaps()
+    g.reset(TASK, maps)
+    srcs = [g.decide(ctx(maps, xy=xy)).record["goal_source"]
+            for xy in ((0.0, 0.0), (3.0, 0.0), (9.0, 0.0), (9.0, 0.0), (9.0, 0.0))]  # fmt: skip
+    assert srcs == ["dout", "dout_committed", "dout", "dout", "coverage:stall:no_local_target"]
 
 
 def test_stall_triggers_coverage_then_back_to_reasoning():
     reasoning = StubReasoning([None] * 3 + [(1.0, 0.0)] * 5)
     cov = CoverageSearch(TSPConfig(), visit_radius_m=2.0, min_area_m2=1.0)
-    g = GetStrategy(GetConfig(experienced=False, stall_decisions=3, commit_distance_m=0.0),
-                    reasoning, None, cov)  # fmt: skip
+    g = GetStrategy(gcfg(experienced=False, stall_decisions=3, commit=0.0), reasoning, None, cov)
     maps = StubMaps()
     g.reset(TASK, maps)
     modes = [g.decide(ctx(maps)).mode for _ in range(3)]
@@ -217,11 +247,11 @@ def test_stall_triggers_coverage_then_back_to_reasoning():
 def test_no_progress_stall_and_explored_threshold_trigger_coverage():
     """Reading progress per metre driven: 1 m²/m over a 3 m window is wandering (< 2 m²/m);
     5 m²/m is exploring, however many decisions it takes."""
-    cfg = GetConfig(experienced=False, commit_distance_m=0.0, stall_window_m=3.0,
-                    stall_min_gain_m2_per_m=2.0)  # fmt: skip
+    cfg = gcfg(experienced=False, commit=0.0)
     for gain_m2_per_m, stalls in ((1.0, True), (5.0, False)):
         reasoning = StubReasoning([(1.0, 0.0)] * 20)
         g = GetStrategy(cfg, reasoning, None, CoverageSearch(min_area_m2=1.0))
+        g.progress_params = SHORT_WINDOW
         maps = StubMaps()
         g.reset(TASK, maps)
         modes = []
@@ -236,7 +266,7 @@ def test_no_progress_stall_and_explored_threshold_trigger_coverage():
         else:
             assert modes == [REASONING] * 5 and g.coverage.n_tours == 0
             assert g.progress.gain_rate_m2_per_m() == 5.0
-    g2 = GetStrategy(GetConfig(experienced=False, coverage_threshold=0.5), StubReasoning([]), None,
+    g2 = GetStrategy(gcfg(experienced=False, coverage_threshold=0.5), StubReasoning([]), None,
                      CoverageSearch(min_area_m2=1.0))  # fmt: skip
     maps2 = StubMaps(explored_fraction=0.9)
     g2.reset(TASK, maps2)
@@ -250,7 +280,7 @@ def test_a_region_given_up_is_left_out_of_every_later_tour():
     tour ends, the region given up (no path there) is left out of the next one, so with the
     other region reached no tour is left to plan and reasoning goes on; a new episode forgets
     what was given up."""
-    g = GetStrategy(GetConfig(experienced=False, coverage_threshold=0.5), StubReasoning([]), None,
+    g = GetStrategy(gcfg(experienced=False, coverage_threshold=0.5), StubReasoning([]), None,
                     CoverageSearch(min_area_m2=1.0, visit_radius_m=2.0))  # fmt: skip
     maps = StubMaps(explored_fraction=0.9)
     g.reset(TASK, maps)
@@ -288,12 +318,12 @@ def test_after_a_stalls_coverage_leg_reasoning_decides_afresh():
     """The stalled decision's local target is not taken: once the leg ends, the next reasoning
     cycle asks the model again instead of driving back to where the robot stalled (which
     stalled again: buildings seed 1 went back and forth for its last 150 s)."""
-    cfg = GetConfig(experienced=False, commit_distance_m=2.5, stall_window_m=3.0,
-                    stall_min_gain_m2_per_m=2.0, stall_unchecked_goal=False)  # fmt: skip
+    cfg = gcfg(experienced=False, commit=2.5, stall_unchecked=False)
     goals = [(float(i) + 2.0, 0.0) for i in range(10)]
     reasoning = StubReasoning(goals)
     cov = CoverageSearch(visit_radius_m=2.0, min_area_m2=1.0)
     g = GetStrategy(cfg, reasoning, None, cov)
+    g.progress_params = SHORT_WINDOW
     maps = StubMaps()
     g.reset(TASK, maps)
     i, d = 0, None
@@ -316,7 +346,7 @@ def test_stall_goes_first_to_an_unchecked_object_of_the_target_class():
     unchecked_visit_m) reasoning goes on, and with none left the coverage leg follows."""
     R = lambda x, y: oq.Region(7, (x, y), 40, 1.6)  # noqa: E731
     maps = StubMaps(regions=[R(5.0, 0.0), R(30.0, 0.0), R(0.0, 45.0), R(70.0, 0.0)])
-    cfg = GetConfig(experienced=False, stall_decisions=1, commit_distance_m=0.0)
+    cfg = gcfg(experienced=False, stall_decisions=1, commit=0.0)
     g = GetStrategy(cfg, StubReasoning([None] * 4), None, CoverageSearch(min_area_m2=1.0))
     g.reset(TASK, maps)
     g.observe(ctx(maps, xy=(0.0, 40.0)))  # the path passed (0, 40): region (0, 45) was seen
@@ -331,79 +361,3 @@ def test_stall_goes_first_to_an_unchecked_object_of_the_target_class():
     d = g.decide(dataclasses.replace(c0, pose_xy_yaw=np.array([63.0, 0.0, 0.0])))
     assert d.mode == COVERAGE and g.coverage.trigger == "stall:no_local_target"
     assert g.unchecked_goals[0].tolist() == [70.0, 0.0] and len(g.unchecked_goals) == 1
-
-
-class SignMaps(StubMaps):
-    """Building-sign regions per class (min_cells filters the small, noisy ones)."""
-
-    class_names = ("door", "sign_building_A", "sign_building_C", "wall")
-
-    def __init__(self, signs):
-        super().__init__()
-        self.signs = signs  # class -> [(centroid, n_cells)]
-
-    def labelled_regions(self, cls, min_cells=4):
-        return [
-            types.SimpleNamespace(centroid_xy_m=c, n_cells=n)
-            for c, n in self.signs.get(cls, [])
-            if n >= min_cells
-        ]
-
-
-def test_get_skips_candidates_nearest_to_another_buildings_sign():
-    cfg = GetConfig(candidate_context_pattern="sign_building_{instance_prefix}")
-    s = GetStrategy(cfg, None, None, CoverageSearch(TSPConfig()), None)
-    s.reset(SearchTask(target_class="door", instance_name="A-105", size_m=8.0), SignMaps({}))
-    maps = SignMaps({
-        "sign_building_A": [((0.0, 0.0), 30)],
-        "sign_building_C": [((100.0, 0.0), 30), ((20.0, 0.0), 3)],  # 3 cells: noise
-    })  # fmt: skip
-    c = ctx(maps)
-    assert s.accept_candidate(c, np.array([15.0, 0.0]))  # nearest big sign is A's
-    assert not s.accept_candidate(c, np.array([85.0, 0.0]))  # nearest is C's
-    assert s.accept_candidate(c, np.array([500.0, 0.0]))  # no sign within the radius
-    off = GetStrategy(GetConfig(), None, None, CoverageSearch(TSPConfig()), None)
-    off.reset(SearchTask(target_class="door", instance_name="A-105", size_m=8.0), maps)
-    assert off.accept_candidate(c, np.array([85.0, 0.0]))  # pattern "" switches it off
-
-
-def test_get_drives_to_the_targets_own_context_region_once_mapped():
-    cfg = GetConfig(candidate_context_pattern="sign_building_{instance_prefix}", reasoning=True)
-    reasoning = StubReasoning([(1.0, 1.0)] * 5)
-    s = GetStrategy(cfg, reasoning, None, CoverageSearch(TSPConfig()), None)
-    task = SearchTask(target_class="door", instance_name="A-105", size_m=8.0)
-    s.reset(task, SignMaps({}))
-    s.experienced_done = True
-    c0 = ctx(SignMaps({}))
-    c0 = dataclasses.replace(c0, task=task)
-    assert s.decide(c0).record.get("context_goal") is None  # nothing mapped: DoUT decides
-    maps = SignMaps({"sign_building_A": [((60.0, 0.0), 5)], "sign_building_C": [((5.0, 0), 30)]})
-    d = s.decide(dataclasses.replace(ctx(maps), task=task))
-    assert d.mode == REASONING and not d.llm and np.allclose(d.goal_xy_m, [60.0, 0.0])
-    calls = reasoning.calls
-    d = s.decide(dataclasses.replace(ctx(maps, xy=(55.0, 0.0)), task=task))  # reached
-    assert d.record.get("context_goal") is None and reasoning.calls == calls + 1
-    d = s.decide(dataclasses.replace(ctx(maps, xy=(0.0, 0.0)), task=task))
-    assert d.record.get("context_goal") is None  # a reached region is not a goal again
-
-
-def test_get_lists_segments_pointing_into_another_buildings_context_last():
-    from get_jax.planning.local_target import LocalTargetParams
-
-    cfg = GetConfig(candidate_context_pattern="sign_building_{instance_prefix}", context_goal=False)
-    reasoning = StubReasoning([(1.0, 1.0)] * 3)
-    reasoning.local_target = types.SimpleNamespace(params=LocalTargetParams())  # d* = 6 m
-    seen = []
-    decide = reasoning.decide
-    reasoning.decide = lambda c: (seen.append(c.blocked_segments), decide(c))[1]
-    s = GetStrategy(cfg, reasoning, None, CoverageSearch(TSPConfig()), None)
-    task = SearchTask(target_class="door", instance_name="A-105", size_m=8.0)
-    signs = {"sign_building_A": [((-30.0, 0.0), 30)], "sign_building_C": [((30.0, 0.0), 30)]}
-    maps = SignMaps(signs)
-    yaw = np.linspace(-np.pi, np.pi, 11, endpoint=False) + np.pi / 11
-    maps.segments = types.SimpleNamespace(segment_yaw_rad=yaw)
-    s.reset(task, maps)
-    s.experienced_done = True
-    d = s.decide(dataclasses.replace(ctx(maps), task=task))
-    east = {i for i, th in enumerate(yaw) if np.cos(th) > 0.05}
-    assert seen[-1] == frozenset(d.record["context_demoted"]) == frozenset(east)

@@ -40,7 +40,7 @@ def test_reset_and_step_types(small_scene):
     assert obs1.time_s == pytest.approx(2.4365)
     # the first command only takes over after the decision latency: no motion yet
     np.testing.assert_allclose(obs1.pose.as_se2(), obs.pose.as_se2())
-    obs2 = ep.step(Command(time_s=obs1.time_s, v_mps=0.0), llm=False)
+    obs2 = ep.step(Command(time_s=obs1.time_s, v_mps=0.0), model_calls=0)
     assert obs2.time_s == pytest.approx(2.4365 + 1.8655)
     assert ep.info.path_length_m > 0.5 or ep.info.collisions > 0  # the robot moved meanwhile
 
@@ -164,7 +164,10 @@ def test_bad_starts_and_tasks(small_scene):
 def test_latency_model():
     lat = LatencySpec()
     assert lat.cycle_ms() == pytest.approx(1850 + 6.9 + 43 + 528 + 8.6)
-    assert lat.cycle_ms(llm=False) == pytest.approx(1850 + 6.9 + 8.6)
+    assert lat.cycle_ms(model_calls=0) == pytest.approx(1850 + 6.9 + 8.6)
+    assert lat.cycle_ms(model_calls=4) == pytest.approx(1850 + 6.9 + 4 * (43 + 528) + 8.6)  # DoT
+    with pytest.raises(ValueError, match="model_calls"):
+        lat.cycle_ms(model_calls=-1)
     j = LatencySpec(jitter_fraction=0.2)
     vals = [j.cycle_ms(rng=np.random.default_rng(k)) for k in range(20)]
     assert min(vals) >= 0.8 * 2436.5 and max(vals) <= 1.2 * 2436.5 and np.std(vals) > 0

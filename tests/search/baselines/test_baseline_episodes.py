@@ -72,7 +72,7 @@ def test_short_episode_of_each_baseline():
         agent.reset(SearchTask(target_class=t.class_name, instance_name=t.instance_name))
         n = 0
         while not ep.info.done and n < 60:
-            obs = ep.step(agent.act(obs), llm=agent.last_llm)
+            obs = ep.step(agent.act(obs), model_calls=agent.last_model_calls)
             n += 1
         info = ep.info
         assert info.done, method
