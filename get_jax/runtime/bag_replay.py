@@ -2,11 +2,12 @@
 
 **Recording** (:func:`record_episode_bag`). A simulated episode (anything with the simulator's
 ``Episode`` interface: ``step(command, model_calls=...) -> Observation`` and ``info.done``)
-runs through a *synchronous* :class:`~get_jax.runtime.loop.SearchRuntime`. Every observation is written with
-:mod:`~get_jax.runtime.rosbag_io` (PointCloud2, Image, Odometry, detections) as the simulator
-gave it, and handed to the runtime in the form the bag gives it back (:func:`bag_observation`:
-one write-read round trip; a second one would not be a no-op, since the quaternion round trip of
-the yaw can move it by one ulp). The decisions (:func:`~get_jax.runtime.loop.decision_summary`:
+runs through a *synchronous* :class:`~get_jax.runtime.loop.SearchRuntime`. Every observation
+is written with :mod:`~get_jax.runtime.rosbag_io` (PointCloud2, Image, Odometry, detections) as
+the simulator gave it, and handed to the runtime in the form the bag gives it back
+(:func:`bag_observation`: one write-read round trip; a second one would not be a no-op, since
+the quaternion round trip of the yaw can move it by one ulp). The decisions
+(:func:`~get_jax.runtime.loop.decision_summary`:
 goal, mode, ranking D*, plan, the full command) go to a JSONL file beside the bag
 (``<bag>.decisions.jsonl``), the task and any caller metadata to ``<bag>.meta.json``.
 :func:`record_sim_episode` does all of it from a main-job config (it imports the simulator,
