@@ -43,3 +43,7 @@ run:
   record_sequence: true  # the decisions' inputs as a dout.sequence .npz per episode
   task_map_path: null  # null: <output_dir>/task_maps.json (memory.path is for the main job)
   progress_every: 10  # progress line every this many decisions
+  # every DoUT decision's record gets the oracle's ranking at its pose (get_jax.sim.oracle, the
+  # simulator's ground truth) and the Kendall tau of D and D* to it: the proposer ladder's
+  # diagnostic, never an input to a decision
+  oracle_tau: true

@@ -4,8 +4,11 @@ search settings)."""
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
 
 class TraceCounter:
@@ -33,3 +36,15 @@ FAST_SEARCH_OVERRIDES = (
     "sensor.camera.height_px=180",
     "run.png=false",
 )
+
+
+def compose_search(overrides: Sequence[str] = (), fast: bool = True) -> dict:
+    """The main job's config (``configs/config.yaml``) composed with ``overrides`` (after
+    :data:`FAST_SEARCH_OVERRIDES` when ``fast``), resolved to a plain dict."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    base = list(FAST_SEARCH_OVERRIDES) if fast else []
+    with initialize_config_dir(config_dir=str(CONFIGS), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=base + list(overrides))
+    return OmegaConf.to_container(cfg, resolve=True)

@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from get_jax.dout.metrics import kendall_tau
 from get_jax.io import atomic_write_bytes, atomic_write_text
 from get_jax.memory.store import TaskMapStore
 from get_jax.search.agent import SearchAgent
@@ -47,6 +48,7 @@ from get_jax.sim.camera import CameraSpec
 from get_jax.sim.detector import DetectorSpec
 from get_jax.sim.episode import Episode, LatencySpec
 from get_jax.sim.lidar import LidarSpec
+from get_jax.sim.oracle import OracleProposer
 from get_jax.sim.robot import RobotSpec
 from get_jax.sim.scene import generate
 from get_jax.sim.scene_spec import SceneSpec
@@ -111,16 +113,33 @@ def build_agent(
     )  # fmt: skip
 
 
-def seed_proposer(cfg: Mapping[str, Any], seed: int, proposer: Any) -> Any:
-    """A fresh simulated proposer per world seed (its RNG from ``proposer.seed`` and the world
-    seed), so an episode's result depends on its seed, not on the seeds run before it in the same
-    job. Its in-context learning still carries across the episodes of one seed. Other kinds (a
-    real model, a cassette) are kept as built."""
+SEEDED_KINDS = ("simulated", "random")  # proposers whose randomness is re-seeded per world
+
+
+def seed_proposer(cfg: Mapping[str, Any], seed: int, proposer: Any, episode: Episode) -> Any:
+    """The proposer of one world: a fresh simulated (or random) proposer per world seed (its RNG
+    from ``proposer.seed`` and the world seed), so an episode's result depends on its seed, not
+    on the seeds run before it in the same job (the simulated one's in-context learning still
+    carries across the episodes of one seed); the oracle (:mod:`get_jax.sim.oracle`, an upper
+    bound) on this world's ground truth. Other kinds (a real model, a cassette) are kept."""
     pcfg = dict(cfg["proposer"])
-    if pcfg.get("kind") != "simulated":
+    kind = pcfg.get("kind")
+    if kind == "oracle":
+        return OracleProposer(episode)
+    if kind not in SEEDED_KINDS:
         return proposer
     pcfg["seed"] = int(pcfg.get("seed", 0)) * 1_000_003 + int(seed)
     return make_proposer_checked({**cfg, "proposer": pcfg})
+
+
+def oracle_agreement(oracle: OracleProposer, record: dict[str, Any], n: int) -> dict[str, Any]:
+    """Kendall's tau of a DoUT decision's lists to the oracle's ranking at the same pose: the
+    Proposer's D (None where it gave none) and the Evaluator's D*."""
+    ref = oracle.ranking(n)
+    dout = record["dout"]
+    d = dout.get("propositions")
+    return {"ranking": ref, "tau_proposer": None if d is None else kendall_tau(d, ref),
+            "tau_ranked": kendall_tau(dout["ranking"], ref)}  # fmt: skip
 
 
 def search_task(episode: Episode) -> SearchTask:
@@ -147,9 +166,12 @@ def run_episode(
     progress_every: int = 10,
     label: str = "",
     draw_seed: int | None = None,
+    oracle: OracleProposer | None = None,
 ) -> dict[str, Any]:
     """One episode: reset, ``act``/``step`` until done, then the metrics record (a dict).
-    ``draw_seed`` (default ``seed``) draws the task and start when they are not given."""
+    ``draw_seed`` (default ``seed``) draws the task and start when they are not given. With
+    ``oracle`` every DoUT decision's record gets the oracle's ranking at its pose and the
+    Kendall tau of D and D* to it (``oracle``; the ladder's diagnostic, never an input)."""
     obs = episode.reset(seed if draw_seed is None else int(draw_seed), task=task, start=start)
     info = episode.info
     agent.reset(search_task(episode))
@@ -160,6 +182,9 @@ def run_episode(
     n = 0
     while not info.done and n < agent.config.max_decisions:
         cmd = agent.act(obs)
+        if oracle is not None and "dout" in agent.records[-1]:
+            rec = agent.records[-1]
+            rec["oracle"] = oracle_agreement(oracle, rec, agent.maps.n_segments)
         t_prev = obs.time_s
         obs = episode.step(cmd, model_calls=agent.last_model_calls)
         mode_time[agent.last_mode] = mode_time.get(agent.last_mode, 0.0) + (obs.time_s - t_prev)
@@ -356,7 +381,7 @@ def run_from_config(
     run = dict(cfg.get("run") or {})
     method = dict(cfg["method"]).get("name", "get")
     proposer = None
-    if uses_proposer(cfg):
+    if uses_proposer(cfg) and dict(cfg["proposer"]).get("kind") != "oracle":
         proposer = make_proposer_checked(cfg)  # fails here, not mid-episode, without a key
     seeds = list(run.get("seeds") or [0])
     n_eps = int(run.get("episodes", 1))
@@ -370,8 +395,11 @@ def run_from_config(
     jsonl = out / "episodes.jsonl"
     for seed in seeds:
         episode = build_episode(cfg, int(seed))
-        if proposer is not None:
-            proposer = seed_proposer(cfg, int(seed), proposer)
+        if uses_proposer(cfg):
+            proposer = seed_proposer(cfg, int(seed), proposer, episode)
+        oracle = (
+            OracleProposer(episode) if run.get("oracle_tau", True) and uses_proposer(cfg) else None
+        )
         tm_path = run.get("task_map_path") or out / f"task_maps_seed{seed}.json"
         mcfg = dict(cfg["memory"])
         store = TaskMapStore.from_config({**mcfg, "path": str(tm_path)})
@@ -385,7 +413,7 @@ def run_from_config(
             draw = int(seed) + CHANGED_TASK_SEED_STRIDE * k if change_task else int(seed)
             rec = run_episode(
                 episode, agent, int(seed), task, start, progress,
-                int(run.get("progress_every", 10)), label, draw_seed=draw,
+                int(run.get("progress_every", 10)), label, draw_seed=draw, oracle=oracle,
             )  # fmt: skip
             rec["episode"] = k
             rec["scene"] = cfg["scene"]["scene"]

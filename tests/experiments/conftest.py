@@ -11,8 +11,8 @@
 - ``learning``: an ``experiments/dout_learning.py`` folder (4 tasks x 3 decisions);
 - ``rescore``: ``experiments/rescore.py`` over the GET runs' recorded decisions (200 weights).
 
-Episodes run on the small scene with fast sensors (tests/search/search_cfg.py) and a short time
-budget, in this process: about 30-60 s on the 2-core machine, compile included.
+Episodes run on the small scene with fast sensors (``get_jax.testing.FAST_SEARCH_OVERRIDES``)
+and a short time budget, in this process: about 30-60 s on the 2-core machine, compile included.
 """
 
 from __future__ import annotations

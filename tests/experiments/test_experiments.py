@@ -18,8 +18,9 @@ from omegaconf import OmegaConf
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIGS = ROOT / "configs"
-sys.path.insert(0, str(ROOT / "tests" / "search"))
-from search_cfg import FAST  # noqa: E402
+from get_jax.testing import FAST_SEARCH_OVERRIDES  # noqa: E402
+
+FAST = list(FAST_SEARCH_OVERRIDES)
 
 pytestmark = pytest.mark.filterwarnings("ignore:(?s).*validated against ConfigStore schema")
 

@@ -26,8 +26,7 @@ from get_jax.perception import panorama as pano
 from get_jax.runtime import bundle as B
 
 ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / "tests" / "search"))
-from search_cfg import compose_search  # noqa: E402
+from get_jax.testing import compose_search  # noqa: E402
 
 # two point buckets and two octomap buckets keep the export and the compiles small
 SMALL = ["search.map.point_buckets=[4096,8192]", "octomap.spec.buckets=[4096,16384]"]

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import pytest
-from search_cfg import compose_search
+
+from get_jax.testing import compose_search
 
 
 @pytest.fixture(scope="module")

@@ -116,7 +116,7 @@ def test_a_loop_of_recoveries_on_the_target_approaches_it_from_another_side(setu
 
 def test_approaching_a_candidate_drops_the_strategys_committed_target(monkeypatch):
     """With GET's addition approach_candidates the candidate rule comes first."""
-    from search_cfg import compose_search
+    from get_jax.testing import compose_search
 
     cfg = compose_search(["method.additions.approach_candidates=true"])
     ep = build_episode(cfg, seed=0)

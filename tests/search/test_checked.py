@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from search_cfg import compose_search
 
 from get_jax.perception import panorama as pano
 from get_jax.search import checked as ck
 from get_jax.search import reasoning as reasoning_mod
 from get_jax.sim.runner import build_agent, build_episode, search_task
+from get_jax.testing import compose_search
 from get_jax.types import Detection
 
 W, H = 220, 20

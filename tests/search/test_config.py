@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import pytest
-from search_cfg import compose_search
 
 from get_jax.dout.openai_client import ProposerConfigError
 from get_jax.sim.runner import run_from_config
+from get_jax.testing import compose_search
 
 
 def test_default_config_composes():

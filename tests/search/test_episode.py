@@ -6,11 +6,11 @@ import json
 
 import numpy as np
 import pytest
-from search_cfg import compose_search
 
 from get_jax.dout.sequence import DecisionSequence
 from get_jax.memory.store import load_task_maps
 from get_jax.sim.runner import run_from_config
+from get_jax.testing import compose_search
 
 
 @pytest.fixture(scope="module")
