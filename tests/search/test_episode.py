@@ -115,11 +115,12 @@ def test_changed_task_refuses_a_fixed_task(tmp_path):
 
 def test_the_simulated_proposer_is_seeded_per_world():
     """An episode's draws depend on its world seed, not on the seeds run before it."""
-    from get_jax.sim.runner import make_proposer_checked, seed_proposer
+    from get_jax.search.factory import make_proposer_checked
+    from get_jax.sim.runner import seed_proposer
 
     cfg = compose_search()
     p0 = make_proposer_checked(cfg)
     p0.rng.random(100)  # an earlier world used it
-    a, b, c = (seed_proposer(cfg, s, p0) for s in (1, 1, 2))
+    a, b, c = (seed_proposer(cfg, s, p0, None) for s in (1, 1, 2))
     assert a is not p0 and b is not p0
     assert a.rng.random(4).tolist() == b.rng.random(4).tolist() != c.rng.random(4).tolist()
