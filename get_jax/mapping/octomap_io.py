@@ -4,46 +4,86 @@ File layout (little-endian)::
 
     b"GJOCTOMAP\\n"            magic
     uint32 version            FORMAT_VERSION
-    uint64 header_len         then the UTF-8 JSON header (spec, params, array table)
+    uint64 header_len         then the UTF-8 JSON header (spec, params, array table, nbytes)
     raw arrays                index, the used pool slots only, the free-slot stack, scalars
     uint32 crc32              over everything before it
 
 Only pool slots in use are stored; free slots are canonical (NaN log-odds, zero classes, as
-the insert leaves them), so a load rebuilds the state bit for bit. The write is atomic
-(:func:`get_jax.io.atomic_write_bytes`): a failed save leaves the previous file intact. A
-truncated, corrupt or foreign file raises :class:`OctoMapFileError` naming the file.
+the insert leaves them), so a load rebuilds the state bit for bit.
+
+**Loading never returns a corrupted map.** :func:`load` / :func:`decode_map` raise
+:class:`OctoMapFileError`, naming the file and what is wrong, for a missing, truncated, corrupt
+(checksum) or foreign file, another format version, and for a header that contradicts itself or
+the payload even when the checksum is valid (a file written by other code, or edited): the header
+must be JSON with exactly ``spec``, ``params``, ``arrays`` and ``nbytes``; ``spec`` and ``params``
+must build :class:`OctoMapSpec` / :class:`OctoMapParams` with values of the right types; the
+array table must list each array once with the dtype and shape the spec implies (``index``:
+``spec.n_blocks``; ``log_odds``, ``class_logodds``, ``block_key``: one row per entry of
+``used_slots``; ``free_slots``: ``capacity_blocks``; scalars: ``()``), stored back to back from
+offset 0 and filling ``nbytes`` = the payload exactly. The arrays must then agree with each other:
+``used_slots`` strictly increasing slot numbers below ``capacity_blocks``; every used slot's
+``block_key`` a block of the index that points back to it, and no other index entry >= 0; index
+entries otherwise ``UNKNOWN_BLOCK`` or ``PRUNED_BLOCK``; ``n_free`` = ``capacity_blocks`` - the
+used slots, and ``free_slots[:n_free]`` exactly the slots not used; ``n_scans`` >= 0. The error
+text names the field, e.g. ``map.gjo: inconsistent header: arrays[log_odds].shape: [12, 512],
+want [458, 512] (one row per used slot)`` or ``map.gjo: inconsistent arrays: n_free: 7, want
+capacity 2048 - 458 used = 1590``.
+
+**Saving** is atomic (:func:`get_jax.io.atomic_write_bytes`: temporary file, fsync, rename): a
+failed or killed save leaves the previous file intact, and the temporary file a killed save
+leaves behind is removed by the next save to the same path (``get_jax.io`` docstring).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import struct
 import zlib
 from pathlib import Path
+from typing import Any
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 from get_jax.io import atomic_write_bytes
-from get_jax.mapping.octomap import OctoMapParams, OctoMapSpec, OctoMapState
+from get_jax.mapping.octomap import (
+    BLOCK_VOXELS,
+    PRUNED_BLOCK,
+    UNKNOWN_BLOCK,
+    OctoMapParams,
+    OctoMapSpec,
+    OctoMapState,
+    init_state,
+)
 
 MAGIC = b"GJOCTOMAP\n"
 FORMAT_VERSION = 1
 
+_SLOT_ARRAYS = ("log_odds", "class_logodds", "block_key")  # stored for the used slots only
+_ARRAYS = (
+    "index",
+    "used_slots",
+    *_SLOT_ARRAYS,
+    "free_slots",
+    "n_free",
+    "error",
+    "n_scans",
+    "pruned_log_odds",
+)
+_TUPLES = {"origin_m", "extent_m", "window_blocks", "buckets"}
+
 
 class OctoMapFileError(ValueError):
-    """An octomap file is unreadable: truncated, corrupt, foreign or of another version."""
+    """An octomap file is unreadable: missing, truncated, corrupt, foreign, of another version,
+    or with a header that contradicts itself or its payload."""
 
 
 def _spec_to_json(spec: OctoMapSpec) -> dict:
     return {f.name: getattr(spec, f.name) for f in dataclasses.fields(spec)}
-
-
-def _spec_from_json(d: dict) -> OctoMapSpec:
-    tuples = {"origin_m", "extent_m", "window_blocks", "buckets"}
-    return OctoMapSpec(**{k: tuple(v) if k in tuples else v for k, v in d.items()})
 
 
 def encode_map(spec: OctoMapSpec, params: OctoMapParams, state: OctoMapState) -> bytes:
@@ -81,8 +121,182 @@ def encode_map(spec: OctoMapSpec, params: OctoMapParams, state: OctoMapState) ->
 def save(
     path: str | os.PathLike[str], spec: OctoMapSpec, params: OctoMapParams, state: OctoMapState
 ) -> Path:
-    """Write the map to ``path`` atomically (temporary file, fsync, rename)."""
+    """Write the map to ``path`` atomically (temporary file, fsync, rename; module docstring)."""
     return atomic_write_bytes(path, encode_map(spec, params, state))
+
+
+class _Bad(Exception):
+    """An inconsistency: the field, why, and whether the header or the arrays' values."""
+
+    def __init__(self, field: str, why: str, what: str = "header") -> None:
+        super().__init__(field, why)
+        self.field, self.why, self.what = field, why, what
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_number(v: Any) -> bool:
+    return (_is_int(v) or isinstance(v, float)) and math.isfinite(v)
+
+
+def _check_value(field: str, value: Any, default: Any) -> Any:
+    """``value`` converted like the dataclass default ``default`` (JSON lists -> tuples)."""
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise _Bad(field, f"{value!r} is not a boolean")
+        return value
+    if isinstance(default, int):
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        if not _is_int(value):
+            raise _Bad(field, f"{value!r} is not an integer")
+        return value
+    if isinstance(default, float):
+        if not _is_number(value):
+            raise _Bad(field, f"{value!r} is not a finite number")
+        return float(value)
+    if isinstance(default, tuple):
+        if not isinstance(value, list) or not value:
+            raise _Bad(field, f"{value!r} is not a non-empty list")
+        if field != "spec.buckets" and len(value) != len(default):
+            raise _Bad(field, f"has {len(value)} entries, want {len(default)}")
+        return tuple(_check_value(f"{field}[{i}]", v, default[0]) for i, v in enumerate(value))
+    return tuple(value) if isinstance(value, list) else value  # no default to check against
+
+
+def _build(cls: type, field: str, d: Any) -> Any:
+    if not isinstance(d, dict):
+        raise _Bad(field, f"is {type(d).__name__}, want an object")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    if set(d) != set(fields):
+        missing, extra = sorted(set(fields) - set(d)), sorted(set(d) - set(fields))
+        raise _Bad(field, f"keys differ from {cls.__name__}: missing {missing}, unknown {extra}")
+    kw = {k: _check_value(f"{field}.{k}", d[k], fields[k].default) for k in fields}
+    try:
+        return cls(**kw)
+    except (ValueError, TypeError) as exc:
+        raise _Bad(field, str(exc)) from exc
+
+
+def _check_spec(spec: OctoMapSpec) -> None:
+    if spec.capacity_blocks < 1:
+        raise _Bad("spec.capacity_blocks", f"{spec.capacity_blocks} is not >= 1")
+    if not all(e > 0 for e in spec.extent_m):
+        raise _Bad("spec.extent_m", f"{list(spec.extent_m)} is not positive")
+
+
+def _expected(spec: OctoMapSpec, n_used: int) -> dict[str, tuple[np.dtype, tuple[int, ...]]]:
+    """dtype and shape of each stored array (the state's, the slot arrays cut to ``n_used``)."""
+    full = jax.eval_shape(lambda: init_state(spec))
+    out = {}
+    for name in _ARRAYS:
+        if name == "used_slots":
+            out[name] = (np.dtype(np.int32), (n_used,))
+            continue
+        s = getattr(full, name)
+        shape = tuple(s.shape)
+        if name in _SLOT_ARRAYS:
+            shape = (n_used, *shape[1:])
+        out[name] = (np.dtype(s.dtype), shape)
+    return out
+
+
+def _array_table(header: dict, spec: OctoMapSpec, payload: bytes) -> dict[str, np.ndarray]:
+    nbytes = header["nbytes"]
+    if not _is_int(nbytes) or nbytes != len(payload):
+        raise _Bad("nbytes", f"{nbytes!r}, but the payload holds {len(payload)} bytes")
+    table = header["arrays"]
+    if not isinstance(table, list) or not all(isinstance(t, dict) for t in table):
+        raise _Bad("arrays", "is not a list of objects")
+    names = [t.get("name") for t in table]
+    if sorted(map(str, names)) != sorted(_ARRAYS) or len(names) != len(_ARRAYS):
+        raise _Bad("arrays", f"names {names}, want each of {list(_ARRAYS)} once")
+    by_name = {t["name"]: t for t in table}
+    for t in table:
+        if set(t) != {"name", "dtype", "shape", "offset"}:
+            raise _Bad(f"arrays[{t['name']}]", f"keys {sorted(t)}, want dtype, name, offset, shape")
+        shape = t["shape"]
+        if not isinstance(shape, list) or not all(_is_int(n) and n >= 0 for n in shape):
+            raise _Bad(f"arrays[{t['name']}].shape", f"{shape!r} is not a list of sizes >= 0")
+    used_shape = by_name["used_slots"]["shape"]
+    if len(used_shape) != 1:
+        raise _Bad("arrays[used_slots].shape", f"{used_shape}, want [n_used]")
+    n_used = used_shape[0]
+    if n_used > spec.capacity_blocks:
+        raise _Bad(
+            "arrays[used_slots].shape",
+            f"{n_used} used slots, more than spec.capacity_blocks {spec.capacity_blocks}",
+        )
+    want = _expected(spec, n_used)
+    offset = 0
+    out = {}
+    for t in table:
+        name = t["name"]
+        dtype, shape = want[name]
+        stored = dtype.newbyteorder("<")  # the file is little-endian
+        if t["dtype"] != stored.str:
+            raise _Bad(f"arrays[{name}].dtype", f"{t['dtype']!r}, want {stored.str!r}")
+        if tuple(t["shape"]) != shape:
+            why = {
+                "index": "spec.n_blocks",
+                "free_slots": "spec.capacity_blocks",
+            }.get(name, "one row per used slot" if name in _SLOT_ARRAYS else "a scalar")
+            raise _Bad(f"arrays[{name}].shape", f"{t['shape']}, want {list(shape)} ({why})")
+        if t["offset"] != offset:
+            raise _Bad(
+                f"arrays[{name}].offset",
+                f"{t['offset']!r}, want {offset} (arrays stored back to back in table order)",
+            )
+        n = math.prod(shape) * dtype.itemsize
+        if offset + n > len(payload):
+            raise _Bad(f"arrays[{name}]", f"ends at byte {offset + n}, past nbytes {len(payload)}")
+        raw = np.frombuffer(payload, stored, count=math.prod(shape), offset=offset)
+        out[name] = raw.astype(dtype, copy=False).reshape(shape)
+        offset += n
+    if offset != len(payload):
+        raise _Bad("nbytes", f"{len(payload)}, but the arrays fill {offset} bytes")
+    return out
+
+
+def _check_arrays(spec: OctoMapSpec, a: dict[str, np.ndarray]) -> None:
+    def bad(field: str, why: str) -> _Bad:
+        return _Bad(field, why, "arrays")
+
+    c = spec.capacity_blocks
+    used = a["used_slots"].astype(np.int64)
+    if used.size and (used[0] < 0 or used[-1] >= c or np.any(np.diff(used) <= 0)):
+        raise bad("used_slots", f"not strictly increasing slot numbers in [0, {c - 1}]")
+    index = a["index"].astype(np.int64)
+    wrong = ((index < 0) & (index != UNKNOWN_BLOCK) & (index != PRUNED_BLOCK)) | (index >= c)
+    if np.any(wrong):
+        v = int(index[wrong][0])
+        raise bad("index", f"holds {v}: neither a slot in [0, {c - 1}] nor UNKNOWN/PRUNED")
+    n_in_slots = int(np.count_nonzero(index >= 0))
+    if n_in_slots != used.size:
+        raise bad("index", f"has {n_in_slots} blocks in pool slots, but {used.size} slots are used")
+    key = a["block_key"].astype(np.int64)
+    if used.size:
+        if np.any(key < 0) or np.any(key >= np.asarray(spec.n_blocks, np.int64)):
+            raise bad("block_key", f"a used slot's block lies outside {list(spec.n_blocks)}")
+        if np.any(index[tuple(key.T)] != used):
+            raise bad("index", "does not point back to every used slot's block_key")
+    n_free = int(a["n_free"])
+    if n_free != c - used.size:
+        raise bad("n_free", f"{n_free}, want capacity {c} - {used.size} used = {c - used.size}")
+    free = a["free_slots"][:n_free].astype(np.int64)
+    if np.any(free < 0) or np.any(free >= c):
+        raise bad(
+            "free_slots", f"the first n_free={n_free} entries hold slots outside [0, {c - 1}]"
+        )
+    mark = np.zeros(c, np.int64)
+    np.add.at(mark, free, 1)
+    mark[used] += 1
+    if np.any(mark != 1):
+        raise bad("free_slots", f"the first n_free={n_free} entries are not the unused slots")
+    if int(a["n_scans"]) < 0:
+        raise bad("n_scans", f"{int(a['n_scans'])} is negative")
 
 
 def decode_map(data: bytes, name: str = "<bytes>"):
@@ -101,25 +315,26 @@ def decode_map(data: bytes, name: str = "<bytes>"):
     if zlib.crc32(body) != crc:
         raise fail("checksum mismatch: truncated or corrupt")
     try:
-        header = json.loads(body[fixed : fixed + header_len].decode("utf-8"))
-        spec = _spec_from_json(header["spec"])
-        params = OctoMapParams(**header["params"])
-        raw = body[fixed + header_len :]
-        if len(raw) != header["nbytes"]:
-            raise ValueError("payload size")
-        a = {}
-        for t in header["arrays"]:
-            dt = np.dtype(t["dtype"])
-            n = int(np.prod(t["shape"], dtype=np.int64)) * dt.itemsize
-            a[t["name"]] = np.frombuffer(raw, dt, count=n // dt.itemsize, offset=t["offset"])
-            a[t["name"]] = a[t["name"]].reshape(t["shape"])
-    except (ValueError, KeyError, TypeError) as exc:
-        raise fail(f"bad header or payload: {exc}") from exc
-    if tuple(a["index"].shape) != spec.n_blocks:
-        raise fail("index shape does not match the spec")
+        if header_len > len(body) - fixed:
+            raise _Bad("header_len", f"{header_len}, but only {len(body) - fixed} bytes follow")
+        try:
+            header = json.loads(body[fixed : fixed + header_len].decode("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise _Bad("header", f"not UTF-8 JSON ({exc})") from exc
+        keys = {"spec", "params", "arrays", "nbytes"}
+        if not isinstance(header, dict) or set(header) != keys:
+            got = sorted(header) if isinstance(header, dict) else type(header).__name__
+            raise _Bad("header", f"keys {got}, want {sorted(keys)}")
+        spec = _build(OctoMapSpec, "spec", header["spec"])
+        _check_spec(spec)
+        params = _build(OctoMapParams, "params", header["params"])
+        a = _array_table(header, spec, body[fixed + header_len :])
+        _check_arrays(spec, a)
+    except _Bad as bad:
+        raise OctoMapFileError(f"{name}: inconsistent {bad.what}: {bad.field}: {bad.why}") from None
     c, k = spec.capacity_blocks, spec.n_classes
-    log_odds = np.full((c, 512), np.nan, np.float32)
-    class_lo = np.zeros((c, 512, k), np.int8)
+    log_odds = np.full((c, BLOCK_VOXELS), np.nan, np.float32)
+    class_lo = np.zeros((c, BLOCK_VOXELS, k), np.int8)
     block_key = np.full((c, 3), -1, np.int32)
     used = a["used_slots"]
     log_odds[used], class_lo[used], block_key[used] = (

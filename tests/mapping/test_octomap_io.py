@@ -1,6 +1,13 @@
-"""Persistence: bit-exact round trip, version, atomic write, clear errors naming the file."""
+"""Persistence: bit-exact round trip, version, atomic write and its leftovers, clear errors
+naming the file and the field (truncated, corrupt, foreign, inconsistent header)."""
 
 from __future__ import annotations
+
+import json
+import struct
+import subprocess
+import sys
+import zlib
 
 import numpy as np
 import pytest
@@ -99,3 +106,178 @@ def test_failed_save_leaves_previous_file_intact(tmp_path, monkeypatch):
     assert path.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["map.gjo"]
     octomap_io.load(path)
+
+
+# ------------------------------------------------------------------ inconsistent headers
+# The file layout (module docstring), rebuilt here independently of encode_map: a header that
+# contradicts itself or its payload is written with a *valid* checksum.
+
+_FIXED = len(octomap_io.MAGIC) + 12
+
+
+def _split(data: bytes) -> tuple[dict, bytearray]:
+    (header_len,) = struct.unpack("<Q", data[len(octomap_io.MAGIC) + 4 : _FIXED])
+    header = json.loads(data[_FIXED : _FIXED + header_len])
+    return header, bytearray(data[_FIXED + header_len : -4])
+
+
+def _join(header: dict, payload: bytes, header_len: int | None = None) -> bytes:
+    h = json.dumps(header).encode()
+    n = len(h) if header_len is None else header_len
+    body = octomap_io.MAGIC + struct.pack("<IQ", octomap_io.FORMAT_VERSION, n) + h + payload
+    return body + struct.pack("<I", zlib.crc32(body))
+
+
+def _entry(header: dict, name: str) -> dict:
+    return next(t for t in header["arrays"] if t["name"] == name)
+
+
+def _view(header: dict, payload: bytearray, name: str) -> np.ndarray:
+    t = _entry(header, name)
+    n = int(np.prod(t["shape"], dtype=np.int64))
+    return np.frombuffer(payload, t["dtype"], count=n, offset=t["offset"]).reshape(t["shape"])
+
+
+@pytest.fixture(scope="module")
+def saved():
+    m = _map()
+    data = octomap_io.encode_map(m.spec, m.params, m.state)
+    header, payload = _split(data)
+    assert _join(header, payload) == data  # the layout above is the file's
+    return m, data
+
+
+def _set(header: dict, payload: bytearray, name: str, index, value) -> None:
+    t = _entry(header, name)
+    a = np.frombuffer(payload, t["dtype"], count=int(np.prod(t["shape"])), offset=t["offset"])
+    a = a.reshape(t["shape"]).copy()
+    a[index] = value
+    payload[t["offset"] : t["offset"] + a.nbytes] = a.tobytes()
+
+
+def _inconsistent(saved):
+    """(field named in the error, how to break header/payload) for several fields."""
+    m, _ = saved
+    n_used = int(np.count_nonzero(np.asarray(m.state.block_key)[:, 0] >= 0))
+    cap = m.spec.capacity_blocks
+
+    def shape(name, s):
+        return lambda h, p: _entry(h, name).__setitem__("shape", s)
+
+    def spec(key, v):
+        return lambda h, p: h["spec"].__setitem__(key, v)
+
+    def first_unused(h, p):
+        return int(np.setdiff1d(np.arange(cap), _view(h, p, "used_slots"))[0])
+
+    return {
+        "log_odds rows": ("arrays[log_odds].shape", shape("log_odds", [n_used - 1, 512])),
+        "class rows": ("arrays[class_logodds].shape", shape("class_logodds", [n_used, 512, 4])),
+        "used count": ("arrays[used_slots].shape", shape("used_slots", [cap + 1])),
+        "index shape": ("arrays[index].shape", shape("index", [30, 25, 5])),
+        "capacity": ("arrays[free_slots].shape", spec("capacity_blocks", cap * 2)),
+        "n_classes": ("arrays[class_logodds].shape", spec("n_classes", 6)),
+        "extent": ("arrays[index].shape", spec("extent_m", [48.0, 40.0, 4.8])),
+        "spec type": ("spec.capacity_blocks", spec("capacity_blocks", "2048")),
+        "spec key": ("spec", spec("colour", 3)),
+        "dtype": ("arrays[log_odds].dtype", lambda h, p: _entry(h, "log_odds").update(dtype="<f8")),
+        "offset": (
+            "arrays[block_key].offset",
+            lambda h, p: _entry(h, "block_key").update(offset=0),
+        ),
+        "nbytes": ("nbytes", lambda h, p: h.update(nbytes=h["nbytes"] + 4)),
+        "no array": ("arrays", lambda h, p: h["arrays"].pop()),
+        "params": ("params.prob_hit", lambda h, p: h["params"].update(prob_hit=None)),
+        "slot out of range": (
+            "used_slots",
+            lambda h, p: _set(h, p, "used_slots", -1, cap + 7),
+        ),
+        "index to unused": (
+            "index",
+            lambda h, p: _set(
+                h, p, "index", tuple(_view(h, p, "block_key")[0]), first_unused(h, p)
+            ),
+        ),
+        "index bad value": ("index", lambda h, p: _set(h, p, "index", (0, 0, 0), -7)),
+        "n_free": ("n_free", lambda h, p: _set(h, p, "n_free", (), cap - n_used + 1)),
+        "free stack": (
+            "free_slots",
+            lambda h, p: _set(h, p, "free_slots", 0, int(_view(h, p, "used_slots")[0])),
+        ),
+        "block_key": ("block_key", lambda h, p: _set(h, p, "block_key", (0, 2), 6)),
+    }
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        "log_odds rows", "class rows", "used count", "index shape", "capacity", "n_classes",
+        "extent", "spec type", "spec key", "dtype", "offset", "nbytes", "no array", "params",
+        "slot out of range", "index to unused", "index bad value", "n_free", "free stack",
+        "block_key",
+    ],
+)  # fmt: skip
+def test_inconsistent_header_with_valid_checksum_names_the_field(tmp_path, saved, case):
+    field, breaks = _inconsistent(saved)[case]
+    header, payload = _split(saved[1])
+    breaks(header, payload)
+    path = tmp_path / "bad.gjo"
+    path.write_bytes(_join(header, bytes(payload)))
+    with pytest.raises(octomap_io.OctoMapFileError) as err:
+        octomap_io.load(path)
+    msg = str(err.value)
+    assert msg.startswith(f"{path}: inconsistent ") and f": {field}: " in msg, msg
+
+
+def test_header_length_past_the_payload_is_refused(tmp_path, saved):
+    header, payload = _split(saved[1])
+    path = tmp_path / "long.gjo"
+    path.write_bytes(_join(header, bytes(payload), header_len=10**9))
+    with pytest.raises(
+        octomap_io.OctoMapFileError, match=r"long\.gjo: inconsistent header: header_len"
+    ):
+        octomap_io.load(path)
+
+
+def test_every_single_table_edit_is_refused_cleanly(tmp_path, saved):
+    """Every array-table entry's dtype, shape and offset, each nudged (checksum valid): the loader
+    refuses every one with OctoMapFileError, never an IndexError/ValueError from numpy."""
+    m, data = saved
+    header0, payload = _split(data)
+    edits = []
+    for k, t in enumerate(header0["arrays"]):
+        edits += [(k, "offset", t["offset"] + d) for d in (-8, -1, 1, 8)]
+        edits += [(k, "shape", t["shape"] + [1]), (k, "shape", t["shape"][:-1])]
+        edits += [
+            (k, "shape", [s + 1 for s in t["shape"]]),
+            (k, "dtype", "<i8"),
+            (k, "dtype", "|u1"),
+        ]
+    for k, key, value in edits:
+        if header0["arrays"][k][key] == value:
+            continue  # ([][:-1]: not an edit)
+        header = json.loads(json.dumps(header0))
+        header["arrays"][k][key] = value
+        with pytest.raises(octomap_io.OctoMapFileError, match="inconsistent header"):
+            octomap_io.decode_map(_join(header, bytes(payload)), "edited")
+
+
+def test_killed_save_leftover_is_never_read_and_the_next_save_removes_it(tmp_path):
+    """A save killed mid-write leaves ``.map.gjo.<pid>.atomic-*.tmp`` (get_jax.io): here such
+    a file, half of the new map, of a process that has exited. ``load`` reads the old map; the
+    next save removes the leftover."""
+    m = _map()
+    path = octomap_io.save(tmp_path / "map.gjo", m.spec, m.params, m.state)
+    old = path.read_bytes()
+    pts, lab = scan(demo_scene(), np.array([2.0, 2.0, 1.4]), n_az=60, n_el=8)
+    m.insert(pts, [2.0, 2.0, 1.4], lab)
+    new = octomap_io.encode_map(m.spec, m.params, m.state)
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait(timeout=60)
+    leftover = tmp_path / f".map.gjo.{dead.pid}.atomic-k1ll3d.tmp"
+    leftover.write_bytes(new[: len(new) // 2])
+    spec, params, state = octomap_io.load(path)
+    assert path.read_bytes() == old and int(state.n_scans) == 3
+    octomap_io.save(path, m.spec, m.params, m.state)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["map.gjo"]
+    assert path.read_bytes() == new and int(octomap_io.load(path)[2].n_scans) == 4
