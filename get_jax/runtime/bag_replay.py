@@ -3,11 +3,13 @@
 **Recording** (:func:`record_episode_bag`). A simulated episode (anything with the simulator's
 ``Episode`` interface: ``step(command, llm=...) -> Observation`` and ``info.done``) runs through a
 *synchronous* :class:`~get_jax.runtime.loop.SearchRuntime`. Every observation is written with
-:mod:`~get_jax.runtime.rosbag_io` (PointCloud2, Image, Odometry, detections) as the simulator
-gave it, and handed to the runtime in the form the bag gives it back (:func:`bag_observation`:
-one write-read round trip; a second one would not be a no-op, since the quaternion round trip of
-the yaw can move it by one ulp). The decisions (:func:`~get_jax.runtime.loop.decision_summary`:
-goal, mode, ranking D*, plan, the full command) go to a JSONL file beside the bag
+:mod:`~get_jax.runtime.rosbag_io` (PointCloud2, Image, Odometry, Detection3DArray, ``/tf``,
+``/clock``, and ``/tf_static`` from the config's sensor extrinsics, :func:`sensor_transforms`)
+as the simulator gave it, and handed to the runtime in the form the bag gives it back
+(:func:`bag_observation`: one write-read round trip; a second one would not be a no-op, since
+the quaternion round trip of the yaw can move it by one ulp). The decisions
+(:func:`~get_jax.runtime.loop.decision_summary`: goal, mode, ranking D*, plan, the full command)
+go to a JSONL file beside the bag
 (``<bag>.decisions.jsonl``), the task and any caller metadata to ``<bag>.meta.json``.
 :func:`record_sim_episode` does all of it from a main-job config (it imports the simulator,
 lazily; this module does not).
@@ -23,15 +25,20 @@ whole nanoseconds (header stamps); the yaw goes through the odometry quaternion
 ``(0, 0, sin(yaw/2), cos(yaw/2))`` and back (``atan2``: a few 1e-16 rad, wrapped into
 (-pi, pi]); ``T_world_camera`` is not stored (None: the map stack uses the configured camera
 mount); non-finite points are dropped (the reader drops them); an empty ``instance_id`` reads as
-None. Points stay float32 and images uint8 / int32, bit for bit. A live run on the simulator's
-raw observations would differ from the replay by these (tiny) amounts, and the agent's discrete
+None; a detection's ``range_m`` becomes the distance from the (round-tripped) pose's position to
+the detection, since ``Detection3D`` has no range field (the agent does not use the range).
+Points stay float32 and images uint8 / int32, bit for bit. A live run on the simulator's raw
+observations would differ from the replay by these (tiny) amounts, and the agent's discrete
 choices (A* cells, rankings) can flip on them, so the recorder does not do that.
 
 **Bad bags.** Malformed messages, NaN points and time going backwards are handled by the reader
 as :mod:`~get_jax.runtime.rosbag_io` documents (skipped with a reason, or dropped and counted, in
-the :class:`~get_jax.runtime.rosbag_io.BagReadReport` that ``replay_bag`` fills); whatever still
-reaches the runtime is checked again by ``SearchRuntime.step`` (rejected with a reason, the maps
-untouched).
+the :class:`~get_jax.runtime.rosbag_io.BagReadReport` that ``replay_bag`` fills); a damaged bag
+(truncated, corrupt) replays up to the damage and the report's ``stopped`` says where and why; a
+bag that cannot be opened raises ``rosbag_io.BagError``. Whatever reaches the runtime is checked
+again by ``SearchRuntime.step``: an observation it rejects (e.g. mask class ids outside the
+config's classes) changes nothing, replay goes on, and the rejection is listed in the report's
+``rejected`` with the runtime's reason.
 """
 
 from __future__ import annotations
@@ -45,10 +52,11 @@ from typing import Any, Literal
 
 import numpy as np
 
+from get_jax.geometry import rpy_to_rotation3
 from get_jax.io import atomic_write_text
 from get_jax.runtime import rosbag_io as rb
 from get_jax.runtime.loop import SearchRuntime
-from get_jax.types import Detection, Observation
+from get_jax.types import Observation
 
 __all__ = [
     "RecordedEpisode",
@@ -60,6 +68,7 @@ __all__ = [
     "record_sim_episode",
     "replay_bag",
     "runtime_for_recording",
+    "sensor_transforms",
     "write_decisions",
 ]
 
@@ -87,10 +96,31 @@ def meta_path_for(bag_path: str | os.PathLike[str]) -> Path:
     return p.with_name(p.name + ".meta.json")
 
 
+def sensor_transforms(
+    camera_cfg: Mapping[str, Any], topics: rb.BagTopics | None = None
+) -> dict[str, np.ndarray]:
+    """``{lidar frame: T_base_lidar, camera frame: T_base_camera}`` (4, 4) float64 from the
+    ``perception.camera`` config node (``lidar_xyz_m``, ``lidar_rpy_rad``,
+    ``lidar_camera_xyz_m``, ``lidar_camera_rpy_rad``; ``T_base_camera = T_base_lidar @
+    T_lidar_camera``, as ``perception.panorama.camera_params_from_config``), for the bag's
+    ``/tf_static``."""
+    tp = topics or rb.BagTopics()
+
+    def transform(xyz: Any, rpy: Any) -> np.ndarray:
+        T = np.eye(4)
+        T[:3, :3] = rpy_to_rotation3(*map(float, rpy))
+        T[:3, 3] = np.asarray(xyz, np.float64)
+        return T
+
+    T_base_lidar = transform(camera_cfg["lidar_xyz_m"], camera_cfg["lidar_rpy_rad"])
+    T_lidar_camera = transform(camera_cfg["lidar_camera_xyz_m"], camera_cfg["lidar_camera_rpy_rad"])
+    return {tp.lidar_frame: T_base_lidar, tp.camera_frame: T_base_lidar @ T_lidar_camera}
+
+
 def bag_observation(obs: Observation, topics: rb.BagTopics | None = None) -> Observation:
     """``obs`` exactly as writing it to a bag and reading it back gives it (module docstring):
     time in whole nanoseconds, yaw through the quaternion, finite float32 points, no
-    ``T_world_camera``, empty instance ids as None."""
+    ``T_world_camera``, empty instance ids as None, detection ranges from the pose."""
     tp = topics or rb.BagTopics()
     if not np.isfinite(obs.time_s):
         raise ValueError(f"observation time_s must be finite, got {obs.time_s}")
@@ -99,15 +129,8 @@ def bag_observation(obs: Observation, topics: rb.BagTopics | None = None) -> Obs
                              tp.world_frame)  # fmt: skip
     pts = np.asarray(obs.points_world, np.float32).reshape(-1, 3)
     pts = np.ascontiguousarray(pts[np.all(np.isfinite(pts), axis=1)])
-    dets = tuple(
-        Detection(
-            str(d.class_name),
-            np.asarray(d.position_world_m, np.float64).copy(),
-            float(d.range_m),
-            d.instance_id or None,
-            float(d.half_width_m),
-        )
-        for d in obs.detections
+    dets = rb.parse_detections(
+        rb.detections_msg(obs.detections, ns, tp.world_frame), tp.world_frame, pose.position_m
     )
     return Observation(
         time_s=ns / 1_000_000_000,
@@ -156,18 +179,34 @@ def record_episode_bag(
     max_decisions: int | None = None,
     topics: rb.BagTopics | None = None,
     storage: Literal["sqlite3", "mcap"] = "sqlite3",
+    compression: rb.Compression = "none",
+    T_base_sensors: Mapping[str, Any] | None = None,
     meta: Mapping[str, Any] | None = None,
 ) -> RecordedEpisode:
     """Run ``episode`` (already reset; ``first_observation`` is what ``reset`` returned) through
     the synchronous ``runtime`` until the episode is done or ``max_decisions`` decisions were
     made, writing the bag (no half-written bag on error), the decisions JSONL and the meta JSON
-    (module docstring). The runtime is left open."""
+    (module docstring). The runtime is left open. ``storage`` and ``compression`` are
+    :class:`~get_jax.runtime.rosbag_io.BagWriter`'s; ``T_base_sensors`` (the ``/tf_static``
+    extrinsics) defaults to :func:`sensor_transforms` of the runtime config's
+    ``perception.camera``."""
     _require_synchronous(runtime, "record_episode_bag")
+    if T_base_sensors is None:
+        cfg = getattr(runtime, "config_dict", None) or {}
+        camera = (cfg.get("perception") or {}).get("camera")
+        if camera is None:
+            raise ValueError(
+                "record_episode_bag: the runtime has no perception.camera config; pass "
+                "T_base_sensors (the sensor extrinsics for /tf_static)"
+            )
+        T_base_sensors = sensor_transforms(camera, topics)
     bag = Path(bag_path)
     n0 = len(runtime.decisions)
     n_obs = 0
     obs = first_observation
-    with rb.BagWriter(bag, topics, storage=storage) as writer:
+    with rb.BagWriter(
+        bag, topics, storage=storage, compression=compression, T_base_sensors=T_base_sensors
+    ) as writer:
         while not episode.info.done:
             if max_decisions is not None and len(runtime.decisions) - n0 >= max_decisions:
                 break
@@ -199,14 +238,24 @@ def replay_bag(
 ) -> list[dict[str, Any]]:
     """Step the (fresh, synchronous) ``runtime`` on every observation of the bag; returns the
     decisions it made, JSON-normalised like the recorded JSONL. ``report`` (optional) is filled
-    with what the reader skipped or dropped. Raises ``rosbag_io.BagError`` for a bag that cannot
-    be opened."""
+    with what the reader skipped or dropped, where a damaged bag stopped, and the observations
+    the runtime rejected (``report.rejected``; replay goes on after them). Raises
+    ``rosbag_io.BagError`` for a bag that cannot be opened."""
     _require_synchronous(runtime, "replay_bag")
+    rep = report if report is not None else rb.BagReadReport()
     n0 = len(runtime.decisions)
+    rejected = None
     for obs in rb.iter_observations(
-        bag_path, topics, sync_tolerance_s=sync_tolerance_s, report=report
+        bag_path, topics, sync_tolerance_s=sync_tolerance_s, report=rep
     ):
+        if rejected is None:  # (read once the bag is open)
+            rejected = runtime.status()["counters"]["rejected"]
         runtime.step(obs)
+        st = runtime.status()
+        if st["counters"]["rejected"] > rejected:
+            rejected = st["counters"]["rejected"]
+            ns = round(obs.time_s * 1_000_000_000)
+            rep.rejected.append(rb.RejectedObservation(ns, str(st["last_reject"])))
     return _jsonable([dict(d) for d in runtime.decisions[n0:]])
 
 
@@ -217,6 +266,7 @@ def record_sim_episode(
     *,
     max_decisions: int | None = None,
     storage: Literal["sqlite3", "mcap"] = "sqlite3",
+    compression: rb.Compression = "none",
 ) -> RecordedEpisode:
     """Record one simulated episode of the resolved main-job config ``cfg`` (world, task and
     start drawn from ``seed``, as the runner does) through a synchronous runtime. The meta JSON
@@ -231,6 +281,7 @@ def record_sim_episode(
                                    seed=int(seed)) as rt:  # fmt: skip
         return record_episode_bag(
             episode, rt, bag_path, obs, max_decisions=max_decisions, storage=storage,
+            compression=compression,
             meta={"seed": int(seed), "world": world,
                   "success": bool(episode.info.success), "done": bool(episode.info.done)},
         )  # fmt: skip
