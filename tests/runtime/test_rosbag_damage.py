@@ -10,6 +10,9 @@ from __future__ import annotations
 import math
 import shutil
 import sqlite3
+import subprocess
+import sys
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -385,3 +388,33 @@ def test_bag_folder_without_metadata_is_read_from_its_storage_file(bags, tmp_pat
         (dst / "metadata.yaml").write_text("{not yaml: [")
         back, report = rb.read_observations(dst)
         assert len(back) == N_OBS and "metadata.yaml: unreadable" in report.notes[0]
+
+
+def test_killed_mcap_recording_is_read_from_its_hidden_folder(bags, tmp_path):
+    """A recorder process killed mid-recording (os._exit: nothing flushed, nothing closed)
+    leaves its bag in BagWriter's hidden folder, without metadata.yaml or an MCAP footer: the
+    chunks it had written are read back."""
+    _, intact, _ = bags["mcap"]
+    script = textwrap.dedent(
+        f"""
+        import os, sys
+        sys.path.insert(0, {str(Path(__file__).parent)!r})
+        import numpy as np
+        from test_rosbag_damage import N_OBS, _obs
+        from get_jax.runtime import rosbag_io as rb
+        rng = np.random.default_rng(0)
+        w = rb.BagWriter({str(tmp_path / "ep")!r}, storage="mcap")
+        for i in range(N_OBS):
+            w.write(_obs(i, rng))
+        os._exit(9)
+        """
+    )
+    root = Path(__file__).resolve().parents[2]
+    done = subprocess.run([sys.executable, "-c", script], cwd=root, timeout=120)
+    assert done.returncode == 9 and not (tmp_path / "ep").exists()
+    (hidden,) = tmp_path.glob(".ep.*")
+    back, report = rb.read_observations(hidden / "ep")
+    assert 0 < len(back) < N_OBS
+    _assert_prefix(back, intact)
+    assert report.notes == [f"{hidden / 'ep'}: no metadata.yaml; reading the storage files found"]
+    assert report.stopped.reason == "no data end record: truncated"
