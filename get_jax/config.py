@@ -50,12 +50,8 @@ class Range:
             return None
         if math.isnan(x) or (self.finite and math.isinf(x)):
             return "must be finite" if self.finite else "must not be NaN"
-        for op, v, text in ((">", self.gt, "> {}"), (">=", self.ge, ">= {}"),
-                            ("<", self.lt, "< {}"), ("<=", self.le, "<= {}")):  # fmt: skip
-            if v is None:
-                continue
-            ok = {">": x > v, ">=": x >= v, "<": x < v, "<=": x <= v}[op]
-            if not ok:
+        for op, v in ((">", self.gt), (">=", self.ge), ("<", self.lt), ("<=", self.le)):
+            if v is not None and not {">": x > v, ">=": x >= v, "<": x < v, "<=": x <= v}[op]:
                 return "must be " + self.text()
         return None
 
@@ -236,7 +232,8 @@ def _convert(t: Any, v: Any, key: str) -> Any:
         if origin is tuple and args and args[-1] is not Ellipsis:
             if len(v) != len(args):
                 raise ConfigError(f"{key}={list(v)!r}: must have {len(args)} items")
-            return tuple(_convert(a, x, f"{key}[{i}]") for i, (a, x) in enumerate(zip(args, v)))
+            items = zip(args, v, strict=True)
+            return tuple(_convert(a, x, f"{key}[{i}]") for i, (a, x) in enumerate(items))
         elem = args[0] if args else Any
         out = [_convert(elem, x, f"{key}[{i}]") for i, x in enumerate(v)]
         return tuple(out) if (origin is tuple or inner is tuple) else out
