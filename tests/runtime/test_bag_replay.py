@@ -205,7 +205,7 @@ def _truncate_db3(src: Path, dst: Path, keep: float) -> Path:
 
 def test_truncated_recording_replays_up_to_the_damage(recorded, tmp_path):
     cfg, rec = recorded
-    db = _truncate_db3(rec.bag_path, tmp_path / "cut", 0.99)
+    db = _truncate_db3(rec.bag_path, tmp_path / "cut", 0.9)  # a tenth: inside the messages
     report = rb.BagReadReport()
     with br.runtime_for_recording(cfg, rec.bag_path) as rt:
         replayed = br.replay_bag(tmp_path / "cut", rt, report=report)
