@@ -32,7 +32,6 @@ from experiments.rescore import (
     weight_vectors,
 )
 from get_jax.dout.evaluator import (
-    AdvisoryInputs,
     EvaluatorParams,
     EvaluatorSpec,
     evaluate,
@@ -50,24 +49,13 @@ def recorded(rng: np.random.Generator) -> RecordedDecisions:
     seq = synthetic_sequence(seed=0, num_tasks=10, decisions_per_task=T // 10)
     props = np.stack([rng.permutation(N) for _ in range(T)])
     order = order_from_propositions(props)
-    x = AdvisoryInputs(
-        order=jnp.asarray(order),
-        obstacle_distance_m=jnp.asarray(seq.obstacle_distance_m),
-        cover_area_m2=jnp.asarray(seq.cover_area_m2),
-        overlap_area_m2=jnp.asarray(seq.overlap_area_m2),
-        segment_yaw_rad=jnp.asarray(seq.segment_yaw_rad),
-        prev_heading_rad=jnp.asarray(seq.prev_heading_rad),
-    )
+    x = jax.tree.map(jnp.asarray, seq.inputs.replace(order=order))
     paper = EvaluatorParams.stack(np.asarray([PAPER_WEIGHTS], np.float32))
     top = np.asarray(top1_batch(EvaluatorSpec(N), paper, x))[0].astype(np.int32)
     executed = np.where(rng.random(T) < 0.8, top, -1).astype(np.int32)
     return RecordedDecisions(
         order=order,
-        obstacle_distance_m=seq.obstacle_distance_m,
-        cover_area_m2=seq.cover_area_m2,
-        overlap_area_m2=seq.overlap_area_m2,
-        segment_yaw_rad=seq.segment_yaw_rad,
-        prev_heading_rad=seq.prev_heading_rad,
+        inputs=seq.inputs,
         recorded_top=top,
         executed=executed,
         sources=(),

@@ -1,6 +1,7 @@
 """Per-segment S_cover / S_overlap (the C_r,i inputs) for an 11-segment, 40 m x 40 m window.
 
-Bar (issue 3): ``segment_areas`` <= 2 ms median (default spec: 200 x 200 cells at 0.2 m).
+Bar (issue 3): ``segment_areas`` <= 2 ms median (default spec: 200 x 200 cells at 0.2 m);
+the kernel is ``dout.segment_inputs.segment_areas_kernel`` over the roadmap's explored raster.
 Reference (same run): the same computation in vectorised NumPy (float64), whose result must
 match ours. Also reported: the window at 0.1 m (400 x 400 cells), the scan's free-range profile
 from a 20,000-point scan, and both together.
@@ -14,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from benchmarks.common import setup, time_ms, write_result
+from get_jax.dout import segment_inputs as si
 from get_jax.mapping import roadmap as rm
 from get_jax.perception.panorama import PanoramaSpec
 
@@ -71,16 +73,17 @@ def run_case(res: float, rng: np.random.Generator) -> dict:
     pts = np.stack([robot[0] + r * np.cos(az), robot[1] + r * np.sin(az), z], -1).astype(np.float32)
     robot3 = jnp.array([robot[0], robot[1], 0.0], jnp.float32)
     pts_j = jnp.asarray(pts)
-    ranges = rm.scan_free_ranges_jit(spec, params, robot3, pts_j)
+    ranges = si.scan_free_ranges_jit(spec, params, robot3, pts_j)
     robot_j = jnp.asarray(robot, jnp.float32)
     yaw_j = jnp.float32(yaw)
+    raster = (state.explored, state.explored_origin_xy_m)  # the roadmap's, as plain arrays
 
     def ours():
-        return rm.segment_areas(spec, PANO, state, ranges, robot_j, yaw_j)
+        return si.segment_areas_jit(spec, PANO, *raster, ranges, robot_j, yaw_j)
 
     def full():
-        rg = rm.scan_free_ranges_jit(spec, params, robot3, pts_j)
-        return rm.segment_areas(spec, PANO, state, rg, robot_j, yaw_j)
+        rg = si.scan_free_ranges_jit(spec, params, robot3, pts_j)
+        return si.segment_areas_jit(spec, PANO, *raster, rg, robot_j, yaw_j)
 
     cover, overlap = (np.asarray(a) for a in ours())
     ranges_np = np.asarray(ranges, np.float64)
@@ -93,7 +96,7 @@ def run_case(res: float, rng: np.random.Generator) -> dict:
     )
     t_ours = time_ms(ours, runs=51, warmup=5)
     t_ref = time_ms(lambda: numpy_areas(spec, state, ranges_np, robot, yaw), runs=11, block=False)
-    t_ranges = time_ms(lambda: rm.scan_free_ranges_jit(spec, params, robot3, pts_j), runs=51)
+    t_ranges = time_ms(lambda: si.scan_free_ranges_jit(spec, params, robot3, pts_j), runs=51)
     t_full = time_ms(full, runs=51)
     med = lambda xs: float(np.median(xs))  # noqa: E731
     print(

@@ -154,15 +154,7 @@ def _probe(
 ) -> dict[str, Any]:
     """The paper's Fig. 5: the same panorama ranked after ``decision`` iterations, with D*."""
     d = proposer.ranking(seq.task(t_probe), seq.observation(t_probe))
-    s = seq.segments(t_probe)
-    inputs = evaluator.make_inputs(
-        d,
-        s.obstacle_distance_m,
-        s.cover_area_m2,
-        s.overlap_area_m2,
-        s.segment_yaw_rad,
-        s.prev_heading_rad,
-    )
+    inputs = evaluator.make_inputs(d, seq.segments(t_probe))
     d_star = [int(i) for i in evaluator.evaluate(inputs).ranking]
     return {
         "variant": variant,
@@ -274,10 +266,7 @@ def run_learning(cfg: Mapping[str, Any]) -> dict[str, Any]:
             "decisions": n_dec,
             "tasks": int(len(task_ids)),
         },
-        "evaluator": {
-            k: float(getattr(evaluator.params, k))
-            for k in ("w_order", "w_safety", "w_revisit", "w_turn", "d_safe_m")
-        },
+        "evaluator": evaluator.params.config(),
         "curves": {
             v: {
                 f"{m}_{part}": float(np.nanmean(c[m][sl]))

@@ -63,6 +63,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from get_jax.dout import advisory as adv
 from get_jax.io import atomic_write_bytes, atomic_write_text
 
 __all__ = [
@@ -78,6 +79,7 @@ __all__ = [
     "build_report",
     "load_runs",
     "main",
+    "weight_re",
 ]
 
 # Paper column order (Table 1): FAEL, TARE, EFP, Sem, GET.
@@ -107,7 +109,13 @@ EPISODE_KEYS = ("success", "path_length_m", "time_s", "spl", "method", "scene", 
 NUMERIC_KEYS = ("path_length_m", "time_s", "spl")
 # Override keys that say which cell a job belongs to, not a variant of the method.
 CELL_KEYS = {"method", "scene", "run.seeds", "run.episodes", "hydra.launcher.n_jobs"}
-WEIGHT_RE = re.compile(r"(^|\.)(evaluator\.|w_order|w_safety|w_revisit|w_turn|d_safe_m)")
+
+
+def weight_re() -> re.Pattern[str]:
+    """Override keys that set an evaluator weight or criterion parameter: any ``evaluator.``
+    key, or a bare config key of a registered criterion (``w_order``, ..., ``d_safe_m``)."""
+    keys = sorted({k for c in adv.registered() for k in adv.config_keys((c,))})
+    return re.compile(r"(^|\.)(evaluator\.|" + "|".join(map(re.escape, keys)) + ")")
 
 
 @dataclass
@@ -142,7 +150,8 @@ class RunData:
     @property
     def weights(self) -> dict[str, str]:
         """The swept evaluator weights (ablation sweeps)."""
-        return {k: v for k, v in self.swept.items() if WEIGHT_RE.search(k)}
+        pattern = weight_re()
+        return {k: v for k, v in self.swept.items() if pattern.search(k)}
 
 
 @dataclass
@@ -163,11 +172,33 @@ class LearningData:
 
 @dataclass
 class RescoreData:
-    """One ``experiments/rescore.py`` output folder."""
+    """One ``experiments/rescore.py`` output folder. Its weight and metric columns come from
+    its own ``rescore.json`` (the criteria table it was re-scored with)."""
 
     path: Path  # the folder
     meta: dict[str, Any]  # rescore.json
     rows: list[dict[str, str]]  # rescore.csv rows (one per weight vector)
+
+    @property
+    def weights(self) -> tuple[str, ...]:
+        """The weight columns ``w_<name>``: from ``criteria``, or (files written before it) the
+        ``w_*`` keys of ``reference``."""
+        names = self.meta.get("criteria")
+        if isinstance(names, list) and names:
+            return tuple(f"w_{n}" for n in names)
+        return tuple(
+            str(k) for k in _mapping(self.meta.get("reference")) if str(k).startswith("w_")
+        )
+
+    @property
+    def metrics(self) -> tuple[str, ...]:
+        """The metric columns, in the file's order (its ``metrics`` definitions)."""
+        doc = _mapping(self.meta.get("metrics")) or _mapping(self.meta.get("summary"))
+        if doc:
+            return tuple(str(k) for k in doc)
+        ranks = tuple(f"mean_rank_{w[2:]}" for w in self.weights)
+        return ("changed_vs_reference", "agree_recorded", "agree_executed", *ranks,
+                "reference_choice_rank")  # fmt: skip
 
 
 @dataclass
@@ -408,9 +439,6 @@ def _load_learning(folder: Path, problems: list[Problem]) -> LearningData | None
     return LearningData(folder, sm or {}, curve or [], calls or [])
 
 
-RESCORE_NEEDS = ("kind", "w_order", "w_safety", "w_revisit", "w_turn", "changed_vs_reference")
-
-
 def _load_rescore(folder: Path, problems: list[Problem]) -> RescoreData | None:
     meta = _read_json(folder / "rescore.json", problems)
     if meta is None:
@@ -421,10 +449,11 @@ def _load_rescore(folder: Path, problems: list[Problem]) -> RescoreData | None:
         problems.append(Problem(str(folder / "rescore.json"), "bad file", msg))
         return None
     rows: list[dict[str, str]] = []
+    needs = ("kind", *RescoreData(folder, meta, []).weights, "changed_vs_reference")
     if (folder / "rescore.csv").is_file():
         rows = _read_csv(folder / "rescore.csv", problems) or []
-        if rows and not set(RESCORE_NEEDS) <= set(rows[0]):
-            lacking = ", ".join(k for k in RESCORE_NEEDS if k not in rows[0])
+        if rows and not set(needs) <= set(rows[0]):
+            lacking = ", ".join(k for k in needs if k not in rows[0])
             problems.append(Problem(str(folder / "rescore.csv"), "bad file", f"no {lacking}"))
             rows = []
     else:
@@ -858,10 +887,9 @@ def table_learning(learning: list[LearningData]) -> list[dict[str, Any]]:
     return rows
 
 
-RESCORE_METRICS = ("changed_vs_reference", "agree_recorded", "agree_executed",
-                   "mean_rank_order", "mean_rank_safety", "mean_rank_revisit", "mean_rank_turn",
-                   "reference_choice_rank")  # fmt: skip
-WEIGHTS = ("w_order", "w_safety", "w_revisit", "w_turn")
+def _rescore_weights(rescore: Iterable[RescoreData]) -> list[str]:
+    """The weight columns of all the rescore folders, in order of first appearance."""
+    return list(dict.fromkeys(k for rd in rescore for k in rd.weights))
 
 
 def table_rescore(rescore: list[RescoreData]) -> list[dict[str, Any]]:
@@ -874,12 +902,12 @@ def table_rescore(rescore: list[RescoreData]) -> list[dict[str, Any]]:
         named_rows = [n for n in rd.meta.get("named") or [] if isinstance(n, dict)]
         for named in named_rows:
             row = {**base, "kind": named.get("kind")}
-            row.update({k: named.get(k) for k in (*WEIGHTS, *RESCORE_METRICS)})
+            row.update({k: named.get(k) for k in (*rd.weights, *rd.metrics)})
             rows.append({**row, "status": "ok"})
         summ = _mapping(rd.meta.get("summary"))
         for stat in ("min", "mean", "max"):
-            row = {**base, "kind": f"{stat} over all weights", **dict.fromkeys(WEIGHTS)}
-            row.update({k: _mapping(summ.get(k)).get(stat) for k in RESCORE_METRICS})
+            row = {**base, "kind": f"{stat} over all weights", **dict.fromkeys(rd.weights)}
+            row.update({k: _mapping(summ.get(k)).get(stat) for k in rd.metrics})
             rows.append({**row, "status": "ok" if summ else "partial: no summary"})
         if not named_rows and not summ:
             rows.append({**base, "kind": None, "status": "missing: no named rows or summary"})
@@ -1004,15 +1032,17 @@ def plot_rescore(rescore: list[RescoreData]) -> bytes | None:
     pts = [r for rd in rescore for r in rd.rows]
     if not pts:
         return None
-    w = np.array([[_num(r[k]) for k in WEIGHTS] for r in pts])
+    keys = _rescore_weights(rescore)  # a criterion a folder's table lacks has weight 0 there
+    w = np.array([[_num(r.get(k) or 0.0) for k in keys] for r in pts], dtype=float)
     rel = w / np.maximum(w.sum(axis=1, keepdims=True), 1e-12)
     y = np.array([_num(r["changed_vs_reference"]) for r in pts])
     named = np.array([r.get("kind") not in ("dirichlet", "grid") for r in pts])
-    fig, axes = _figure(1, 4, figsize=(12, 3.0), sharey=True)
+    fig, axes = _figure(1, len(keys), figsize=(3.0 * len(keys), 3.0), sharey=True, squeeze=False)
+    axes = axes[0]
     for j, ax in enumerate(axes):
         ax.scatter(rel[~named, j], y[~named], s=3, alpha=0.3, label="sampled")
         ax.scatter(rel[named, j], y[named], s=25, c="r", marker="x", label="paper / term off")
-        ax.set_xlabel(f"{WEIGHTS[j]} / sum")
+        ax.set_xlabel(f"{keys[j]} / sum")
     axes[0].set_ylabel("changed vs paper weights")
     axes[0].legend(fontsize=7)
     fig.tight_layout()
@@ -1162,10 +1192,11 @@ def _md_ablation(rows: list[dict[str, Any]]) -> str:
 def _md_rescore(rows: list[dict[str, Any]]) -> str:
     if not rows:
         return "_No rescore outputs in the inputs._"
-    header = ["Folder", "Kind", *WEIGHTS, "changed vs paper", "agree recorded",
+    weights = list(dict.fromkeys(k for r in rows for k in r if str(k).startswith("w_")))
+    header = ["Folder", "Kind", *weights, "changed vs paper", "agree recorded",
               "agree executed", "ref. choice rank", "decisions", "Status"]  # fmt: skip
     body = [
-        [Path(r["folder"]).name, r["kind"], *[r.get(k) for k in WEIGHTS],
+        [Path(r["folder"]).name, r["kind"], *[r.get(k) for k in weights],
          r.get("changed_vs_reference"), r.get("agree_recorded"), r.get("agree_executed"),
          r.get("reference_choice_rank"), r["decisions"], r["status"]]
         for r in rows

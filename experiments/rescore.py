@@ -16,11 +16,15 @@ recording time) and the executed one ``local_target.segment`` (the segment the r
 target lies in; blocked directions may push it down D*; none when coverage took over). A
 sequence whose number of decisions differs from its records' is refused, naming both files.
 
-All T decisions of all runs are pooled and re-scored under W weight vectors
-(l1..l4 = ``w_order, w_safety, w_revisit, w_turn`` of Eq. merge_criteria, ``d_safe_m`` fixed)
-with the batched evaluator (:func:`get_jax.dout.evaluator.top1_batch_kernel`, vmapped over
-weights x decisions, unrolled over segments) and the metrics reduced over decisions, in ONE
-jitted call (:data:`rescore_batch`). The call is chunked over weights only when
+All T decisions of all runs are pooled and re-scored under W weight vectors (one weight per
+criterion of the Evaluator's table, ``get_jax.dout.advisory``: ``--criteria``, default the
+paper's ``order, safety, revisit, turn``, so l1..l4 = ``w_order, w_safety, w_revisit, w_turn``
+of Eq. merge_criteria; the criteria's parameters, ``d_safe_m``, fixed) with the batched
+evaluator (:func:`get_jax.dout.evaluator.top1_batch_kernel`: the weight-independent criteria
+once per decision, the weighted sum per weight and decision, unrolled over segments) and the
+metrics reduced over decisions, in ONE jitted call (:data:`rescore_batch`). Every name below
+(weights, kinds, metrics) comes from the table; a sequence must hold the inputs its criteria
+read. The call is chunked over weights only when
 ``W_chunk * T * N`` would exceed ``--max-elements`` (default 2^27: 10^4 weights x 1,200
 decisions in one call; XLA fuses the per-segment work into (W, T) arrays: 10^4 x 1,000 raised
 the process's peak memory by about 0.4 GB, compilation included); the last chunk is padded so
@@ -28,15 +32,15 @@ every chunk reuses one compilation.
 
 Weight vectors (``--weights W``, default 10^4), in this order:
 
-- row 0, kind ``paper``: the reference weights (``--reference``, default the paper's
-  2.5, 10.0, 3.0, 1.5, configs/evaluator/paper.yaml);
-- rows 1-4, kinds ``off_order``, ``off_safety``, ``off_revisit``, ``off_turn``: the reference
-  with that one term switched off (its weight 0);
-- the rest, kind ``dirichlet``: Dirichlet(1, 1, 1, 1) samples (uniform over the simplex of
+- row 0, kind ``paper``: the reference weights (``--reference``, default the table's default
+  weights: the paper's 2.5, 10.0, 3.0, 1.5, configs/evaluator/paper.yaml);
+- rows 1..C, kinds ``off_<name>`` (``off_order``, ``off_safety``, ``off_revisit``,
+  ``off_turn``): the reference with that one term switched off (its weight 0);
+- the rest, kind ``dirichlet``: Dirichlet(1, ..., 1) samples (uniform over the simplex of
   relative weights) scaled to the reference's sum; the top-1 choice only depends on the weights'
   direction, so this covers every trade-off. ``--sampler grid`` instead takes the full grid of
   ``--levels`` values per weight, ``linspace(0, 2 * reference_i, levels)`` (kind ``grid``;
-  ``--weights`` is then ignored: W = 5 + levels^4).
+  ``--weights`` is then ignored: W = 1 + C + levels^C).
 
 Metrics per weight vector w (means over the pooled decisions; segment indices 0..N-1; D*_0(w)
 is the top of the Evaluator's ranking under w, ties broken by the Proposer's order):
@@ -47,22 +51,23 @@ is the top of the Evaluator's ranking under w, ties broken by the Proposer's ord
   row when the runs were recorded with the reference weights: a consistency check);
 - ``agree_executed``: the same against the executed segment, over decisions with a local target
   (null when there are none);
-- ``mean_rank_order``, ``mean_rank_safety``, ``mean_rank_revisit``, ``mean_rank_turn``: mean
-  rank of the chosen segment D*_0(w) under each criterion alone (Order(i), C_s, C_r, C_d with the
-  reference d_safe_m); rank = number of segments with a strictly smaller criterion value
-  (0 = best, ties share the best rank; NaN criteria of invalid segments count as worst). Low
-  ``mean_rank_order`` = the choice follows the Proposer; low ``mean_rank_safety`` = it keeps
-  clear of obstacles; and so on;
+- ``mean_rank_<name>`` per criterion (``mean_rank_order``, ``mean_rank_safety``,
+  ``mean_rank_revisit``, ``mean_rank_turn``): mean rank of the chosen segment D*_0(w) under each
+  criterion alone (Order(i), C_s, C_r, C_d with the reference parameters); rank = number of
+  segments with a strictly smaller criterion value (0 = best, ties share the best rank; NaN
+  criteria of invalid segments count as worst). Low ``mean_rank_order`` = the choice follows the
+  Proposer; low ``mean_rank_safety`` = it keeps clear of obstacles; and so on;
 - ``reference_choice_rank``: mean position of the reference's D*_0 in D*(w) (0 = it stays the
-  top; the Proposer's order breaks ties), from the same float32 criteria as the Evaluator's
-  scores (an exact near-tie, within float32 rounding, may order differently from the Evaluator).
+  top; the Proposer's order breaks ties), from the same float32 criteria and summation
+  (``evaluator.merge_scores``) as the Evaluator's scores, so equal to them bit for bit.
 
 Outputs in ``--out`` (written atomically):
 
-- ``rescore.csv``: one row per weight vector: ``index, kind, w_order, w_safety, w_revisit,
-  w_turn``, then the metrics above (empty cell = null);
-- ``rescore.json``: ``format_version`` (1), ``reference`` {w_order, w_safety, w_revisit, w_turn,
-  d_safe_m}, ``num_weights``, ``num_decisions``, ``num_segments``, ``sampler``, ``seed``,
+- ``rescore.csv``: one row per weight vector: ``index, kind``, the weights ``w_<name>``, then
+  the metrics above (empty cell = null);
+- ``rescore.json``: ``format_version`` (1), ``criteria`` (the table's names), ``reference``
+  {w_<name>..., the criteria's parameters}, ``num_weights``, ``num_decisions``,
+  ``num_segments``, ``sampler``, ``seed``,
   ``named`` (the rows of kind paper/off_* with the CSV's fields), ``summary`` (min/mean/max of
   every metric over the weight vectors), ``metrics`` (these definitions), ``sources`` (per
   sequence: run_dir, sequence, decisions file, decisions, the run's recorded evaluator weights
@@ -80,7 +85,7 @@ import json
 import math
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -88,10 +93,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from get_jax.dout import advisory as adv
+from get_jax.dout.advisory import CRITERIA, AdvisoryInputs, Criterion
 from get_jax.dout.evaluator import (
-    AdvisoryInputs,
     EvaluatorParams,
     EvaluatorSpec,
+    merge_scores,
     order_from_propositions,
     score_kernel,
     top1_batch_kernel,
@@ -101,31 +108,36 @@ from get_jax.dout.sequence import DecisionSequence
 from get_jax.io import atomic_write_text
 
 FORMAT_VERSION = 1
-PAPER_WEIGHTS = (2.5, 10.0, 3.0, 1.5)  # l1..l4, configs/evaluator/paper.yaml
-WEIGHT_NAMES = ("w_order", "w_safety", "w_revisit", "w_turn")
-TERMS = ("order", "safety", "revisit", "turn")
-METRICS = (
-    "changed_vs_reference",
-    "agree_recorded",
-    "agree_executed",
-    "mean_rank_order",
-    "mean_rank_safety",
-    "mean_rank_revisit",
-    "mean_rank_turn",
-    "reference_choice_rank",
-)
-METRIC_DOC = {
+DEFAULT_MAX_ELEMENTS = 1 << 27
+FLAG_METRICS = ("changed_vs_reference", "agree_recorded", "agree_executed")
+FLAG_DOC = {
     "changed_vs_reference": "fraction of decisions where D*_0(w) != D*_0(reference weights)",
     "agree_recorded": "fraction of decisions where D*_0(w) == the recorded D*_0",
     "agree_executed": "fraction of decisions with a local target where D*_0(w) == the executed "
     "segment (null: no such decision)",
-    "mean_rank_order": "mean Order(D*_0(w)): its position in the Proposer's list D (0 = first)",
-    "mean_rank_safety": "mean rank of D*_0(w) by C_s alone (0 = safest; ties share the best rank)",
-    "mean_rank_revisit": "mean rank of D*_0(w) by C_r alone (0 = least explored)",
-    "mean_rank_turn": "mean rank of D*_0(w) by C_d alone (0 = smallest direction change)",
-    "reference_choice_rank": "mean position of the reference's D*_0 in D*(w) (0 = still first)",
 }
-DEFAULT_MAX_ELEMENTS = 1 << 27
+REFERENCE_RANK_DOC = "mean position of the reference's D*_0 in D*(w) (0 = still first)"
+
+
+def metric_names(criteria: Sequence[Criterion] = CRITERIA) -> tuple[str, ...]:
+    """The metrics of a table, in column order (module docstring)."""
+    return (*FLAG_METRICS, *(f"mean_rank_{c.name}" for c in criteria), "reference_choice_rank")
+
+
+def metric_doc(criteria: Sequence[Criterion] = CRITERIA) -> dict[str, str]:
+    doc = dict(FLAG_DOC)
+    for c in criteria:
+        doc[f"mean_rank_{c.name}"] = (
+            f"mean rank of D*_0(w) by {c.symbol} alone ({c.doc}; 0 = the smallest value, ties "
+            "share the best rank)"
+        )
+    doc["reference_choice_rank"] = REFERENCE_RANK_DOC
+    return doc
+
+
+PAPER_WEIGHTS = adv.default_weights(CRITERIA)  # l1..l4, configs/evaluator/paper.yaml
+WEIGHT_NAMES = adv.weight_keys(CRITERIA)
+METRICS = metric_names(CRITERIA)
 
 
 # ------------------------------------------------------------------------------ loading
@@ -133,17 +145,20 @@ DEFAULT_MAX_ELEMENTS = 1 << 27
 
 @dataclasses.dataclass(frozen=True)
 class RecordedDecisions:
-    """T pooled reasoning decisions of N segments (NumPy)."""
+    """T pooled reasoning decisions of N segments (NumPy). The advisory inputs are also
+    attributes (``decisions.obstacle_distance_m``)."""
 
     order: np.ndarray  # (T, N) int32, Order(i) of the Proposer's list D the Evaluator scored
-    obstacle_distance_m: np.ndarray  # (T, N) float32, d_i, m (+inf: no obstacle)
-    cover_area_m2: np.ndarray  # (T, N) float32, S_cover, m^2
-    overlap_area_m2: np.ndarray  # (T, N) float32, S_overlap, m^2
-    segment_yaw_rad: np.ndarray  # (T, N) float32, theta_i, world frame
-    prev_heading_rad: np.ndarray  # (T,) float32, theta_(t-1), world frame
+    inputs: AdvisoryInputs  # the sequences' advisory inputs, (T, N) or (T,) float32 each
     recorded_top: np.ndarray  # (T,) int32, recorded D*_0
     executed: np.ndarray  # (T,) int32, segment of the executed local target, -1: none
     sources: tuple[dict[str, Any], ...]  # per sequence: files, decisions, recorded weights
+
+    def __getattr__(self, name: str) -> Any:
+        inputs = self.__dict__.get("inputs")
+        if inputs is None or name not in inputs:
+            raise AttributeError(name)
+        return inputs[name]
 
     @property
     def num_decisions(self) -> int:
@@ -153,30 +168,30 @@ class RecordedDecisions:
     def num_segments(self) -> int:
         return int(self.order.shape[1])
 
-    def advisory_inputs(self) -> AdvisoryInputs:
-        """The evaluator's batched inputs (leading axis T)."""
-        return AdvisoryInputs(
-            order=jnp.asarray(self.order),
-            obstacle_distance_m=jnp.asarray(self.obstacle_distance_m),
-            cover_area_m2=jnp.asarray(self.cover_area_m2),
-            overlap_area_m2=jnp.asarray(self.overlap_area_m2),
-            segment_yaw_rad=jnp.asarray(self.segment_yaw_rad),
-            prev_heading_rad=jnp.asarray(self.prev_heading_rad),
-        )
+    def advisory_inputs(self, criteria: Sequence[Criterion] = CRITERIA) -> AdvisoryInputs:
+        """The evaluator's batched inputs (leading axis T) for the table ``criteria``."""
+        names = [f.name for f in adv.table_inputs(criteria)[1:]]
+        missing = [k for k in names if k not in self.inputs]
+        if missing:
+            raise ValueError(f"the recorded sequences hold no {missing} (the criteria "
+                             f"{adv.criterion_names(criteria)} read them)")  # fmt: skip
+        x = self.inputs.select(names).replace(order=self.order)
+        return jax.tree.map(jnp.asarray, x)
 
 
 def _recorded_weights(run_dir: Path) -> dict[str, float] | None:
-    """The evaluator weights of the Hydra job in ``run_dir`` (``.hydra/config.yaml``), if any."""
+    """The evaluator weights and parameters of the Hydra job in ``run_dir``
+    (``.hydra/config.yaml``), if any."""
     import yaml
 
     p = run_dir / ".hydra" / "config.yaml"
     if not p.is_file():
         return None
     ev = (yaml.safe_load(p.read_text()) or {}).get("evaluator") or {}
+    keys = {k for c in adv.registered() for k in adv.config_keys((c,))}
     out = {}
-    for k in (*WEIGHT_NAMES, "d_safe_m"):
-        v = ev.get(k)
-        if isinstance(v, int | float):
+    for k, v in ev.items():
+        if k in keys and isinstance(v, int | float) and not isinstance(v, bool):
             out[k] = float(v)
     return out or None
 
@@ -232,11 +247,7 @@ def load_pair(sequence_path: Path, decisions_path: Path) -> dict[str, Any]:
         exe.append(int(seg) if ok else -1)
     return {
         "order": np.stack(orders).astype(np.int32),
-        "obstacle_distance_m": np.asarray(seq.obstacle_distance_m, np.float32),
-        "cover_area_m2": np.asarray(seq.cover_area_m2, np.float32),
-        "overlap_area_m2": np.asarray(seq.overlap_area_m2, np.float32),
-        "segment_yaw_rad": np.asarray(seq.segment_yaw_rad, np.float32),
-        "prev_heading_rad": np.asarray(seq.prev_heading_rad, np.float32),
+        "inputs": {k: np.asarray(v, np.float32) for k, v in seq.inputs.values.items()},
         "recorded_top": np.asarray(top, np.int32),
         "executed": np.asarray(exe, np.int32),
     }
@@ -273,6 +284,11 @@ def load_decisions(run_dirs: Sequence[str | Path]) -> RecordedDecisions:
                 f"{seq} has {p['order'].shape[1]} segments, earlier sequences "
                 f"{parts[0]['order'].shape[1]}: re-score them separately"
             )
+        if parts and set(p["inputs"]) != set(parts[0]["inputs"]):
+            raise ValueError(
+                f"{seq} holds the advisory inputs {sorted(p['inputs'])}, earlier sequences "
+                f"{sorted(parts[0]['inputs'])}: re-score them separately"
+            )
         parts.append(p)
         sources.append(
             {
@@ -283,8 +299,15 @@ def load_decisions(run_dirs: Sequence[str | Path]) -> RecordedDecisions:
                 "recorded_weights": _recorded_weights(seq.parent),
             }
         )
-    cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-    return RecordedDecisions(**cat, sources=tuple(sources))
+    cat = lambda k: np.concatenate([p[k] for p in parts])  # noqa: E731
+    inputs = {k: np.concatenate([p["inputs"][k] for p in parts]) for k in parts[0]["inputs"]}
+    return RecordedDecisions(
+        order=cat("order"),
+        inputs=AdvisoryInputs(inputs),
+        recorded_top=cat("recorded_top"),
+        executed=cat("executed"),
+        sources=tuple(sources),
+    )
 
 
 # ------------------------------------------------------------------------------ weights
@@ -294,30 +317,37 @@ def weight_vectors(
     num: int = 10_000,
     sampler: str = "dirichlet",
     seed: int = 0,
-    reference: Sequence[float] = PAPER_WEIGHTS,
+    reference: Sequence[float] | None = None,
     levels: int = 10,
+    criteria: Sequence[Criterion] = CRITERIA,
 ) -> tuple[np.ndarray, list[str]]:
-    """(W, 4) float32 weight vectors (l1..l4) and their kinds (module docstring)."""
+    """(W, C) float32 weight vectors in table order and their kinds (module docstring);
+    ``reference`` defaults to the table's default weights (the paper's)."""
+    criteria = adv.check_table(criteria)
+    c = len(criteria)
+    if reference is None:
+        reference = adv.default_weights(criteria)
     ref = np.asarray(reference, np.float64)
-    if ref.shape != (4,) or not np.isfinite(ref).all() or (ref < 0).any():
-        raise ValueError(f"reference weights must be 4 finite values >= 0, got {reference!r}")
+    if ref.shape != (c,) or not np.isfinite(ref).all() or (ref < 0).any():
+        raise ValueError(f"reference weights must be {c} finite values >= 0 (one per criterion "
+                         f"{adv.criterion_names(criteria)}), got {reference!r}")  # fmt: skip
     named = [ref]
     kinds = ["paper"]
-    for i, term in enumerate(TERMS):
+    for i, crit in enumerate(criteria):
         w = ref.copy()
         w[i] = 0.0
         named.append(w)
-        kinds.append(f"off_{term}")
+        kinds.append(f"off_{crit.name}")
     if sampler == "dirichlet":
         if num < len(named):
             raise ValueError(f"--weights must be >= {len(named)} (the named vectors), got {num}")
         rng = np.random.default_rng(seed)
-        extra = rng.dirichlet(np.ones(4), size=num - len(named)) * max(ref.sum(), 1.0)
+        extra = rng.dirichlet(np.ones(c), size=num - len(named)) * max(ref.sum(), 1.0)
     elif sampler == "grid":
         if levels < 2:
             raise ValueError(f"--levels must be >= 2, got {levels}")
         axes = [np.linspace(0.0, 2.0 * r if r > 0 else 1.0, levels) for r in ref]
-        extra = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 4)
+        extra = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, c)
     else:
         raise ValueError(f"sampler must be 'dirichlet' or 'grid', got {sampler!r}")
     kinds += [sampler] * len(extra)
@@ -341,53 +371,60 @@ def rescore_kernel(
     recorded_top: jax.Array,
     executed: jax.Array,
 ) -> jax.Array:
-    """Metric counts (W, 8) int32 of W weight vectors summed over T decisions (columns in the
-    order of :data:`METRICS`; the metric is the count / T, ``agree_executed``'s count / the
-    number of decisions with a local target, done exactly on the host by :func:`rescore`).
+    """Metric counts (W, M) int32 of W weight vectors summed over T decisions (columns in the
+    order of :func:`metric_names`, M = 4 + C; the metric is the count / T, ``agree_executed``'s
+    count / the number of decisions with a local target, done exactly on the host by
+    :func:`rescore`).
 
     params: leading axis W; reference: scalar params; inputs: leading axis T; recorded_top (T,)
     int32; executed (T,) int32 (-1: no local target). The criterion ranks and the scores of
-    ``reference_choice_rank`` use the reference's ``d_safe_m``.
+    ``reference_choice_rank`` use the reference's parameters.
     """
     n = spec.num_segments
+    c = len(spec.criteria)
     top = top1_batch_kernel(spec, params, inputs)  # (W, T) D*_0(w)
     ref_top = jax.vmap(top1_kernel, in_axes=(None, None, 0))(spec, reference, inputs)  # (T,)
     terms = jax.vmap(score_kernel, in_axes=(None, None, 0))(spec, reference, inputs)
     seg = jnp.arange(n, dtype=jnp.int32)[None, :]  # (1, N)
-    # table[t, i, m]: metric m's count if segment i were the choice at decision t (T, N, 7)
+    # table[t, i, m]: metric m's count if segment i were the choice at decision t (T, N, 3 + C)
     table = jnp.stack(
         [
             seg != ref_top[:, None],
             seg == recorded_top[:, None],
             (seg == executed[:, None]) & (executed[:, None] >= 0),
-            inputs.order,
-            jax.vmap(_criterion_ranks)(terms.safety),
-            jax.vmap(_criterion_ranks)(terms.revisit),
-            jax.vmap(_criterion_ranks)(terms.turn),
+            *(jax.vmap(_criterion_ranks)(terms.terms[:, k]) for k in range(c)),
         ],
         axis=-1,
     ).astype(jnp.int32)
-    # The 7 small counts of a (decision, segment) packed into one int32 (3 flag bits, then
-    # 4 ranks of `bits` bits), selected for the chosen segment in ONE elementwise pass over
-    # (W, T) unrolled over N, then unpacked and summed over decisions (exact integer sums).
-    # One pass per metric, or a gather, was 3-10x slower on XLA's CPU backend.
-    shift, mask = _packing(n)
-    packed = jnp.sum(table << shift[:7], axis=-1)  # (T, N)
-    picked = sum(jnp.where(top == i, packed[None, :, i], jnp.int32(0)) for i in range(n))
-    # 8th count: segments ahead of the reference's choice r in D*(w) (score, then Order), with
-    # C_i(w) = l1*Order + l2*C_s + l3*C_r + l4*C_d from the weight-independent criteria.
-    crit = [inputs.order.astype(jnp.float32), terms.safety, terms.revisit, terms.turn]
-    lam = [params.w_order, params.w_safety, params.w_revisit, params.w_turn]  # (W,) each
+    # The small counts of a (decision, segment) packed into int32 words (3 flag bits, then the
+    # C + 1 ranks of `bits` bits; one word for up to 5 criteria at N = 11), selected for the
+    # chosen segment in ONE elementwise pass over (W, T) unrolled over N, then unpacked and
+    # summed over decisions (exact integer sums). One pass per metric, or a gather, was 3-10x
+    # slower on XLA's CPU backend.
+    fields = _packing(n, c)
+    words = sorted({wd for wd, _, _ in fields})
+    packed = {
+        wd: sum(table[..., m] << sh for m, (w2, sh, _) in enumerate(fields[:-1]) if w2 == wd)
+        for wd in words
+    }  # (T, N) each
+    picked = {
+        wd: sum(jnp.where(top == i, p[None, :, i], jnp.int32(0)) for i in range(n))
+        for wd, p in packed.items()
+    }  # (W, T) each
+    # last count: segments ahead of the reference's choice r in D*(w) (score, then Order), with
+    # C_i(w) = sum_c w_c C_c,i from the weight-independent criteria.
+    crit = [terms.terms[:, k] for k in range(c)]  # (T, N) each
+    lam = [params.w[:, k] for k in range(c)]  # (W,) each
+    t_idx = jnp.arange(inputs.order.shape[0])
 
     def score(i: int | None) -> jax.Array:  # (W, T); i None: the reference's choice r
-        def pick(c: jax.Array) -> jax.Array:
-            return (c[:, i] if i is not None else c[jnp.arange(c.shape[0]), ref_top])[None, :]
+        def pick(v: jax.Array) -> jax.Array:
+            return (v[:, i] if i is not None else v[t_idx, ref_top])[None, :]
 
-        s = sum(w[:, None] * pick(c) for w, c in zip(lam, crit, strict=True))
-        return jnp.where(pick(terms.invalid), jnp.inf, s)
+        return merge_scores([w[:, None] for w in lam], [pick(v) for v in crit], pick(terms.invalid))
 
     s_ref = score(None)
-    o_ref = inputs.order[jnp.arange(inputs.order.shape[0]), ref_top][None, :]
+    o_ref = inputs.order[t_idx, ref_top][None, :]
     ahead = sum(
         (
             ((s_i < s_ref) | ((s_i == s_ref) & (inputs.order[None, :, i] < o_ref)))
@@ -396,18 +433,27 @@ def rescore_kernel(
         for i, s_i in ((i, score(i)) for i in range(n))
     )
     ahead = jnp.where(top == ref_top[None, :], 0, ahead)  # the Evaluator's top: 0 by definition
-    picked = picked + (ahead << shift[7])
-    return jnp.sum((picked[..., None] >> shift) & mask, axis=1)  # (W, 8) int32
+    wd, sh, _ = fields[-1]
+    picked[wd] = picked.get(wd, jnp.int32(0)) + (ahead << sh)
+    return jnp.stack(
+        [jnp.sum((picked[wd] >> sh) & mask, axis=1) for wd, sh, mask in fields], axis=-1
+    )  # (W, M) int32
 
 
-def _packing(n: int) -> tuple[jax.Array, jax.Array]:
-    """Bit shifts and masks (8,) int32 packing 3 flags and 5 ranks in 0..n-1 into an int32."""
+def _packing(n: int, num_criteria: int) -> list[tuple[int, int, int]]:
+    """(word, shift, mask) of each count: 3 flag bits, then C + 1 ranks in 0..n-1, packed into
+    as few int32 words (31 bits each) as fit."""
     bits = max(1, (n - 1).bit_length())
-    if 3 + 5 * bits > 31:
-        raise ValueError(f"num_segments {n} is too large to re-score (at most 32)")
-    shifts = [0, 1, 2] + [3 + k * bits for k in range(5)]
-    masks = [1, 1, 1] + [(1 << bits) - 1] * 5
-    return jnp.asarray(shifts, jnp.int32), jnp.asarray(masks, jnp.int32)
+    if bits > 31:
+        raise ValueError(f"num_segments {n} is too large to re-score")
+    sizes = [1, 1, 1] + [bits] * (num_criteria + 1)
+    out, word, used = [], 0, 0
+    for size in sizes:
+        if used + size > 31:
+            word, used = word + 1, 0
+        out.append((word, used, (1 << size) - 1))
+        used += size
+    return out
 
 
 rescore_batch = jax.jit(rescore_kernel)
@@ -417,30 +463,48 @@ rescore_batch = jax.jit(rescore_kernel)
 class RescoreResult:
     """Metrics per weight vector and how they were computed."""
 
-    weights: np.ndarray  # (W, 4) float32, l1..l4
-    kinds: list[str]  # W kinds: paper, off_<term>, dirichlet | grid
-    metrics: np.ndarray  # (W, 8) float64, columns METRICS (NaN = null)
+    weights: np.ndarray  # (W, C) float32, in table order
+    kinds: list[str]  # W kinds: paper, off_<name>, dirichlet | grid
+    metrics: np.ndarray  # (W, M) float64, columns metric_names(criteria) (NaN = null)
     batched_call_ms: float  # wall time of the jitted call(s), first call: compilation included
     chunks: int  # jitted calls made (1 unless W * T * N > max_elements)
     chunk_weights: int  # weight vectors per call
+    criteria: tuple[Criterion, ...] = CRITERIA  # the table
+    reference: tuple[float, ...] = PAPER_WEIGHTS  # (C,) the reference weights
+    params: dict[str, float] = dataclasses.field(default_factory=dict)  # criteria's parameters
+
+    @property
+    def metric_names(self) -> tuple[str, ...]:
+        return metric_names(self.criteria)
 
 
 def rescore(
     decisions: RecordedDecisions,
     weights: np.ndarray,
     kinds: list[str],
-    reference: Sequence[float] = PAPER_WEIGHTS,
-    d_safe_m: float = 1.0,
+    reference: Sequence[float] | None = None,
+    params: Mapping[str, float] | None = None,
     max_elements: int = DEFAULT_MAX_ELEMENTS,
+    criteria: Sequence[Criterion] = CRITERIA,
 ) -> RescoreResult:
-    """Re-score every decision under every weight vector (one jitted call unless chunked)."""
+    """Re-score every decision under every weight vector (one jitted call unless chunked).
+
+    ``reference``: (C,) weights of the ``paper`` row (default the table's); ``params``: the
+    criteria's parameters by name (``d_safe_m``; default the table's)."""
+    criteria = adv.check_table(criteria)
     w = np.asarray(weights, np.float32)
     t, n = decisions.order.shape
     if t == 0:
         raise ValueError("no decisions to re-score")
-    spec = EvaluatorSpec(num_segments=n)
-    ref = EvaluatorParams.create(*map(float, reference), d_safe_m=float(d_safe_m))
-    inputs = decisions.advisory_inputs()
+    if reference is None:
+        reference = adv.default_weights(criteria)
+    reference = tuple(float(x) for x in reference)
+    spec = EvaluatorSpec(num_segments=n, criteria=criteria)
+    ref = EvaluatorParams.create(*reference, criteria=criteria, **dict(params or {}))
+    p_used = {
+        q.name: float((params or {}).get(q.name, q.default)) for q in adv.parameters(criteria)
+    }
+    inputs = decisions.advisory_inputs(criteria)
     rec = jnp.asarray(decisions.recorded_top)
     exe = jnp.asarray(decisions.executed)
     chunk = int(max(1, min(len(w), max_elements // max(1, t * n))))
@@ -449,16 +513,17 @@ def rescore(
     w_pad = np.concatenate([w, np.repeat(w[-1:], pad, axis=0)]) if pad else w
     t0 = time.perf_counter()
     outs = []
-    for c in range(n_chunks):
-        p = EvaluatorParams.stack(w_pad[c * chunk : (c + 1) * chunk], d_safe_m)
+    for k in range(n_chunks):
+        p = EvaluatorParams.stack(w_pad[k * chunk : (k + 1) * chunk], criteria, **p_used)
         outs.append(rescore_batch(spec, p, ref, inputs, rec, exe))
     counts = np.concatenate([np.asarray(jax.block_until_ready(o)) for o in outs])[: len(w)]
     ms = (time.perf_counter() - t0) * 1e3
+    names = metric_names(criteria)
     n_exe = int(np.sum(decisions.executed >= 0))
-    denom = np.full(len(METRICS), float(t))
-    denom[METRICS.index("agree_executed")] = n_exe if n_exe else np.nan
+    denom = np.full(len(names), float(t))
+    denom[names.index("agree_executed")] = n_exe if n_exe else np.nan
     metrics = counts.astype(np.float64) / denom[None, :]
-    return RescoreResult(w, list(kinds), metrics, ms, n_chunks, chunk)
+    return RescoreResult(w, list(kinds), metrics, ms, n_chunks, chunk, criteria, reference, p_used)
 
 
 # ------------------------------------------------------------------------------ outputs
@@ -470,8 +535,9 @@ def _num(x: float) -> float | None:
 
 def _row(result: RescoreResult, i: int) -> dict[str, Any]:
     row: dict[str, Any] = {"index": i, "kind": result.kinds[i]}
-    row.update({k: float(v) for k, v in zip(WEIGHT_NAMES, result.weights[i], strict=True)})
-    row.update({k: _num(v) for k, v in zip(METRICS, result.metrics[i], strict=True)})
+    keys = adv.weight_keys(result.criteria)
+    row.update({k: float(v) for k, v in zip(keys, result.weights[i], strict=True)})
+    row.update({k: _num(v) for k, v in zip(result.metric_names, result.metrics[i], strict=True)})
     return row
 
 
@@ -479,23 +545,23 @@ def write_outputs(
     out_dir: str | Path,
     decisions: RecordedDecisions,
     result: RescoreResult,
-    reference: Sequence[float] = PAPER_WEIGHTS,
-    d_safe_m: float = 1.0,
     sampler: str = "dirichlet",
     seed: int = 0,
 ) -> dict[str, Path]:
     """Write ``rescore.csv`` and ``rescore.json`` (module docstring); returns their paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    names = result.metric_names
+    wkeys = adv.weight_keys(result.criteria)
     buf = io.StringIO()
-    fields = ["index", "kind", *WEIGHT_NAMES, *METRICS]
+    fields = ["index", "kind", *wkeys, *names]
     writer = csv.DictWriter(buf, fieldnames=fields, lineterminator="\n")
     writer.writeheader()
     for i in range(len(result.kinds)):
         writer.writerow({k: ("" if v is None else v) for k, v in _row(result, i).items()})
     csv_path = atomic_write_text(out / "rescore.csv", buf.getvalue())
     summary = {}
-    for j, m in enumerate(METRICS):
+    for j, m in enumerate(names):
         col = result.metrics[:, j]
         col = col[np.isfinite(col)]
         summary[m] = (
@@ -505,10 +571,8 @@ def write_outputs(
         )
     doc = {
         "format_version": FORMAT_VERSION,
-        "reference": {
-            **dict(zip(WEIGHT_NAMES, map(float, reference), strict=True)),
-            "d_safe_m": float(d_safe_m),
-        },
+        "criteria": list(adv.criterion_names(result.criteria)),
+        "reference": {**dict(zip(wkeys, result.reference, strict=True)), **result.params},
         "num_weights": len(result.kinds),
         "num_decisions": decisions.num_decisions,
         "num_segments": decisions.num_segments,
@@ -518,7 +582,7 @@ def write_outputs(
             _row(result, i) for i, k in enumerate(result.kinds) if k not in ("dirichlet", "grid")
         ],
         "summary": summary,
-        "metrics": METRIC_DOC,
+        "metrics": metric_doc(result.criteria),
         "sources": list(decisions.sources),
         "timing": {
             "batched_call_ms": result.batched_call_ms,
@@ -540,25 +604,45 @@ def _floats(text: str) -> tuple[float, ...]:
         raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from e
 
 
+def _criteria_arg(text: str) -> tuple[Criterion, ...]:
+    try:
+        return adv.resolve(x.strip() for x in text.split(",") if x.strip())
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from e
+
+
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """The CLI's arguments; the criteria's parameters become options (``d_safe_m`` ->
+    ``--d-safe-m``) of the table ``--criteria`` names."""
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--criteria", type=_criteria_arg, default=CRITERIA)
+    known, _ = pre.parse_known_args(argv)
+    criteria = known.criteria
     ap = argparse.ArgumentParser(
         prog="python -m experiments.rescore",
         description="Re-score recorded GET decisions under many Evaluator weight vectors.",
     )
     ap.add_argument("runs", nargs="+", help="run or multirun folders (searched recursively)")
     ap.add_argument("--out", required=True, help="folder for rescore.csv and rescore.json")
+    ap.add_argument("--criteria", type=_criteria_arg, default=CRITERIA,
+                    help="the Evaluator's criteria table, registered names in weight order "
+                    f"(default: {','.join(adv.criterion_names(CRITERIA))})")  # fmt: skip
     ap.add_argument("--weights", type=int, default=10_000, help="W (dirichlet sampler)")
     ap.add_argument("--sampler", choices=("dirichlet", "grid"), default="dirichlet")
     ap.add_argument("--levels", type=int, default=10, help="values per weight (grid sampler)")
     ap.add_argument("--seed", type=int, default=0, help="Dirichlet sampling seed")
-    ap.add_argument("--reference", type=_floats, default=PAPER_WEIGHTS,
-                    help="reference l1,l2,l3,l4 (default: the paper's 2.5,10,3,1.5)")  # fmt: skip
-    ap.add_argument("--d-safe-m", type=float, default=1.0, help="d_safe of C_s, metres")
+    ap.add_argument("--reference", type=_floats, default=adv.default_weights(criteria),
+                    help="reference weights in table order (default: the table's, the "
+                    "paper's 2.5,10,3,1.5)")  # fmt: skip
+    for q in adv.parameters(criteria):
+        ap.add_argument(f"--{q.name.replace('_', '-')}", dest=q.name, type=float,
+                        default=q.default, help=q.doc)  # fmt: skip
     ap.add_argument("--max-elements", type=int, default=DEFAULT_MAX_ELEMENTS,
                     help="chunk over weights when W*T*N exceeds this")  # fmt: skip
     args = ap.parse_args(argv)
-    if len(args.reference) != 4:
-        ap.error(f"--reference needs 4 values, got {len(args.reference)}")
+    if len(args.reference) != len(args.criteria):
+        ap.error(f"--reference needs {len(args.criteria)} values, got {len(args.reference)}")
+    args.params = {q.name: getattr(args, q.name) for q in adv.parameters(args.criteria)}
     return args
 
 
@@ -568,22 +652,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         decisions = load_decisions(args.runs)
         weights, kinds = weight_vectors(
-            args.weights, args.sampler, args.seed, args.reference, args.levels
+            args.weights, args.sampler, args.seed, args.reference, args.levels, args.criteria
         )
+        decisions.advisory_inputs(args.criteria)
     except (ValueError, FileNotFoundError) as e:
         print(f"rescore: {e}", file=sys.stderr)
         return 2
-    result = rescore(decisions, weights, kinds, args.reference, args.d_safe_m, args.max_elements)
-    paths = write_outputs(
-        args.out, decisions, result, args.reference, args.d_safe_m, args.sampler, args.seed
+    result = rescore(
+        decisions, weights, kinds, args.reference, args.params, args.max_elements, args.criteria
     )
+    paths = write_outputs(args.out, decisions, result, args.sampler, args.seed)
     print(
         f"re-scored {decisions.num_decisions} decisions from {len(decisions.sources)} "
         f"sequences under {len(kinds)} weight vectors in {result.batched_call_ms:.0f} ms "
         f"({result.chunks} jitted call{'s' if result.chunks > 1 else ''})"
     )
-    for i, k in enumerate(kinds[:5]):
-        m = dict(zip(METRICS, result.metrics[i], strict=True))
+    for i, k in enumerate(kinds[: 1 + len(args.criteria)]):
+        m = dict(zip(result.metric_names, result.metrics[i], strict=True))
         print(f"  {k:12s} changed {m['changed_vs_reference']:.3f}  agree_recorded "
               f"{m['agree_recorded']:.3f}")  # fmt: skip
     print(f"wrote {paths['csv']} and {paths['json']}")

@@ -5,8 +5,12 @@
 - ``prompts``: versioned templates from ``configs/proposer/prompt/``, ``build_prompt``,
   ``observation_from_panorama`` (class histogram + labelled image from ``perception``).
 - ``criteria``: ``parse_propositions`` (mandatory criteria, never raises), ``default_order``.
-- ``evaluator``: Eq. merge_criteria kernels (single, batched over weights x decisions),
-  ``Evaluator`` shell.
+- ``advisory``: the advisory criteria table (``Criterion``, ``CRITERIA``: order, safety,
+  revisit, turn; the registry), ``AdvisoryInputs``; everything downstream derives from it.
+- ``segment_inputs``: the per-segment inputs of a scan (S_cover / S_overlap on the roadmap's
+  explored raster, d_i, theta_i) and the previous heading, built on the decision side.
+- ``evaluator``: Eq. merge_criteria kernels over a table (single, batched over weights x
+  decisions), ``Evaluator`` shell.
 - ``loop``: ``dout_decide`` and the per-decision ``DecisionRecord``.
 - ``simulated`` / ``openai_client`` / ``replay``: the proposers; ``factory.make_proposer``.
 - ``dot``: the DoT baseline; ``metrics``: cosine similarity and Kendall's tau.

@@ -1,230 +1,435 @@
-"""Advisory criteria and the Evaluator's ranking (paper appendix "Criteria Design Details").
+"""The Evaluator's advisory scoring and ranking (paper appendix "Criteria Design Details").
 
 For a decision with N segments ``D_0..D_(N-1)`` (``D_0`` at the panorama's left edge, behind the
 robot round its left; ``D_(N-1)/2`` holds the heading; ``D_(N-1)`` at the right edge), the
-Evaluator scores each segment ``i`` with Eq. ``merge_criteria``::
+Evaluator scores each segment ``i`` with Eq. ``merge_criteria`` over the criteria table of its
+spec (:mod:`get_jax.dout.advisory`; the paper's by default)::
 
-    C_s,i = max(0, d_safe - d_i)^2                 safety
-    C_r,i = S_overlap,i / S_cover,i                repeated exploration (0 where S_cover,i <= 0)
-    C_d,i = 1 - cos(theta_i - theta_(t-1))         direction change
-    C_i   = l1 * Order(i) + l2 * C_s,i + l3 * C_r,i + l4 * C_d,i
+    C_i = w_1 C_1,i + w_2 C_2,i + ... + w_C C_C,i      (summed in table order)
+        = l1 * Order(i) + l2 * C_s,i + l3 * C_r,i + l4 * C_d,i   for the paper's table
 
-``Order(i)`` is the 0-based position of ``D_i`` in the Proposer's list. Paper symbols map to
-readable names once, here: ``w_order`` is l1, ``w_safety`` l2, ``w_revisit`` l3, ``w_turn`` l4.
-Sorting ``C`` ascending gives the ranked list ``D*`` and sorted scores ``C*``.
+``w`` is one weight array ``(C,)`` in table order (``EvaluatorParams.w``; its config keys are
+``w_<name>``: ``w_order`` is l1, ``w_safety`` l2, ``w_revisit`` l3, ``w_turn`` l4), with the
+criteria's own parameters beside it (``d_safe_m``). Sorting ``C`` ascending gives the ranked
+list ``D*`` and the sorted scores ``C*``.
 
 Ties are broken deterministically by the Proposer's order (equal scores keep the Proposer's
 preference), which is a strict order because ``Order`` is a permutation.
 
-Non-finite inputs: ``d_i = +inf`` (no obstacle in the sector) is valid and costs nothing. A NaN in
-any of a segment's inputs (or ``-inf`` distance, or a NaN previous heading, which affects every
-segment) marks that segment *invalid*: its score is ``+inf`` and it is ranked last (invalid
-segments among themselves by the Proposer's order), and the ``invalid`` mask is returned. The
-kernels never reorder silently; the shell (:class:`Evaluator`) raises a ``ValueError`` naming the
-bad inputs unless ``nan_policy="last"``.
+Non-finite inputs (validity rules per input in :mod:`~get_jax.dout.advisory`): ``d_i = +inf``
+(no obstacle in the sector) is valid and costs nothing. A NaN in any of a segment's inputs (or
+``-inf`` distance, or a NaN previous heading, which affects every segment) marks that segment
+*invalid*: its score is ``+inf``, its criterion values NaN (Order(i), which reads only the
+Proposer's list, stays defined: ``Criterion.masked``), and it is ranked last (invalid
+segments among themselves by the Proposer's order); ``invalid`` is exactly ``scores == +inf``.
+The kernels never reorder silently; the shell (:class:`Evaluator`) raises a ``ValueError``
+naming the bad inputs unless ``nan_policy="last"``.
 
-Kernels are pure (no jit of their own). ``evaluate`` is the jitted single-decision entry;
-``score_batch`` / ``rank_batch`` / ``top1_batch`` vmap over decisions and weight vectors
-(``params`` with a leading weight axis W, inputs with a leading decision axis T).
+Kernels are pure (no jit of their own): :func:`criteria_kernel` ``(C, N)``, :func:`score_kernel`,
+:func:`rank_kernel`, :func:`top1_kernel` for one decision; ``*_batch_kernel`` over W weight
+vectors x T decisions (params with a leading axis W, inputs with a leading axis T). The batched
+kernels compute the weight-independent criteria and the invalid mask once per decision (behind
+an optimisation barrier: XLA would otherwise recompute e.g. the cosine of C_d for every weight)
+and the weighted sum per (weight, decision, segment) in one elementwise pass; the arithmetic of
+every score is the single-decision kernel's, so the batched scores are bit-identical to it.
+Jitted entries at the bottom: ``evaluate``, ``score_batch`` (and ``score_batch_into``, which
+writes into a donated output buffer: on the CPU a fresh 440 MB output costs more in page faults
+than the scoring itself), ``rank_batch``, ``top1_batch``.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax import lax
 
-from get_jax.mapping.roadmap import repeat_ratio
-from get_jax.pytree import pytree_dataclass, spec_dataclass
+from get_jax.dout import advisory as adv
+from get_jax.dout.advisory import CRITERIA, AdvisoryInputs, Criterion
+from get_jax.pytree import pytree_dataclass, spec_dataclass, static_field
+
+NAN_POLICIES = ("raise", "last")
+SHELL_KEYS = ("num_segments", "nan_policy", "criteria")  # config keys besides weights, params
 
 
 @spec_dataclass
 class EvaluatorSpec:
-    """Static shape of the evaluator."""
+    """Static shape and criteria table of the evaluator (changing either recompiles)."""
 
     num_segments: int = 11  # N, odd so the heading lies in D_(N-1)/2
+    criteria: tuple[Criterion, ...] = CRITERIA  # the advisory criteria, in the order of w
+
+    def __post_init__(self) -> None:
+        n = self.num_segments
+        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+            raise ValueError(f"EvaluatorSpec.num_segments must be a positive int, got {n!r}")
+        object.__setattr__(self, "num_segments", int(n))
+        object.__setattr__(self, "criteria", adv.check_table(self.criteria))
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return adv.criterion_names(self.criteria)
+
+    @property
+    def inputs(self) -> tuple[adv.InputField, ...]:
+        return adv.table_inputs(self.criteria)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form (criteria by name; :meth:`from_dict` resolves them in the registry)."""
+        return {"num_segments": self.num_segments, "criteria": list(self.names)}
+
+    @staticmethod
+    def from_dict(d: Mapping[str, Any]) -> EvaluatorSpec:
+        names = d.get("criteria")
+        criteria = adv.resolve(names) if names is not None else CRITERIA
+        return EvaluatorSpec(num_segments=int(d.get("num_segments", 11)), criteria=criteria)
+
+
+def _finite(key: str, v: Any) -> float:
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        raise ValueError(f"EvaluatorParams.{key} must be a number, got {v!r}") from None
+    if not np.isfinite(x):
+        raise ValueError(f"EvaluatorParams.{key} must be finite, got {v!r}")
+    return x
 
 
 @pytree_dataclass
 class EvaluatorParams:
-    """Weights of Eq. merge_criteria and the safety distance (sweepable, never recompiles)."""
+    """Weights of Eq. merge_criteria and the criteria's parameters (sweepable, never
+    recompiles). Read a value by its config key: ``params.w_safety``, ``params.d_safe_m``."""
 
-    w_order: jax.Array  # () float32, l1, weight of Order(i)
-    w_safety: jax.Array  # () float32, l2, weight of C_s
-    w_revisit: jax.Array  # () float32, l3, weight of C_r
-    w_turn: jax.Array  # () float32, l4, weight of C_d
-    d_safe_m: jax.Array  # () float32, safety distance d_safe, metres
+    w: jax.Array  # (C,) float32, weight per criterion in table order, >= 0 ((W, C) stacked)
+    criterion_params: dict[str, jax.Array]  # name -> () float32 ((W,) stacked), e.g. d_safe_m
+    names: tuple[str, ...] = static_field()  # the criteria names, the order of w
 
     @staticmethod
     def create(
-        w_order: float = 2.5,
-        w_safety: float = 10.0,
-        w_revisit: float = 3.0,
-        w_turn: float = 1.5,
-        d_safe_m: float = 1.0,
+        *weights: float, criteria: Sequence[Criterion] = CRITERIA, **values: float
     ) -> EvaluatorParams:
-        """Scalar params (paper defaults). Non-finite values are refused."""
-        vals = dict(
-            w_order=w_order,
-            w_safety=w_safety,
-            w_revisit=w_revisit,
-            w_turn=w_turn,
-            d_safe_m=d_safe_m,
-        )
-        for k, v in vals.items():
-            if not np.isfinite(v):
-                raise ValueError(f"EvaluatorParams.{k} must be finite, got {v!r}")
-        return EvaluatorParams(**{k: jnp.asarray(v, jnp.float32) for k, v in vals.items()})
-
-    @staticmethod
-    def from_config(cfg: Mapping[str, Any]) -> EvaluatorParams:
-        """From ``configs/evaluator/*.yaml`` (keys equal the field names; others ignored)."""
-        keys = ("w_order", "w_safety", "w_revisit", "w_turn", "d_safe_m")
-        return EvaluatorParams.create(**{k: float(cfg[k]) for k in keys if k in cfg})
-
-    @staticmethod
-    def stack(weights: np.ndarray, d_safe_m: float | np.ndarray = 1.0) -> EvaluatorParams:
-        """W weight vectors ``(W, 4)`` = (l1, l2, l3, l4) -> params with a leading axis W."""
-        w = np.asarray(weights, np.float32)
-        if w.ndim != 2 or w.shape[1] != 4:
-            raise ValueError(f"weights must be (W, 4), got {w.shape}")
-        d = np.broadcast_to(np.asarray(d_safe_m, np.float32), (w.shape[0],))
-        if not (np.isfinite(w).all() and np.isfinite(d).all()):
-            raise ValueError("weights and d_safe_m must be finite")
+        """Scalar params: ``weights`` positionally in table order and/or ``values`` by config key
+        (``w_<name>``, parameter names); the rest take the table's defaults (the paper's).
+        Unknown keys, non-finite values and negative weights are refused, naming them."""
+        criteria = adv.check_table(criteria)
+        wkeys = adv.weight_keys(criteria)
+        if len(weights) > len(wkeys):
+            raise ValueError(f"{len(weights)} weights for the {len(wkeys)} criteria {wkeys}")
+        both = sorted(set(wkeys[: len(weights)]) & set(values))
+        if both:
+            raise ValueError(f"weights given twice (positionally and as keys): {both}")
+        vals = dict(zip(wkeys, weights, strict=False))
+        vals.update(values)
+        known = adv.config_keys(criteria)
+        unknown = sorted(set(vals) - set(known))
+        if unknown:
+            raise ValueError(
+                f"unknown evaluator keys {unknown} for the criteria "
+                f"{adv.criterion_names(criteria)}; expected {list(known)}"
+            )
+        w = []
+        for c in criteria:
+            x = _finite(c.weight_key, vals.get(c.weight_key, c.default_weight))
+            if x < 0:
+                raise ValueError(f"EvaluatorParams.{c.weight_key} must be >= 0, got {x!r}")
+            w.append(x)
+        p = {q.name: _finite(q.name, vals.get(q.name, q.default)) for q in adv.parameters(criteria)}
         return EvaluatorParams(
-            w_order=jnp.asarray(w[:, 0]),
-            w_safety=jnp.asarray(w[:, 1]),
-            w_revisit=jnp.asarray(w[:, 2]),
-            w_turn=jnp.asarray(w[:, 3]),
-            d_safe_m=jnp.asarray(d),
+            w=jnp.asarray(w, jnp.float32),
+            criterion_params={k: jnp.asarray(v, jnp.float32) for k, v in p.items()},
+            names=adv.criterion_names(criteria),
         )
 
+    @staticmethod
+    def from_config(
+        cfg: Mapping[str, Any], criteria: Sequence[Criterion] | None = None
+    ) -> EvaluatorParams:
+        """From ``configs/evaluator/*.yaml``: the keys of the table's weights and parameters
+        (``w_order``, ``w_safety``, ``w_revisit``, ``w_turn``, ``d_safe_m``), besides the shell's
+        ``num_segments``, ``nan_policy`` and an optional ``criteria`` list of registered names.
+        Any other key is refused (a typo such as ``w_savety`` fails at start-up)."""
+        if criteria is None:
+            criteria = adv.resolve(cfg["criteria"]) if cfg.get("criteria") else CRITERIA
+        vals = {k: v for k, v in dict(cfg).items() if k not in SHELL_KEYS}
+        return EvaluatorParams.create(criteria=criteria, **vals)
 
-@pytree_dataclass
-class AdvisoryInputs:
-    """Per-decision inputs of the advisory criteria (leading axes T allowed in batched calls).
+    @staticmethod
+    def stack(
+        weights: np.ndarray, criteria: Sequence[Criterion] = CRITERIA, **values: Any
+    ) -> EvaluatorParams:
+        """W weight vectors ``(W, C)`` (table order) -> params with a leading axis W; the
+        criteria's parameters by name, each a scalar or ``(W,)`` (defaults: the table's)."""
+        criteria = adv.check_table(criteria)
+        w = np.asarray(weights, np.float32)
+        c = len(criteria)
+        if w.ndim != 2 or w.shape[1] != c:
+            raise ValueError(
+                f"weights must be (W, {c}) for the criteria "
+                f"{adv.criterion_names(criteria)}, got {w.shape}"
+            )
+        if not np.isfinite(w).all():
+            raise ValueError("weights must be finite")
+        if (w < 0).any():
+            bad = sorted({adv.weight_keys(criteria)[j] for j in np.nonzero(w < 0)[1]})
+            raise ValueError(f"weights must be >= 0; negative values of {bad}")
+        params = adv.parameters(criteria)
+        unknown = sorted(set(values) - {q.name for q in params})
+        if unknown:
+            raise ValueError(
+                f"unknown criterion parameters {unknown}; expected {[q.name for q in params]}"
+            )
+        out = {}
+        for q in params:
+            try:
+                v = np.asarray(values.get(q.name, q.default), np.float32)
+                v = np.broadcast_to(v, (len(w),))
+            except ValueError:
+                raise ValueError(f"{q.name} must be a scalar or ({len(w)},)") from None
+            if not np.isfinite(v).all():
+                raise ValueError(f"{q.name} must be finite")
+            out[q.name] = jnp.asarray(v)
+        return EvaluatorParams(jnp.asarray(w), out, adv.criterion_names(criteria))
 
-    Sources (never recomputed here): ``obstacle_distance_m`` from
-    ``perception.panorama.segment_obstacle_distance``, ``segment_yaw_rad`` from
-    ``perception.panorama.segment_directions_world``, ``cover_area_m2`` / ``overlap_area_m2``
-    from ``mapping.roadmap``.
-    """
+    def __getattr__(self, name: str) -> Any:
+        d = self.__dict__
+        if "names" not in d or name.startswith("__"):
+            raise AttributeError(name)
+        if name.startswith("w_") and name[2:] in d["names"]:
+            return d["w"][..., d["names"].index(name[2:])]
+        if name in d["criterion_params"]:
+            return d["criterion_params"][name]
+        raise AttributeError(
+            f"EvaluatorParams has no {name!r}; criteria {d['names']}, "
+            f"parameters {sorted(d['criterion_params'])}"
+        )
 
-    order: jax.Array  # (N,) int32, Order(i): position of D_i in the Proposer's list
-    obstacle_distance_m: jax.Array  # (N,) float32, d_i nearest obstacle in sector i, m (+inf: none)
-    cover_area_m2: jax.Array  # (N,) float32, S_cover: LiDAR-covered free area of sector i, m^2
-    overlap_area_m2: jax.Array  # (N,) float32, S_overlap: its part already explored, m^2
-    segment_yaw_rad: jax.Array  # (N,) float32, theta_i centre direction of D_i, world frame
-    prev_heading_rad: jax.Array  # () float32, theta_(t-1) movement direction at t-1, world frame
+    def config(self) -> dict[str, float]:
+        """Scalar params as their config dict (``{"w_order": 2.5, ..., "d_safe_m": 1.0}``)."""
+        w = np.asarray(self.w, np.float64)
+        if w.ndim != 1:
+            raise ValueError("config() needs scalar params, these are stacked")
+        out = {f"w_{n}": float(v) for n, v in zip(self.names, w, strict=True)}
+        out.update({k: float(v) for k, v in self.criterion_params.items()})
+        return out
 
 
 @pytree_dataclass
 class AdvisoryTerms:
     """Per-segment criteria and the merged score (kernel output)."""
 
-    safety: jax.Array  # (N,) float32, C_s
-    revisit: jax.Array  # (N,) float32, C_r
-    turn: jax.Array  # (N,) float32, C_d
+    terms: jax.Array  # (C, N) float32, C_c,i in table order (NaN where invalid, but Order)
     score: jax.Array  # (N,) float32, C_i (+inf where invalid)
-    invalid: jax.Array  # (N,) bool, a non-finite input made this segment's score undefined
+
+    @property
+    def invalid(self) -> Any:
+        """(N,) bool, a non-finite input made this segment's score undefined."""
+        return self.score == np.inf
 
 
 @pytree_dataclass
 class Ranking:
-    """The Evaluator's ranked list D* and sorted scores C*."""
+    """The Evaluator's ranked list D* with the scores and criteria it came from."""
 
     ranking: jax.Array  # (N,) int32, D*: segment indices, best first
-    sorted_scores: jax.Array  # (N,) float32, C*: scores of D* (ascending; +inf for invalid)
-    terms: AdvisoryTerms
+    scores: jax.Array  # (N,) float32, C_i per segment index (+inf for invalid)
+    terms: jax.Array  # (C, N) float32, C_c,i per criterion (table order) and segment index
+
+    @property
+    def sorted_scores(self) -> Any:
+        """(N,) float32, C*: the scores of D* (ascending; +inf for invalid)."""
+        return self.scores[self.ranking]
+
+    @property
+    def invalid(self) -> Any:
+        return self.scores == np.inf
 
 
-def _criteria(params: EvaluatorParams, inputs: AdvisoryInputs) -> AdvisoryTerms:
-    d = inputs.obstacle_distance_m
-    gap = jnp.maximum(0.0, params.d_safe_m - d)
-    c_s = gap * gap
-    cover = inputs.cover_area_m2
-    overlap = inputs.overlap_area_m2
-    c_r = repeat_ratio(overlap, cover)  # the roadmap's own definition (0 where S_cover = 0)
-    c_d = 1.0 - jnp.cos(inputs.segment_yaw_rad - inputs.prev_heading_rad)
-    order = inputs.order.astype(jnp.float32)
-    score = (
-        params.w_order * order
-        + params.w_safety * c_s
-        + params.w_revisit * c_r
-        + params.w_turn * c_d
-    )
-    invalid = (
-        jnp.isnan(d)
-        | (d == -jnp.inf)
-        | ~jnp.isfinite(cover)
-        | ~jnp.isfinite(overlap)
-        | ~jnp.isfinite(inputs.segment_yaw_rad)
-        | ~jnp.isfinite(inputs.prev_heading_rad)
-        | ~jnp.isfinite(score)
-    )
-    score = jnp.where(invalid, jnp.inf, score)
-    c_s = jnp.where(invalid, jnp.nan, c_s)
-    c_r = jnp.where(invalid, jnp.nan, c_r)
-    c_d = jnp.where(invalid, jnp.nan, c_d)
-    return AdvisoryTerms(safety=c_s, revisit=c_r, turn=c_d, score=score, invalid=invalid)
+# ---------------------------------------------------------------------------------------------
+# Kernels
+
+
+def _check(spec: EvaluatorSpec, params: EvaluatorParams, inputs: AdvisoryInputs) -> None:
+    """Static checks (names and shapes, at trace time): errors name what was wrong."""
+    if tuple(params.names) != spec.names:
+        raise ValueError(
+            f"params are for the criteria {tuple(params.names)}, the spec has {spec.names}"
+        )
+    missing = [f.name for f in spec.inputs if f.name not in inputs]
+    if missing:
+        raise ValueError(
+            f"advisory inputs missing {missing} (the criteria {spec.names} read "
+            f"{[f.name for f in spec.inputs]})"
+        )
+    n = spec.num_segments
+    for f in spec.inputs:
+        shape = tuple(np.shape(inputs[f.name]))
+        want = f.shape(n)
+        if shape[len(shape) - len(want) :] != want or len(shape) < len(want):
+            raise ValueError(f"advisory input {f.name} must end in shape {want}, got {shape}")
+
+
+def _own_params(c: Criterion, params: Mapping[str, jax.Array]) -> dict[str, jax.Array]:
+    return {q.name: params[q.name] for q in c.params}
+
+
+def _term(spec: EvaluatorSpec, c: Criterion, params: Mapping[str, jax.Array], x: AdvisoryInputs):
+    v = jnp.asarray(c.fn(_own_params(c, params), x), jnp.float32)
+    return jnp.broadcast_to(v, (spec.num_segments,))
+
+
+def _invalid_inputs(spec: EvaluatorSpec, x: AdvisoryInputs) -> jax.Array:
+    """(N,) bool: a segment with an input that breaks its validity rule."""
+    bad = jnp.zeros(spec.num_segments, bool)
+    for f in spec.inputs:
+        if not f.integer:
+            bad = bad | ~f.valid(jnp.asarray(x[f.name]))
+    return bad
+
+
+def merge_scores(w: Sequence[Any], terms: Sequence[Any], bad: Any) -> jax.Array:
+    """C_i = sum_c w_c C_c,i (+inf where ``bad`` or not finite), the one summation every path
+    uses (single decision, batched, rescore), written so that the compiler has exactly one way
+    to fuse it.
+
+    XLA on the CPU (and GPU) contracts ``a*b + c`` into an FMA; in ``w_0 C_0 + w_1 C_1`` it may
+    fuse either product, and which one it picks depended on the surrounding fusion (the single
+    and batched kernels differed by 1 ulp in 5% of the scores). So the first product is rounded
+    on its own behind a select, ``s = where(bad, inf, w_1 C_1)``, and every later step
+    ``s + w_c C_c`` (``c = 0, 2, 3, ...``) has one product to fuse: the same bits everywhere,
+    and the bits of the evaluator before the criteria table (which fused that way).
+    """
+    if len(terms) == 1:
+        s = jnp.where(bad, jnp.inf, w[0] * terms[0])
+    else:
+        s = jnp.where(bad, jnp.inf, w[1] * terms[1])
+        for k in (0, *range(2, len(terms))):
+            s = s + w[k] * terms[k]
+    return jnp.where(bad | ~jnp.isfinite(s), jnp.inf, s)
+
+
+def _split(spec: EvaluatorSpec) -> tuple[list[int], list[int]]:
+    """Indices of the criteria without parameters (weight-independent) and with them."""
+    fixed = [k for k, c in enumerate(spec.criteria) if not c.params]
+    return fixed, [k for k, c in enumerate(spec.criteria) if c.params]
+
+
+def _decision_terms(spec: EvaluatorSpec, x: AdvisoryInputs) -> tuple[list[jax.Array], jax.Array]:
+    """The weight-independent criteria (N,) each and the invalid-input mask (N,) of one
+    decision."""
+    fixed, _ = _split(spec)
+    return [_term(spec, spec.criteria[k], {}, x) for k in fixed], _invalid_inputs(spec, x)
+
+
+def _computed_once(terms: list[jax.Array], bad: jax.Array) -> tuple[list[jax.Array], jax.Array]:
+    """``terms`` stacked into one array and ``bad`` behind an optimisation barrier, so XLA
+    materialises them once instead of fusing (recomputing) them into every weight's scores;
+    as separate arrays XLA still fused C_d's cosine into the (W, T, N) pass (4x slower)."""
+    if not terms:
+        return [], lax.optimization_barrier(bad)
+    stacked, bad = lax.optimization_barrier((jnp.stack(terms), bad))
+    return [stacked[k] for k in range(len(terms))], bad
+
+
+def _tuned_terms(
+    spec: EvaluatorSpec, p: Mapping[str, jax.Array], x: AdvisoryInputs
+) -> list[jax.Array]:
+    """The criteria with parameters (N,) each of one decision under parameters ``p``."""
+    _, tuned = _split(spec)
+    return [_term(spec, spec.criteria[k], p, x) for k in tuned]
+
+
+def _scores(
+    spec: EvaluatorSpec,
+    w: Sequence[jax.Array],
+    once: list[jax.Array],
+    each: list[jax.Array],
+    bad: jax.Array,
+) -> tuple[list[jax.Array], jax.Array]:
+    """(terms in table order, score) from the weight-independent terms ``once``, the terms with
+    parameters ``each`` and the weights ``w`` (one per criterion, broadcastable)."""
+    fixed, tuned = _split(spec)
+    terms: list[Any] = [None] * len(spec.criteria)
+    for k, v in zip(fixed, once, strict=True):
+        terms[k] = v
+    for k, v in zip(tuned, each, strict=True):
+        terms[k] = v
+    return terms, merge_scores(w, terms, bad)
+
+
+def criteria_kernel(
+    spec: EvaluatorSpec, params: EvaluatorParams, inputs: AdvisoryInputs
+) -> jax.Array:
+    """Criterion values ``(C, N)`` float32 of one decision, rows in table order (raw: NaN
+    inputs give whatever the criterion makes of them; :func:`score_kernel` masks them)."""
+    _check(spec, params, inputs)
+    return jnp.stack([_term(spec, c, params.criterion_params, inputs) for c in spec.criteria])
 
 
 def score_kernel(
     spec: EvaluatorSpec, params: EvaluatorParams, inputs: AdvisoryInputs
 ) -> AdvisoryTerms:
-    """Advisory criteria and merged score C (N,) of one decision (Eq. merge_criteria)."""
-    del spec
-    return _criteria(params, inputs)
+    """Advisory criteria ``(C, N)`` and merged score C ``(N,)`` of one decision."""
+    _check(spec, params, inputs)
+    if np.ndim(params.w) != 1:
+        raise ValueError(
+            f"score_kernel needs one weight vector ({len(spec.criteria)},), got "
+            f"{np.shape(params.w)} (the *_batch kernels take stacked params)"
+        )
+    once, bad = _decision_terms(spec, inputs)
+    each = _tuned_terms(spec, params.criterion_params, inputs)
+    w = [params.w[k] for k in range(len(spec.criteria))]
+    terms, score = _scores(spec, w, once, each, bad)
+    masked = np.asarray([c.masked for c in spec.criteria])[:, None]
+    invalid = score == jnp.inf
+    return AdvisoryTerms(
+        terms=jnp.where(invalid[None, :] & masked, jnp.nan, jnp.stack(terms)), score=score
+    )
 
 
 def rank_kernel(spec: EvaluatorSpec, params: EvaluatorParams, inputs: AdvisoryInputs) -> Ranking:
-    """Score one decision and sort ascending: D* (N,), C* (N,), ties by the Proposer's order."""
-    terms = score_kernel(spec, params, inputs)
+    """Score one decision and sort ascending: D* (N,), ties by the Proposer's order."""
+    t = score_kernel(spec, params, inputs)
     # Primary key score (+inf last), secondary key Order(i): a strict total order.
-    ranking = jnp.lexsort((inputs.order, terms.score)).astype(jnp.int32)
-    return Ranking(ranking=ranking, sorted_scores=terms.score[ranking], terms=terms)
+    ranking = jnp.lexsort((inputs.order, t.score)).astype(jnp.int32)
+    return Ranking(ranking=ranking, scores=t.score, terms=t.terms)
 
 
-def _precedes(score: jax.Array, order: jax.Array, i: int, j: int) -> jax.Array:
-    """Segment j comes before segment i in D* (score, then Proposer order)."""
-    return (score[j] < score[i]) | ((score[j] == score[i]) & (order[j] < order[i]))
-
-
-def top1_kernel(spec: EvaluatorSpec, params: EvaluatorParams, inputs: AdvisoryInputs) -> jax.Array:
-    """D*_0 only (the direction the robot takes), same tie rule as :func:`rank_kernel`. () int32.
-
-    An unrolled pass over the N segments (elementwise under vmap; XLA's CPU reductions over
-    11 candidates are slow, DESIGN section 7).
-    """
-    terms = score_kernel(spec, params, inputs)
-    score, order = terms.score, inputs.order
-    best_s, best_o, best_i = score[0], order[0], jnp.int32(0)
-    for i in range(1, spec.num_segments):
-        better = (score[i] < best_s) | ((score[i] == best_s) & (order[i] < best_o))
-        best_s = jnp.where(better, score[i], best_s)
-        best_o = jnp.where(better, order[i], best_o)
+def _top1(n: int, score_at: Any, order_at: Any) -> jax.Array:
+    """Index of the first segment under (score, order): an unrolled pass over the N segments
+    (elementwise under batching; XLA's CPU reductions over 11 candidates are slow)."""
+    best_s, best_o = score_at(0), order_at(0)
+    best_i = jnp.zeros(jnp.shape(best_s), jnp.int32)
+    for i in range(1, n):
+        s, o = score_at(i), order_at(i)
+        better = (s < best_s) | ((s == best_s) & (o < best_o))
+        best_s = jnp.where(better, s, best_s)
+        best_o = jnp.where(better, o, best_o)
         best_i = jnp.where(better, jnp.int32(i), best_i)
     return best_i
 
 
-def rank_by_counting_kernel(
-    spec: EvaluatorSpec, params: EvaluatorParams, inputs: AdvisoryInputs
-) -> jax.Array:
-    """D* (N,) int32 like :func:`rank_kernel`, by counting predecessors (N^2 elementwise
-    comparisons, no sort): fast when vmapped over many decisions and weights."""
-    terms = score_kernel(spec, params, inputs)
-    n = spec.num_segments
-    score, order = terms.score, inputs.order
+def top1_kernel(spec: EvaluatorSpec, params: EvaluatorParams, inputs: AdvisoryInputs) -> jax.Array:
+    """D*_0 only (the direction the robot takes), same tie rule as :func:`rank_kernel`. () int32."""
+    score = score_kernel(spec, params, inputs).score
+    order = inputs.order
+    return _top1(spec.num_segments, lambda i: score[i], lambda i: order[i])
+
+
+def _rank_by_counting(n: int, score_at: Any, order_at: Any) -> jax.Array:
+    """D* (..., N) int32 by counting predecessors (N^2 elementwise comparisons, no sort)."""
     pos = []
     for i in range(n):
         c = jnp.int32(0)
         for j in range(n):
             if j != i:
-                c = c + _precedes(score, order, i, j).astype(jnp.int32)
+                ahead = (score_at(j) < score_at(i)) | (
+                    (score_at(j) == score_at(i)) & (order_at(j) < order_at(i))
+                )
+                c = c + ahead.astype(jnp.int32)
         pos.append(c)
     ranking = []
     for k in range(n):
@@ -232,51 +437,138 @@ def rank_by_counting_kernel(
         for i in range(n):
             r = r + jnp.where(pos[i] == k, jnp.int32(i), jnp.int32(0))
         ranking.append(r)
-    return jnp.stack(ranking)
+    return jnp.stack(ranking, axis=-1)
 
 
-_DECISIONS = AdvisoryInputs(0, 0, 0, 0, 0, 0)
-_WEIGHTS = EvaluatorParams(0, 0, 0, 0, 0)
+def rank_by_counting_kernel(
+    spec: EvaluatorSpec, params: EvaluatorParams, inputs: AdvisoryInputs
+) -> jax.Array:
+    """D* (N,) int32 like :func:`rank_kernel`, by counting predecessors (no sort)."""
+    score = score_kernel(spec, params, inputs).score
+    order = inputs.order
+    return _rank_by_counting(spec.num_segments, lambda i: score[i], lambda i: order[i])
 
 
-def _over_weights_and_decisions(kernel):
-    over_t = jax.vmap(kernel, in_axes=(None, None, _DECISIONS))
-    return jax.vmap(over_t, in_axes=(None, _WEIGHTS, None))
+def batch_scores(spec: EvaluatorSpec, params: EvaluatorParams, inputs: AdvisoryInputs):
+    """Scores ``(W, T, N)`` float32 for W weight vectors x T decisions (params with a leading
+    axis W, inputs with a leading axis T); equal bit for bit to :func:`score_kernel`'s.
+
+    Criteria without parameters and the invalid mask are computed once per decision ``(T, N)``
+    behind an optimisation barrier (:func:`_computed_once`; XLA would otherwise recompute e.g.
+    C_d's cosine for every weight vector: 10x slower); criteria with parameters (C_s:
+    ``d_safe_m`` may differ per weight vector) and the weighted sum are one elementwise
+    expression over ``(W, T, N)`` that XLA fuses into its consumer (the output, or the
+    per-segment passes of :func:`top1_batch_kernel`).
+    """
+    c = len(spec.criteria)
+    w = params.w
+    if w.ndim != 2:
+        raise ValueError(f"batched params need weights (W, {c}), got {w.shape}")
+    if np.ndim(inputs.order) != 2:
+        raise ValueError(
+            f"batched inputs need order (T, {spec.num_segments}), got {np.shape(inputs.order)}"
+        )
+    _check(spec, params, inputs)
+    once, bad = _computed_once(*jax.vmap(lambda x: _decision_terms(spec, x))(inputs))
+    each = jax.vmap(jax.vmap(lambda p, x: _tuned_terms(spec, p, x), (None, 0)), (0, None))(
+        params.criterion_params, inputs
+    )  # (W, T, N) each
+    _, s = _scores(
+        spec, [w[:, k, None, None] for k in range(c)], [v[None] for v in once], each, bad[None]
+    )
+    return s
 
 
 def score_batch_kernel(
     spec: EvaluatorSpec, params: EvaluatorParams, inputs: AdvisoryInputs
 ) -> jax.Array:
     """Scores (W, T, N) for W weight vectors x T decisions (params (W,), inputs (T, N))."""
-    return _over_weights_and_decisions(lambda s, p, x: score_kernel(s, p, x).score)(
-        spec, params, inputs
-    )
+    return batch_scores(spec, params, inputs)
+
+
+def score_batch_into_kernel(
+    spec: EvaluatorSpec, params: EvaluatorParams, inputs: AdvisoryInputs, out: jax.Array
+) -> jax.Array:
+    """:func:`score_batch_kernel` written over ``out`` (W, T, N) float32 (jit it donating
+    ``out``, as :data:`score_batch_into` does: the result then reuses out's memory)."""
+    w, t, n = params.w.shape[0], np.shape(inputs.order)[0], spec.num_segments
+    if tuple(out.shape) != (w, t, n) or out.dtype != jnp.float32:
+        raise ValueError(f"out must be float32 ({w}, {t}, {n}), got {out.dtype} {out.shape}")
+    return lax.dynamic_update_slice(out, batch_scores(spec, params, inputs), (0, 0, 0))
 
 
 def rank_batch_kernel(
     spec: EvaluatorSpec, params: EvaluatorParams, inputs: AdvisoryInputs
 ) -> jax.Array:
-    """D* (W, T, N) int32 for W weight vectors x T decisions."""
-    return _over_weights_and_decisions(rank_by_counting_kernel)(spec, params, inputs)
+    """D* (W, T, N) int32 for W weight vectors x T decisions (by counting, no sort)."""
+    s = batch_scores(spec, params, inputs)
+    order = inputs.order
+    return _rank_by_counting(spec.num_segments, lambda i: s[..., i], lambda i: order[None, :, i])
 
 
 def top1_batch_kernel(
     spec: EvaluatorSpec, params: EvaluatorParams, inputs: AdvisoryInputs
 ) -> jax.Array:
     """D*_0 (W, T) int32 for W weight vectors x T decisions (what the ablation sweeps need)."""
-    return _over_weights_and_decisions(top1_kernel)(spec, params, inputs)
+    s = batch_scores(spec, params, inputs)
+    order = inputs.order
+    return _top1(spec.num_segments, lambda i: s[..., i], lambda i: order[None, :, i])
+
+
+def _packed_layout(spec: EvaluatorSpec) -> tuple[tuple[adv.InputField, ...], ...]:
+    """The rows of the shell's packed input array: Order, the other per-segment inputs, then
+    one row per per-decision input (its value repeated)."""
+    rest = spec.inputs[1:]
+    return (
+        spec.inputs[:1],
+        tuple(f for f in rest if f.per_segment),
+        tuple(f for f in rest if not f.per_segment),
+    )
+
+
+def _evaluation_table(spec: EvaluatorSpec, params: EvaluatorParams, packed: jax.Array) -> jax.Array:
+    """The shell's one-transfer form of :func:`rank_kernel`: one decision's inputs packed in one
+    (F, N) float32 array (:func:`_packed_layout`; integers are exact below 2^24) -> one
+    (C + 2, N) float32 array: rows D* (exact small integers), C_i, then the C criteria."""
+    order, per_segment, per_decision = _packed_layout(spec)
+    k = 1 + len(per_segment)
+    x = {order[0].name: packed[0].astype(jnp.int32)}
+    x.update({f.name: packed[1 + i].astype(f.dtype) for i, f in enumerate(per_segment)})
+    x.update({f.name: packed[k + i, 0].astype(f.dtype) for i, f in enumerate(per_decision)})
+    r = rank_kernel(spec, params, AdvisoryInputs(x))
+    return jnp.concatenate([r.ranking.astype(jnp.float32)[None], r.scores[None], r.terms])
 
 
 evaluate = jax.jit(rank_kernel)
 score_batch = jax.jit(score_batch_kernel)
+score_batch_into = jax.jit(score_batch_into_kernel, donate_argnums=3)
 rank_batch = jax.jit(rank_batch_kernel)
 top1_batch = jax.jit(top1_batch_kernel)
+_evaluate_table = jax.jit(_evaluation_table)
 
 
-def order_from_propositions(propositions: np.ndarray | list[int]) -> np.ndarray:
-    """Proposer's list D (segment indices, best first) -> Order (N,) int32 (its inverse)."""
-    d = np.asarray(propositions, np.int64)
-    n = d.shape[-1]
+# ---------------------------------------------------------------------------------------------
+# Host shell
+
+
+def order_from_propositions(
+    propositions: np.ndarray | Sequence[int], num_segments: int | None = None
+) -> np.ndarray:
+    """Proposer's list D (segment indices, best first; (..., N)) -> Order (..., N) int32 (its
+    inverse). ``num_segments``: the N it must name (a ValueError otherwise)."""
+    d = np.asarray(propositions)
+    n = d.shape[-1] if d.ndim else 0
+    if num_segments is not None and (d.ndim != 1 or n != num_segments):
+        raise ValueError(f"propositions must name {num_segments} segments, got {d.tolist()}")
+    if d.ndim == 1 and d.dtype.kind in "iu":
+        order = np.full(n, -1, np.int32)
+        ok = n > 0 and 0 <= d.min() and d.max() < n
+        if ok:
+            order[d] = np.arange(n, dtype=np.int32)
+        if ok and order.min() >= 0:
+            return order
+        raise ValueError(f"propositions must be a permutation of 0..{n - 1}, got {d.tolist()}")
+    d = d.astype(np.int64)
     if not np.array_equal(np.sort(d, axis=-1), np.broadcast_to(np.arange(n), d.shape)):
         raise ValueError(f"propositions must be a permutation of 0..{n - 1}, got {d.tolist()}")
     order = np.empty_like(d)
@@ -284,38 +576,43 @@ def order_from_propositions(propositions: np.ndarray | list[int]) -> np.ndarray:
     return order.astype(np.int32)
 
 
+def _clean(a: np.ndarray) -> list[Any]:
+    return [None if not np.isfinite(x) else float(x) for x in a.tolist()]
+
+
 @dataclasses.dataclass(frozen=True)
 class Evaluation:
-    """Host-side result of one decision (NumPy)."""
+    """Host-side result of one decision (NumPy). A criterion's values are also attributes
+    (``evaluation.safety``)."""
 
     ranking: np.ndarray  # (N,) int64, D*
     sorted_scores: np.ndarray  # (N,) float64, C*
     scores: np.ndarray  # (N,) float64, C_i per segment index
-    safety: np.ndarray  # (N,) float64, C_s
-    revisit: np.ndarray  # (N,) float64, C_r
-    turn: np.ndarray  # (N,) float64, C_d
+    terms: dict[str, np.ndarray]  # criterion name -> (N,) float64, C_c,i (NaN where invalid)
     invalid: np.ndarray  # (N,) bool
+    recorded: tuple[str, ...] = ()  # the criteria to_dict writes (Criterion.recorded)
+
+    def __getattr__(self, name: str) -> Any:
+        terms = self.__dict__.get("terms")
+        if terms is None or name not in terms:
+            raise AttributeError(name)
+        return terms[name]
 
     def to_dict(self) -> dict[str, Any]:
-        def clean(a: np.ndarray) -> list[Any]:
-            return [None if not np.isfinite(x) else float(x) for x in a.tolist()]
-
         return {
             "ranking": [int(i) for i in self.ranking],
-            "sorted_scores": clean(self.sorted_scores),
-            "scores": clean(self.scores),
-            "safety": clean(self.safety),
-            "revisit": clean(self.revisit),
-            "turn": clean(self.turn),
+            "sorted_scores": _clean(self.sorted_scores),
+            "scores": _clean(self.scores),
+            **{k: _clean(self.terms[k]) for k in self.recorded},
             "invalid": [int(i) for i in np.flatnonzero(self.invalid)],
         }
 
 
 class Evaluator:
-    """Shell around :data:`evaluate`: validates inputs, applies the NaN policy, returns NumPy.
+    """Shell around the kernels: validates inputs, applies the NaN policy, returns NumPy.
 
-    ``nan_policy="raise"`` (default): a non-finite input (NaN anywhere; +-inf anywhere except a
-    +inf obstacle distance, which means "no obstacle") raises ``ValueError`` naming the field and
+    ``nan_policy="raise"`` (default): an invalid input (NaN anywhere; +-inf anywhere except a
+    +inf obstacle distance, which means "no obstacle") raises ``ValueError`` naming the input and
     the segments. ``"last"``: those segments are ranked last and reported in
     ``Evaluation.invalid``.
     """
@@ -326,113 +623,111 @@ class Evaluator:
         params: EvaluatorParams | None = None,
         nan_policy: str = "raise",
     ):
-        if nan_policy not in ("raise", "last"):
-            raise ValueError(f"nan_policy must be 'raise' or 'last', got {nan_policy!r}")
+        if nan_policy not in NAN_POLICIES:
+            raise ValueError(f"nan_policy must be one of {NAN_POLICIES}, got {nan_policy!r}")
         self.spec = spec or EvaluatorSpec()
-        self.params = params or EvaluatorParams.create()
+        self.params = params or EvaluatorParams.create(criteria=self.spec.criteria)
+        if tuple(self.params.names) != self.spec.names:
+            raise ValueError(
+                f"params are for the criteria {tuple(self.params.names)}, the spec "
+                f"has {self.spec.names}"
+            )
+        if np.ndim(self.params.w) != 1:
+            raise ValueError("the Evaluator needs scalar params (one weight vector)")
         self.nan_policy = nan_policy
+        self._names = [f.name for f in self.spec.inputs]
+        self._fields = self.spec.inputs[1:]  # all but Order
+        _, per_segment, per_decision = _packed_layout(self.spec)
+        self._rows = per_segment + per_decision  # packed rows 1.. (after Order)
+        self._packed_shape = (1 + len(self._rows), self.spec.num_segments)
+        self._recorded = tuple(c.name for c in self.spec.criteria if c.recorded)
 
     @staticmethod
-    def from_config(cfg: Mapping[str, Any]) -> Evaluator:
-        spec = EvaluatorSpec(num_segments=int(cfg.get("num_segments", 11)))
+    def from_config(
+        cfg: Mapping[str, Any], criteria: Sequence[Criterion] | None = None
+    ) -> Evaluator:
+        """From ``configs/evaluator/*.yaml`` (see :meth:`EvaluatorParams.from_config`)."""
+        if criteria is None:
+            criteria = adv.resolve(cfg["criteria"]) if cfg.get("criteria") else CRITERIA
+        spec = EvaluatorSpec(num_segments=int(cfg.get("num_segments", 11)), criteria=criteria)
         return Evaluator(
-            spec, EvaluatorParams.from_config(cfg), str(cfg.get("nan_policy", "raise"))
+            spec, EvaluatorParams.from_config(cfg, criteria), str(cfg.get("nan_policy", "raise"))
         )
 
     def make_inputs(
         self,
-        propositions: np.ndarray | list[int],
-        obstacle_distance_m: np.ndarray,
-        cover_area_m2: np.ndarray,
-        overlap_area_m2: np.ndarray,
-        segment_yaw_rad: np.ndarray,
-        prev_heading_rad: float,
+        propositions: np.ndarray | Sequence[int],
+        inputs: AdvisoryInputs | Mapping[str, Any] | None = None,
+        **values: Any,
     ) -> AdvisoryInputs:
-        """Validate shapes and build :class:`AdvisoryInputs` from the Proposer's list D."""
+        """Validate and build the inputs of one decision from the Proposer's list D, the
+        map-side ``inputs`` (inputs the table does not read are left out) and ``values`` by
+        input name (each must be one the table reads). Host NumPy (float32 / int32), checked
+        after the cast to float32."""
         n = self.spec.num_segments
-        arrays = {
-            "obstacle_distance_m": obstacle_distance_m,
-            "cover_area_m2": cover_area_m2,
-            "overlap_area_m2": overlap_area_m2,
-            "segment_yaw_rad": segment_yaw_rad,
-        }
-        out = {}
-        for k, v in arrays.items():
-            a = np.asarray(v, np.float32)
-            if a.shape != (n,):
-                raise ValueError(f"{k} must have shape ({n},), got {a.shape}")
-            out[k] = jnp.asarray(a)
-        order = order_from_propositions(propositions)
-        if order.shape != (n,):
-            raise ValueError(f"propositions must name {n} segments, got {order.shape[0]}")
-        bad: dict[str, list[int]] = {}
-        for k, v in arrays.items():
-            a = np.asarray(v, np.float64)
-            # +inf distance means "no obstacle in the sector" and is valid; nothing else is.
-            ok = ~np.isnan(a) & (a != -np.inf) if k == "obstacle_distance_m" else np.isfinite(a)
-            if not ok.all():
-                bad[k] = np.flatnonzero(~ok).tolist()
-        if not np.isfinite(prev_heading_rad):
-            bad["prev_heading_rad"] = list(range(n))
+        if values:
+            unknown = sorted(set(values) - set(self._names))
+            if unknown:
+                raise ValueError(
+                    f"{unknown} are not inputs of the criteria {self.spec.names}; "
+                    f"expected {self._names[1:]}"
+                )
+        given = inputs.values if isinstance(inputs, AdvisoryInputs) else (inputs or {})
+        if values:
+            given = {**given, **values}
+        missing = [k for k in self._names[1:] if k not in given]
+        if missing:
+            raise ValueError(
+                f"evaluator inputs missing {missing} (the criteria "
+                f"{self.spec.names} read {self._names[1:]})"
+            )
+        out: dict[str, Any] = {"order": order_from_propositions(propositions, n)}
+        bad = False
+        for f in self._fields:
+            v = np.asarray(given[f.name], f.dtype)
+            if v.shape != f.shape(n):
+                raise ValueError(f"{f.name} must have shape {f.shape(n)}, got {v.shape}")
+            out[f.name] = v
+            if not f.integer:
+                bad = bad or not (
+                    np.isfinite(v).all() or (f.inf_ok and not (np.isnan(v) | (v == -np.inf)).any())
+                )
         if bad and self.nan_policy == "raise":
-            raise ValueError(f"non-finite evaluator inputs (field: segment indices): {bad}")
-        return AdvisoryInputs(
-            order=jnp.asarray(order),
-            prev_heading_rad=jnp.asarray(prev_heading_rad, jnp.float32),
-            **out,
-        )
+            raise ValueError(
+                f"non-finite evaluator inputs (field: segment indices): {self._bad(out)}"
+            )
+        return AdvisoryInputs(out)
+
+    def _bad(self, x: Mapping[str, np.ndarray]) -> dict[str, list[int]]:
+        n = self.spec.num_segments
+        out = {}
+        for f in self._fields:
+            ok = f.valid(x[f.name])
+            if not np.all(ok):
+                out[f.name] = np.flatnonzero(~ok).tolist() if f.per_segment else list(range(n))
+        return out
 
     def evaluate(self, inputs: AdvisoryInputs) -> Evaluation:
-        r = jax.device_get(evaluate(self.spec, self.params, inputs))
-        t = r.terms
+        """Score and rank one decision (inputs from :meth:`make_inputs`): one packed transfer
+        in, one out."""
+        x = inputs.values
+        try:
+            packed = np.empty(self._packed_shape, np.float32)
+            packed[0] = x["order"]
+            for i, f in enumerate(self._rows):
+                packed[1 + i] = x[f.name]
+        except KeyError:
+            inputs.select(self._names)  # raises, naming what is missing
+            raise
+        table = np.asarray(_evaluate_table(self.spec, self.params, packed))
+        ranking = table[0].astype(np.int64)
+        scores = table[1].astype(np.float64)
+        terms = table[2:].astype(np.float64)
         return Evaluation(
-            ranking=np.asarray(r.ranking, np.int64),
-            sorted_scores=np.asarray(r.sorted_scores, np.float64),
-            scores=np.asarray(t.score, np.float64),
-            safety=np.asarray(t.safety, np.float64),
-            revisit=np.asarray(t.revisit, np.float64),
-            turn=np.asarray(t.turn, np.float64),
-            invalid=np.asarray(t.invalid, bool),
+            ranking=ranking,
+            sorted_scores=scores[ranking],
+            scores=scores,
+            terms=dict(zip(self.spec.names, terms, strict=True)),
+            invalid=scores == np.inf,
+            recorded=self._recorded,
         )
-
-
-def numpy_reference_scores(
-    weights: tuple[float, float, float, float],
-    d_safe_m: float,
-    order: np.ndarray,
-    obstacle_distance_m: np.ndarray,
-    cover_area_m2: np.ndarray,
-    overlap_area_m2: np.ndarray,
-    segment_yaw_rad: np.ndarray,
-    prev_heading_rad: float | np.ndarray,
-) -> np.ndarray:
-    """NumPy port of Eq. merge_criteria in float64 (the tests' and benchmark's reference).
-
-    Broadcasts over leading axes. Non-finite scores (NaN inputs) become +inf.
-    """
-    l1, l2, l3, l4 = weights
-    d = np.asarray(obstacle_distance_m, np.float64)
-    cover = np.asarray(cover_area_m2, np.float64)
-    overlap = np.asarray(overlap_area_m2, np.float64)
-    th = np.asarray(segment_yaw_rad, np.float64)
-    prev = np.asarray(prev_heading_rad, np.float64)[..., None]  # (..., 1) against (..., N)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        c_s = np.maximum(0.0, d_safe_m - d) ** 2
-        c_r = np.where(cover > 0, overlap / np.where(cover > 0, cover, 1.0), 0.0)
-        c_d = 1.0 - np.cos(th - prev)
-        c = l1 * np.asarray(order, np.float64) + l2 * c_s + l3 * c_r + l4 * c_d
-    bad = (
-        np.isnan(d)
-        | (d == -np.inf)
-        | ~np.isfinite(cover)
-        | ~np.isfinite(overlap)
-        | ~np.isfinite(th)
-        | ~np.isfinite(prev)
-    )
-    c = np.where(bad, np.inf, c)
-    return np.where(np.isfinite(c), c, np.inf)
-
-
-def numpy_reference_ranking(scores: np.ndarray, order: np.ndarray) -> np.ndarray:
-    """Ascending by score, ties by Order (NumPy port of the tie rule)."""
-    return np.lexsort((np.asarray(order), np.asarray(scores)), axis=-1)

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from get_jax.dout.advisory import AdvisoryInputs
 from get_jax.dout.criteria import default_order, parse_propositions
 from get_jax.dout.evaluator import Evaluation, Evaluator
 from get_jax.dout.metrics import cosine_similarity, kendall_tau
@@ -52,21 +53,6 @@ class LoopConfig:
     def from_config(cfg: Mapping[str, Any]) -> LoopConfig:
         names = {f.name for f in dataclasses.fields(LoopConfig)}
         return LoopConfig(**{k: v for k, v in cfg.items() if k in names})
-
-
-@dataclasses.dataclass(frozen=True)
-class SegmentInputs:
-    """Map-side inputs of one decision (host arrays from perception and mapping, never recomputed).
-
-    ``prev_heading_rad``: the movement direction at t-1; on the first decision pass the current
-    yaw (then C_d favours going straight on).
-    """
-
-    obstacle_distance_m: np.ndarray  # (N,) float32, d_i from panorama.segment_obstacle_distance
-    cover_area_m2: np.ndarray  # (N,) float32, S_cover from mapping.roadmap
-    overlap_area_m2: np.ndarray  # (N,) float32, S_overlap from mapping.roadmap
-    segment_yaw_rad: np.ndarray  # (N,) float32, theta_i from panorama.segment_directions_world
-    prev_heading_rad: float  # theta_(t-1), world frame
 
 
 @dataclasses.dataclass
@@ -112,11 +98,15 @@ def dout_decide(
     evaluator: Evaluator,
     task: Task,
     observation: ProposerObservation,
-    segments: SegmentInputs,
+    segments: AdvisoryInputs,
     memory: FeedbackMemory,
     config: LoopConfig = LoopConfig(),
 ) -> DecisionResult:
     """One DoUT decision. Returns D*, C* and the full :class:`DecisionRecord`.
+
+    ``segments``: the decision's advisory inputs other than the Proposer's order (the map
+    stack's d_i, S_cover, S_overlap, theta_i and the previous heading theta_(t-1);
+    ``dout.segment_inputs``), checked against the Evaluator's criteria table.
 
     The memory is updated in place: mandatory messages while retrying (cleared once a reply
     passes), then the Evaluator's D* and C* for the next request.
@@ -169,14 +159,7 @@ def dout_decide(
     used = accepted if accepted is not None else default_order(n)
 
     t_eval = time.perf_counter()
-    inputs = evaluator.make_inputs(
-        used,
-        segments.obstacle_distance_m,
-        segments.cover_area_m2,
-        segments.overlap_area_m2,
-        segments.segment_yaw_rad,
-        segments.prev_heading_rad,
-    )
+    inputs = evaluator.make_inputs(used, segments)
     ev = evaluator.evaluate(inputs)
     evaluator_ms = (time.perf_counter() - t_eval) * 1e3
 

@@ -7,19 +7,22 @@ key                  shape/dtype  meaning
 ==================== ============ =========================================================
 class_histogram      (T,N,K) f32  pixel fraction of class k in segment D_i
                                   (``perception.panorama.segment_class_histogram``)
-obstacle_distance_m  (T,N) f32    d_i, m, +inf where no obstacle
-                                  (``perception.panorama.segment_obstacle_distance``)
-cover_area_m2        (T,N) f32    S_cover of sector i (``mapping.roadmap``)
-overlap_area_m2      (T,N) f32    S_overlap of sector i (``mapping.roadmap``)
-segment_yaw_rad      (T,N) f32    theta_i, world frame (``segment_directions_world``)
-prev_heading_rad     (T,) f32     theta_(t-1), world frame
+<advisory input>     (T,N) f32 or one array per advisory input of the Evaluator's criteria table
+                     (T,) f32     except the Proposer's order (``advisory.recorded_inputs``),
+                                  named as the input; for the paper's table:
+                                  ``obstacle_distance_m`` (d_i, m, +inf where no obstacle),
+                                  ``cover_area_m2`` (S_cover), ``overlap_area_m2``
+                                  (S_overlap), ``segment_yaw_rad`` (theta_i, world frame),
+                                  ``prev_heading_rad`` (T,) (theta_(t-1), world frame)
 task_index           (T,) i32     index into ``meta.tasks``
 image_bytes          (B,) u8      optional: the T encoded panoramas for a VLM proposer
                                   (``render.render_for_vlm``), concatenated
 image_offsets        (T+1,) i64   optional: image t is ``image_bytes[off[t]:off[t+1]]``
 meta                 ()  str      JSON: format_version, class_names, tasks
                                   [{target, description, instance}], synthetic (bool),
-                                  source (free text), image_mime
+                                  source (free text), image_mime, advisory_inputs (the
+                                  names of the advisory input arrays; files written before
+                                  it existed hold the paper's five)
 ==================== ============ =========================================================
 
 Segment convention: D_0 at the image's left edge (behind, round the robot's left), D_(N-1)/2
@@ -38,21 +41,16 @@ from typing import Any
 
 import numpy as np
 
-from get_jax.dout.loop import SegmentInputs
+from get_jax.dout import advisory as adv
+from get_jax.dout.advisory import AdvisoryInputs
 from get_jax.dout.protocol import ProposerObservation, Task
 from get_jax.io import atomic_write_bytes
 from get_jax.perception.panorama import PanoramaSpec, segment_directions_world
 
 FORMAT_VERSION = 1
-ARRAY_KEYS = (
-    "class_histogram",
-    "obstacle_distance_m",
-    "cover_area_m2",
-    "overlap_area_m2",
-    "segment_yaw_rad",
-    "prev_heading_rad",
-    "task_index",
-)
+# the advisory input arrays of files that do not name theirs (the paper's table)
+DEFAULT_INPUTS = tuple(f.name for f in adv.recorded_inputs(adv.CRITERIA))
+OTHER_KEYS = ("class_histogram", "task_index", "image_bytes", "image_offsets", "meta")
 
 CAMPUS_CLASSES = ("road", "sidewalk", "building", "vegetation", "vehicle", "parking", "person")
 BUILDINGS_CLASSES = (  # the class names of configs/scene/buildings.yaml the proposer reads
@@ -68,16 +66,17 @@ BUILDINGS_CLASSES = (  # the class names of configs/scene/buildings.yaml the pro
 )
 
 
+def _known_inputs() -> dict[str, adv.InputField]:
+    return {f.name: f for c in adv.registered() for f in adv.table_inputs((c,))}
+
+
 @dataclasses.dataclass(frozen=True)
 class DecisionSequence:
-    """T recorded decisions (see the module docstring for the fields)."""
+    """T recorded decisions (see the module docstring for the fields). The advisory inputs are
+    also attributes (``seq.obstacle_distance_m``, (T, N))."""
 
     class_histogram: np.ndarray  # (T, N, K) float32
-    obstacle_distance_m: np.ndarray  # (T, N) float32
-    cover_area_m2: np.ndarray  # (T, N) float32
-    overlap_area_m2: np.ndarray  # (T, N) float32
-    segment_yaw_rad: np.ndarray  # (T, N) float32
-    prev_heading_rad: np.ndarray  # (T,) float32
+    inputs: AdvisoryInputs  # advisory inputs but the Proposer's order: (T, N) or (T,) float32
     task_index: np.ndarray  # (T,) int32
     class_names: tuple[str, ...]
     tasks: tuple[Task, ...]
@@ -88,12 +87,17 @@ class DecisionSequence:
 
     def __post_init__(self) -> None:
         t, n, k = np.shape(self.class_histogram)
-        for key in ARRAY_KEYS[1:5]:
-            if np.shape(getattr(self, key)) != (t, n):
-                raise ValueError(f"{key} must be ({t}, {n}), got {np.shape(getattr(self, key))}")
-        for key in ARRAY_KEYS[5:]:
-            if np.shape(getattr(self, key)) != (t,):
-                raise ValueError(f"{key} must be ({t},), got {np.shape(getattr(self, key))}")
+        known = _known_inputs()
+        for key, v in self.inputs.values.items():
+            if key in OTHER_KEYS:
+                raise ValueError(f"advisory input name {key!r} is reserved by the file format")
+            f = known.get(key)
+            per_segment = f.per_segment if f is not None else np.ndim(v) == 2
+            want = (t, n) if per_segment else (t,)
+            if np.shape(v) != want:
+                raise ValueError(f"{key} must be {want}, got {np.shape(v)}")
+        if np.shape(self.task_index) != (t,):
+            raise ValueError(f"task_index must be ({t},), got {np.shape(self.task_index)}")
         if len(self.class_names) != k:
             raise ValueError(f"{len(self.class_names)} class names for K={k} histogram columns")
         if self.images is not None and len(self.images) != t:
@@ -101,6 +105,12 @@ class DecisionSequence:
         ti = np.asarray(self.task_index)
         if t and (ti.min() < 0 or ti.max() >= len(self.tasks)):
             raise ValueError("task_index out of range of tasks")
+
+    def __getattr__(self, name: str) -> Any:
+        inputs = self.__dict__.get("inputs")
+        if inputs is None or name not in inputs:
+            raise AttributeError(name)
+        return inputs[name]
 
     @property
     def num_decisions(self) -> int:
@@ -114,24 +124,20 @@ class DecisionSequence:
         return self.tasks[int(self.task_index[t])]
 
     def observation(self, t: int) -> ProposerObservation:
+        d = self.inputs.values.get("obstacle_distance_m")
         return ProposerObservation(
             num_segments=self.num_segments,
             image=self.images[t] if self.images is not None else None,
             image_mime=self.image_mime,
             class_histogram=self.class_histogram[t],
             class_names=self.class_names,
-            obstacle_distance_m=self.obstacle_distance_m[t],
+            obstacle_distance_m=d[t] if d is not None else None,
             decision_id=t,
         )
 
-    def segments(self, t: int) -> SegmentInputs:
-        return SegmentInputs(
-            obstacle_distance_m=self.obstacle_distance_m[t],
-            cover_area_m2=self.cover_area_m2[t],
-            overlap_area_m2=self.overlap_area_m2[t],
-            segment_yaw_rad=self.segment_yaw_rad[t],
-            prev_heading_rad=float(self.prev_heading_rad[t]),
-        )
+    def segments(self, t: int) -> AdvisoryInputs:
+        """The advisory inputs of decision ``t`` (all but the Proposer's order)."""
+        return AdvisoryInputs({k: v[t] for k, v in self.inputs.values.items()})
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         meta = {
@@ -141,6 +147,7 @@ class DecisionSequence:
             "synthetic": bool(self.synthetic),
             "source": self.source,
             "image_mime": self.image_mime,
+            "advisory_inputs": list(self.inputs.names),
         }
         extra = {}
         if self.images is not None:
@@ -150,7 +157,9 @@ class DecisionSequence:
         np.savez(
             buf,
             meta=np.asarray(json.dumps(meta)),
-            **{k: getattr(self, k) for k in ARRAY_KEYS},
+            class_histogram=self.class_histogram,
+            task_index=self.task_index,
+            **self.inputs.values,
             **extra,
         )
         return atomic_write_bytes(path, buf.getvalue())
@@ -158,22 +167,28 @@ class DecisionSequence:
     @staticmethod
     def load(path: str | os.PathLike[str]) -> DecisionSequence:
         with np.load(path, allow_pickle=False) as z:
-            missing = [k for k in (*ARRAY_KEYS, "meta") if k not in z.files]
-            if missing:
-                raise ValueError(f"{path}: not a decision sequence, missing {missing}")
+            if "meta" not in z.files:
+                raise ValueError(f"{path}: not a decision sequence, missing ['meta']")
             meta: dict[str, Any] = json.loads(str(z["meta"]))
             if meta.get("format_version") != FORMAT_VERSION:
                 raise ValueError(
                     f"{path}: format_version {meta.get('format_version')}, expected "
                     f"{FORMAT_VERSION}"
                 )
-            arrays = {k: np.asarray(z[k]) for k in ARRAY_KEYS}
+            names = tuple(meta.get("advisory_inputs", DEFAULT_INPUTS))
+            missing = [k for k in ("class_histogram", *names, "task_index") if k not in z.files]
+            if missing:
+                raise ValueError(f"{path}: not a decision sequence, missing {missing}")
+            inputs = AdvisoryInputs({k: np.asarray(z[k]) for k in names})
+            hist, task_index = np.asarray(z["class_histogram"]), np.asarray(z["task_index"])
             images = None
             if "image_bytes" in z.files:
                 data, off = z["image_bytes"].tobytes(), np.asarray(z["image_offsets"], np.int64)
                 images = tuple(data[off[i] : off[i + 1]] for i in range(len(off) - 1))
         return DecisionSequence(
-            **arrays,
+            class_histogram=hist,
+            inputs=inputs,
+            task_index=task_index,
             class_names=tuple(meta["class_names"]),
             tasks=tuple(Task(**t) for t in meta["tasks"]),
             synthetic=bool(meta["synthetic"]),
@@ -230,11 +245,13 @@ def synthetic_sequence(
     pictures = _paint(hist, rng) if images else None
     return DecisionSequence(
         class_histogram=hist,
-        obstacle_distance_m=dist,
-        cover_area_m2=cover.astype(np.float32),
-        overlap_area_m2=overlap,
-        segment_yaw_rad=theta,
-        prev_heading_rad=prev,
+        inputs=AdvisoryInputs.of(
+            obstacle_distance_m=dist,
+            cover_area_m2=cover.astype(np.float32),
+            overlap_area_m2=overlap,
+            segment_yaw_rad=theta,
+            prev_heading_rad=prev,
+        ),
         task_index=task_index,
         class_names=classes,
         tasks=tasks,

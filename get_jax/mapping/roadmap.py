@@ -1,4 +1,4 @@
-"""Sparse roadmap of traversed free space, the explored-area raster, and per-segment areas.
+"""Sparse roadmap of traversed free space and the explored-area raster.
 
 Paper, "Repeated Exploration Criteria" (after FAEL, Huang et al. 2023): a sparse roadmap is built
 over the obstacle-free space the robot has traversed; the area it encloses estimates the explored
@@ -25,26 +25,17 @@ Pieces (all kernels pure; jitted entries at the bottom):
   ``spec.explored_radius_m`` of a roadmap edge or node (the band swept along the roadmap; with
   nodes ``node_spacing_m`` apart and a radius at least half that spacing it contains the area
   enclosed by the roadmap's edges). It is painted as nodes and edges are added.
-- **Scan coverage** (``scan_free_ranges``): per world-azimuth bin (``spec.azimuth_bins`` bins of
-  ``2 pi / B`` starting at azimuth -pi) the free horizontal range of the current scan: the
-  nearest return in the robot's height band ``[band_z_min_m, band_z_max_m]`` (relative to the
-  base z), else the farthest return of any height, capped at ``params.max_range_m``; 0 where the
-  bin got no return. Returns nearer than ``params.min_range_m`` (the robot itself) and
-  non-finite or masked points are ignored; an empty scan covers nothing.
-- **Per-segment areas** (``segment_areas_kernel``): over a square window of
-  ``spec.area_window_cells`` explored cells centred (to the cell) on the robot, a cell is covered
-  when its centre's distance to the robot is below its bin's free range; S_cover_i / S_overlap_i
-  (m²) are the covered / covered-and-explored cell areas whose centre's azimuth relative to the
-  heading falls in segment i (``panorama.segment_of_azimuth``). Call it *before* this scan's
-  ``update_roadmap`` so that S_overlap is "explored before this scan". ``repeat_ratio`` gives
-  C_r,i, defined as 0 where S_cover_i = 0 (nothing seen: no evidence of repetition).
+- **Per-segment areas** (S_cover, S_overlap of C_r) are the decision side's
+  (``get_jax.dout.segment_inputs``): it reads the explored raster as plain arrays
+  (``RoadmapState.explored``, ``explored_origin_xy_m``) and the settings kept here in the
+  roadmap's config group (``area_window_cells``, ``azimuth_bins``; the scan's ``min_range_m``,
+  ``max_range_m``, ``band_z_min_m``, ``band_z_max_m``). This module knows nothing of segments.
 - **Unexplored regions** (``unexplored_regions``, host side): connected components (8-connected)
   of known-free, unexplored raster cells with their centroids and areas, largest first, for the
   coverage fallback; ``explored_fraction`` is the explored share of the known-free cells.
 
-Bad input: non-finite poses or candidates are masked (no node, no edge, no area; documented
-above); non-finite or masked points are dropped; wrong shapes raise ValueError. The ``Roadmap``
-shell raises ValueError for a non-finite pose.
+Bad input: non-finite poses or candidates are masked (no node, no edge; documented above);
+wrong shapes raise ValueError. The ``Roadmap`` shell raises ValueError for a non-finite pose.
 """
 
 from __future__ import annotations
@@ -59,7 +50,6 @@ import numpy as np
 
 from get_jax.geometry import finite_xy
 from get_jax.mapping.grid2d import FREE, OCCUPIED, UNKNOWN, Grid2D
-from get_jax.perception import panorama
 from get_jax.pytree import pytree_dataclass, spec_dataclass
 
 _PI = float(np.pi)
@@ -78,8 +68,9 @@ class RoadmapSpec:
     explored_size_cells: tuple[int, int] = (1600, 1050)  # (X, Y) explored raster cells
     explored_resolution_m: float = 0.2  # explored raster cell edge, m
     explored_radius_m: float = 2.0  # explored band half-width around edges/nodes, m
-    area_window_cells: int = 200  # side of the square per-segment-area window, cells
-    azimuth_bins: int = 720  # bins of the scan's free-range profile
+    area_window_cells: int = 200  # side of the square per-segment-area window, cells (read by
+    # dout.segment_inputs)
+    azimuth_bins: int = 720  # bins of the scan's free-range profile (dout.segment_inputs)
 
     def __post_init__(self) -> None:
         size = tuple(int(s) for s in self.explored_size_cells)
@@ -374,115 +365,6 @@ def sample_free_candidates(
 
 
 # ---------------------------------------------------------------------------------------------
-# Scan coverage and per-segment areas
-
-
-def _azimuth_bin(spec: RoadmapSpec, az: jax.Array) -> jax.Array:
-    b = jnp.floor((az + _PI) * (spec.azimuth_bins / (2 * _PI))).astype(jnp.int32)
-    return jnp.clip(b, 0, spec.azimuth_bins - 1)
-
-
-def scan_free_ranges(
-    spec: RoadmapSpec,
-    params: RoadmapParams,
-    robot_xyz_m: jax.Array,
-    points_world: jax.Array,
-    valid: jax.Array | None = None,
-) -> jax.Array:
-    """(B,) float32 free horizontal range (m) per world-azimuth bin of one scan (see module doc).
-
-    ``robot_xyz_m``: (3,) base position; ``points_world``: (P, 3), P >= 0; ``valid``: (P,) mask.
-    """
-    points_world = jnp.asarray(points_world, jnp.float32)
-    if points_world.ndim != 2 or points_world.shape[-1] != 3:
-        raise ValueError(f"points_world must have shape (P, 3), got {points_world.shape}")
-    robot = jnp.asarray(robot_xyz_m, jnp.float32)
-    if robot.shape != (3,):
-        raise ValueError(f"robot_xyz_m must have shape (3,), got {robot.shape}")
-    if valid is not None and jnp.shape(valid) != points_world.shape[:1]:
-        raise ValueError(f"valid must have shape ({points_world.shape[0]},)")
-    d = points_world - robot
-    r = jnp.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
-    ok = jnp.all(jnp.isfinite(d), -1) & (r >= params.min_range_m)
-    if valid is not None:
-        ok = ok & jnp.asarray(valid, bool)
-    band = (d[:, 2] >= params.band_z_min_m) & (d[:, 2] <= params.band_z_max_m)
-    b = _azimuth_bin(spec, panorama.atan2(d[:, 1], d[:, 0]))
-    b = jnp.where(ok, b, spec.azimuth_bins)
-    r = jnp.minimum(jnp.where(ok, r, 0.0), params.max_range_m)
-    farthest = jnp.zeros(spec.azimuth_bins, jnp.float32).at[b].max(r, mode="drop")
-    nearest_obstacle = (
-        jnp.full(spec.azimuth_bins, jnp.inf, jnp.float32)
-        .at[jnp.where(band, b, spec.azimuth_bins)]
-        .min(r, mode="drop")
-    )
-    return jnp.minimum(farthest, nearest_obstacle)
-
-
-def area_window_origin_cells(
-    spec: RoadmapSpec, state: RoadmapState, robot_xy_m: jax.Array
-) -> jax.Array:
-    """(2,) int32 explored-raster index of the area window's cell (0, 0)."""
-    c = jnp.floor((robot_xy_m - state.explored_origin_xy_m) / spec.explored_resolution_m)
-    return c.astype(jnp.int32) - spec.area_window_cells // 2
-
-
-def segment_areas_kernel(
-    spec: RoadmapSpec,
-    pano_spec: panorama.PanoramaSpec,
-    state: RoadmapState,
-    free_range_m: jax.Array,
-    robot_xy_m: jax.Array,
-    yaw_rad: jax.Array,
-) -> tuple[jax.Array, jax.Array]:
-    """Per-segment (S_cover, S_overlap), each (N,) float32 m² (paper: C_r,i inputs).
-
-    ``free_range_m``: (B,) from ``scan_free_ranges``; ``robot_xy_m`` (2,), ``yaw_rad`` ().
-    A non-finite pose gives zeros.
-    """
-    free_range_m = jnp.asarray(free_range_m, jnp.float32)
-    if free_range_m.shape != (spec.azimuth_bins,):
-        raise ValueError(f"free_range_m must have shape ({spec.azimuth_bins},)")
-    robot = jnp.asarray(robot_xy_m, jnp.float32)
-    yaw = jnp.asarray(yaw_rad, jnp.float32)
-    finite = jnp.all(jnp.isfinite(robot)) & jnp.isfinite(yaw)
-    robot = jnp.where(finite, robot, state.explored_origin_xy_m)
-    yaw = jnp.where(finite, yaw, 0.0)
-    res = spec.explored_resolution_m
-    w = spec.area_window_cells
-    gx, gy = spec.explored_size_cells
-    c0 = area_window_origin_cells(spec, state, robot)
-    ix = c0[0] + jnp.arange(w, dtype=jnp.int32)
-    iy = c0[1] + jnp.arange(w, dtype=jnp.int32)
-    cx = state.explored_origin_xy_m[0] + (ix.astype(jnp.float32) + 0.5) * res - robot[0]
-    cy = state.explored_origin_xy_m[1] + (iy.astype(jnp.float32) + 0.5) * res - robot[1]
-    dx = jnp.broadcast_to(cx[:, None], (w, w))
-    dy = jnp.broadcast_to(cy[None, :], (w, w))
-    rho = jnp.sqrt(dx * dx + dy * dy)
-    az = panorama.atan2(dy, dx)
-    covered = (rho < free_range_m[_azimuth_bin(spec, az)]) & finite
-    inx = (ix >= 0) & (ix < gx)
-    iny = (iy >= 0) & (iy < gy)
-    explored = state.explored[jnp.clip(ix, 0, gx - 1)][:, jnp.clip(iy, 0, gy - 1)]
-    explored = explored & inx[:, None] & iny[None, :]
-    seg = panorama.segment_of_azimuth(pano_spec, az - yaw)
-    n = pano_spec.n_segments
-    # one scatter-add over codes 2 seg + explored (measured: 8x faster than a one-hot sum)
-    code = jnp.where(covered & (seg >= 0), 2 * seg + explored.astype(jnp.int32), 2 * n)
-    counts = jnp.zeros(2 * n + 1, jnp.int32).at[code.ravel()].add(1)[: 2 * n].reshape(n, 2)
-    cell_area = jnp.float32(res * res)
-    cov = (counts[:, 0] + counts[:, 1]).astype(jnp.float32)
-    ovl = counts[:, 1].astype(jnp.float32)
-    return cov * cell_area, ovl * cell_area
-
-
-def repeat_ratio(s_overlap_m2: jax.Array, s_cover_m2: jax.Array) -> jax.Array:
-    """C_r,i = S_overlap / S_cover, defined as 0 where S_cover = 0."""
-    safe = s_cover_m2 > 0
-    return jnp.where(safe, s_overlap_m2 / jnp.where(safe, s_cover_m2, 1.0), 0.0)
-
-
-# ---------------------------------------------------------------------------------------------
 # Explored fraction and unexplored regions
 
 
@@ -560,8 +442,6 @@ def unexplored_regions(
 # ``update_roadmap`` donates its ``state`` argument (the raster is not copied): do not reuse it.
 update_roadmap = jax.jit(update_roadmap_kernel, static_argnums=0, donate_argnums=2)
 sample_free_candidates_jit = jax.jit(sample_free_candidates, static_argnums=(0, 5))
-scan_free_ranges_jit = jax.jit(scan_free_ranges, static_argnums=0)
-segment_areas = jax.jit(segment_areas_kernel, static_argnums=(0, 1))
 
 
 def config_to_spec_params(cfg: Any) -> tuple[RoadmapSpec, RoadmapParams]:
@@ -588,35 +468,6 @@ class Roadmap:
         self.state = init_roadmap(spec, explored_origin_xy_m)
         self.n_candidates = int(n_candidates)
         self._key = jax.random.PRNGKey(seed)
-
-    def segment_areas(
-        self,
-        pano_spec: panorama.PanoramaSpec,
-        robot_xyz_m: Any,
-        yaw_rad: float,
-        points_world: Any,
-        valid: Any = None,
-    ) -> tuple[jax.Array, jax.Array]:
-        """(S_cover, S_overlap) (N,) m² of this scan against the roadmap before it."""
-        robot = np.asarray(robot_xyz_m, np.float64)
-        if robot.shape != (3,) or not np.all(np.isfinite(robot)) or not np.isfinite(yaw_rad):
-            raise ValueError(f"robot pose must be a finite (3,) and yaw, got {robot}, {yaw_rad}")
-        pts = jnp.asarray(points_world, jnp.float32).reshape(-1, 3)
-        ranges = scan_free_ranges_jit(
-            self.spec,
-            self.params,
-            jnp.asarray(robot, jnp.float32),
-            pts,
-            None if valid is None else jnp.asarray(valid, bool),
-        )
-        return segment_areas(
-            self.spec,
-            pano_spec,
-            self.state,
-            ranges,
-            jnp.asarray(robot[:2], jnp.float32),
-            jnp.float32(yaw_rad),
-        )
 
     def update(self, grid: Grid2D, robot_xy_m: Any) -> RoadmapState:
         robot = jnp.asarray(finite_xy(robot_xy_m), jnp.float32)

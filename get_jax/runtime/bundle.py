@@ -26,14 +26,17 @@ functions they replace, so ``make_agent(..., kernels=bundle.kernels)`` runs on t
   robot_xy_m, force)``; the rebuild test (``esdf.needs_rebuild``) runs in-process;
 - ``obstacle_map``: ``(octomap state, center_xy_m (2,)) -> Grid2D``, the map stack's local
   obstacle window (octomap params and height band baked in from the config);
-- ``segment_areas`` as the unbound ``Roadmap.segment_areas(roadmap, pano_spec, robot_xyz_m,
+- ``segment_areas`` as ``dout.segment_inputs.segment_areas(roadmap, pano_spec, robot_xyz_m,
   yaw_rad, points_world, valid)`` (S_cover, S_overlap; exports ``scan_free_ranges`` per point
-  bucket and ``segment_areas``);
+  bucket and ``segment_areas``, which takes the roadmap's explored raster);
 - ``roadmap_update`` as the unbound ``Roadmap.update(roadmap, grid, robot_xy_m)`` (exports
   ``roadmap_candidates`` and ``roadmap_insert``; the key split runs in-process, the state is
   donated);
 - ``evaluate`` as ``dout.evaluator.evaluate(spec, params, inputs) -> Ranking`` (the advisory
-  evaluator's scoring and ranking, Eq. merge_criteria).
+  evaluator's scoring and ranking, Eq. merge_criteria); its arguments follow the config's
+  criteria table (the weights ``w (C,)``, the criteria's parameters, one array per input of
+  ``advisory.table_inputs``); the manifest names the criteria, resolved in the registry on
+  load.
 
 Specs are baked into each exported function (a call with another spec raises ``ValueError``
 naming both); Params and inputs are arguments, so swept weights need no re-export. Point
@@ -72,6 +75,7 @@ from jax import export as jax_export
 
 import get_jax
 from get_jax.dout import evaluator as ev
+from get_jax.dout import segment_inputs as si
 from get_jax.geometry import finite_xy
 from get_jax.io import atomic_write_bytes
 from get_jax.mapping import esdf as esdf_mod
@@ -359,7 +363,7 @@ def _kernel_exports(maps: Any, evaluator: ev.Evaluator, pano_spec: pano.Panorama
 
         def free_ranges(*args):
             params = jax.tree.unflatten(rdef, args[:n_r])
-            return (rm.scan_free_ranges(rspec, params, *args[n_r:]),)
+            return (si.scan_free_ranges(rspec, params, *args[n_r:]),)
 
         out.append(
             _KernelExport(
@@ -369,13 +373,13 @@ def _kernel_exports(maps: Any, evaluator: ev.Evaluator, pano_spec: pano.Panorama
         )  # fmt: skip
 
     def areas(*args):
-        state = jax.tree.unflatten(rsdef, args[:n_rs])
-        return rm.segment_areas_kernel(rspec, pano_spec, state, *args[n_rs:])
+        return si.segment_areas_kernel(rspec, pano_spec, *args)
 
     out.append(
         _KernelExport(
             "segment_areas", None, areas,
-            [*rs_sds, _sds((rspec.azimuth_bins,), _F32), _sds((2,), _F32), _sds((), _F32)],
+            [_sds(rspec.explored_size_cells, jnp.bool_), _sds((2,), _F32),
+             _sds((rspec.azimuth_bins,), _F32), _sds((2,), _F32), _sds((), _F32)],
         )
     )  # fmt: skip
     res, n_cand = maps.resolution_m, road.n_candidates
@@ -429,31 +433,29 @@ def _kernel_exports(maps: Any, evaluator: ev.Evaluator, pano_spec: pano.Panorama
             + [_sds(espec.size_cells, jnp.int8), _sds((2,), _F32), _sds((2,), _F32)],
         )
     )  # fmt: skip
-    # the advisory evaluator
+    # the advisory evaluator (signature from its criteria table)
     espec_ev = evaluator.spec
-    n = espec_ev.num_segments
-    vdef = jax.tree.structure(evaluator.params)
+    vdef, v_sds = _evaluator_params_def(espec_ev)
     n_v = vdef.num_leaves
-    idef, i_sds = _advisory_inputs_def(n)
+    idef, i_sds = _advisory_inputs_def(espec_ev)
 
     def evaluate(*args):
         params = jax.tree.unflatten(vdef, args[:n_v])
         inputs = jax.tree.unflatten(idef, args[n_v:])
         return tuple(jax.tree.leaves(ev.rank_kernel(espec_ev, params, inputs)))
 
-    out.append(_KernelExport("evaluate", None, evaluate, [_sds((), _F32)] * n_v + i_sds))
+    out.append(_KernelExport("evaluate", None, evaluate, v_sds + i_sds))
     return out
 
 
-def _advisory_inputs_def(n: int) -> tuple[Any, list[jax.ShapeDtypeStruct]]:
-    ex = ev.AdvisoryInputs(
-        order=_sds((n,), jnp.int32),
-        obstacle_distance_m=_sds((n,), _F32),
-        cover_area_m2=_sds((n,), _F32),
-        overlap_area_m2=_sds((n,), _F32),
-        segment_yaw_rad=_sds((n,), _F32),
-        prev_heading_rad=_sds((), _F32),
-    )
+def _evaluator_params_def(spec: ev.EvaluatorSpec) -> tuple[Any, list[jax.ShapeDtypeStruct]]:
+    ex = jax.eval_shape(lambda: ev.EvaluatorParams.create(criteria=spec.criteria))
+    return jax.tree.structure(ex), jax.tree.leaves(ex)
+
+
+def _advisory_inputs_def(spec: ev.EvaluatorSpec) -> tuple[Any, list[jax.ShapeDtypeStruct]]:
+    n = spec.num_segments
+    ex = ev.AdvisoryInputs({f.name: _sds(f.shape(n), f.dtype) for f in spec.inputs})
     return jax.tree.structure(ex), jax.tree.leaves(ex)
 
 
@@ -563,7 +565,7 @@ def export_bundle(
                 "octomap": _spec_to_dict(maps.octomap_spec),
                 "esdf": _spec_to_dict(maps.esdf.spec),
                 "roadmap": _spec_to_dict(maps.roadmap.spec),
-                "evaluator": _spec_to_dict(evaluator.spec),
+                "evaluator": evaluator.spec.to_dict(),
             },
             "n_classes": maps.n_classes,
             "band_m": list(maps.band_m),
@@ -648,7 +650,7 @@ class _Kernels:
         self.pano_spec = _spec_from_dict(pano.PanoramaSpec, specs["panorama"])
         self.octomap_spec = _spec_from_dict(om.OctoMapSpec, specs["octomap"])
         self.esdf_spec = _spec_from_dict(esdf_mod.EsdfSpec, specs["esdf"])
-        self.evaluator_spec = _spec_from_dict(ev.EvaluatorSpec, specs["evaluator"])
+        self.evaluator_spec = ev.EvaluatorSpec.from_dict(specs["evaluator"])
         self.roadmap_spec = _spec_from_dict(rm.RoadmapSpec, specs["roadmap"])
         self.local_shape = tuple(int(s) for s in manifest["local_shape"])
         self.local_resolution_m = float(manifest["local_resolution_m"])
@@ -661,13 +663,13 @@ class _Kernels:
         self._window_def = jax.tree.structure(
             jax.eval_shape(lambda: esdf_mod.empty_window(self.esdf_spec, esdf_mod.EsdfParams()))
         )
-        n = self.evaluator_spec.num_segments
-        idef, i_sds = _advisory_inputs_def(n)
-        p_sds = ev.EvaluatorParams(*[_sds((), _F32)] * 5)
+        pdef, p_sds = _evaluator_params_def(self.evaluator_spec)
+        idef, i_sds = _advisory_inputs_def(self.evaluator_spec)
+        self._evaluate_defs = (pdef, idef)
         self._ranking_def = jax.tree.structure(
             jax.eval_shape(
                 lambda p, i: ev.rank_kernel(self.evaluator_spec, p, i),
-                p_sds,
+                jax.tree.unflatten(pdef, p_sds),
                 jax.tree.unflatten(idef, i_sds),
             )
         )
@@ -832,8 +834,8 @@ class _Kernels:
         )  # fmt: skip
         cover, overlap = self._call(
             name, None,
-            [*jax.tree.leaves(roadmap.state), ranges, robot[:2].astype(np.float32),
-             np.float32(yaw_rad)],
+            [roadmap.state.explored, roadmap.state.explored_origin_xy_m, ranges,
+             robot[:2].astype(np.float32), np.float32(yaw_rad)],
         )  # fmt: skip
         return cover, overlap
 
@@ -865,6 +867,14 @@ class _Kernels:
 
     def evaluate(self, spec, params, inputs):
         self._check("evaluate", "EvaluatorSpec", spec, self.evaluator_spec)
+        pdef, idef = self._evaluate_defs
+        if jax.tree.structure(params) != pdef:
+            raise ValueError(
+                f"bundle kernel evaluate: params for the criteria {tuple(params.names)}, the "
+                f"bundle's are {self.evaluator_spec.names}"
+            )
+        names = [f.name for f in self.evaluator_spec.inputs]
+        inputs = inputs.select(names)  # the inputs the bundle's criteria read (ValueError: missing)
         out = self._call("evaluate", None, [*jax.tree.leaves(params), *jax.tree.leaves(inputs)])
         return jax.tree.unflatten(self._ranking_def, out)
 

@@ -5,10 +5,10 @@ Per observation (:meth:`MapStack.integrate`, DESIGN §3):
 1. **Perception.** The LiDAR points (world frame) are padded to a bucket size (``point_buckets``)
    with a valid mask so nothing recompiles per scan, and labelled through the panorama's semantic
    mask (``perception.panorama.label_points``, pixel-level alignment with ``T_world_camera``).
-2. **Segment inputs** of this scan, *before* the roadmap learns from it: the per-segment nearest
-   obstacle ``d_i`` (``segment_obstacle_distance``), ``S_cover``/``S_overlap``
-   (``Roadmap.segment_areas``), the class histogram per segment (``segment_class_histogram``)
-   and the world directions ``theta_i`` (:class:`SegmentObservation`).
+2. **Segment inputs** of this scan, *before* the roadmap learns from it: the Evaluator's
+   map-side advisory inputs (``dout.segment_inputs.scan_inputs``: the per-segment nearest
+   obstacle ``d_i``, ``S_cover``/``S_overlap``, the world directions ``theta_i``) and the class
+   histogram per segment (``segment_class_histogram``) (:class:`SegmentObservation`).
 3. **Octomap.** The labelled scan is integrated (``SemanticOctoMap.insert``; the shell pads to its
    own buckets). With ``scan_stride > 1`` only every k-th scan is integrated (the decision inputs
    above are still computed from every scan).
@@ -32,8 +32,9 @@ callables with the same signatures (the robot runtime passes ``get_jax.runtime.b
 ``jax.export``-ed ones); keys of :data:`KERNEL_NAMES`, absent keys keep the in-process kernel:
 ``label_points``, ``segment_obstacle_distance``, ``segment_class_histogram`` (as in
 ``perception.panorama``), ``octomap_insert`` (as the unbound ``SemanticOctoMap.insert``),
-``esdf_update`` (as the unbound ``EsdfMap.update``), ``segment_areas`` and ``roadmap_update``
-(as the unbound ``Roadmap.segment_areas`` / ``Roadmap.update``) and ``obstacle_map``
+``esdf_update`` (as the unbound ``EsdfMap.update``), ``segment_areas`` (as
+``dout.segment_inputs.segment_areas``), ``roadmap_update`` (as the unbound ``Roadmap.update``)
+and ``obstacle_map``
 (``(octomap state, center_xy_m (2,) float32) -> Grid2D``, the local window of step 4). Keys of
 :data:`OTHER_KERNELS` (a bundle's advisory ``evaluate``) are accepted and left to their users.
 
@@ -55,6 +56,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from get_jax.config import config_dict
+from get_jax.dout import segment_inputs
+from get_jax.dout.advisory import AdvisoryInputs
 from get_jax.mapping import esdf as esdf_mod
 from get_jax.mapping import octomap as om
 from get_jax.mapping import octomap_query as oq
@@ -91,13 +94,18 @@ class MapStackConfig:
 
 @dataclasses.dataclass(frozen=True)
 class SegmentObservation:
-    """The per-segment inputs of one scan (host NumPy), the DoUT evaluator's and proposer's."""
+    """The per-segment inputs of one scan (host NumPy), the DoUT evaluator's and proposer's.
+    The advisory inputs are also attributes (``segments.segment_yaw_rad``)."""
 
-    obstacle_distance_m: np.ndarray  # (N,) float32, d_i, +inf where no obstacle
-    cover_area_m2: np.ndarray  # (N,) float32, S_cover of sector i
-    overlap_area_m2: np.ndarray  # (N,) float32, S_overlap (explored before this scan)
+    advisory: AdvisoryInputs  # (N,) float32 each: obstacle_distance_m (d_i, +inf: none),
+    # cover_area_m2, overlap_area_m2 (explored before this scan), segment_yaw_rad (theta_i)
     class_histogram: np.ndarray  # (N, K) float32, pixel fraction of class k in segment D_i
-    segment_yaw_rad: np.ndarray  # (N,) float32, theta_i world
+
+    def __getattr__(self, name: str) -> Any:
+        advisory = self.__dict__.get("advisory")
+        if advisory is None or name not in advisory:
+            raise AttributeError(name)
+        return advisory[name]
 
 
 KERNEL_NAMES = (
@@ -157,7 +165,7 @@ class MapStack:
         )
         self._octomap_insert = kernels.get("octomap_insert", om.SemanticOctoMap.insert)
         self._esdf_update = kernels.get("esdf_update", esdf_mod.EsdfMap.update)
-        self._segment_areas = kernels.get("segment_areas", rm.Roadmap.segment_areas)
+        self._segment_areas = kernels.get("segment_areas", segment_inputs.segment_areas)
         self._roadmap_update = kernels.get("roadmap_update", rm.Roadmap.update)
         search_cfg = cfg.get("search", {}) or {}
         self.config = MapStackConfig.from_config(search_cfg.get("map"))
@@ -323,23 +331,13 @@ class MapStack:
         labels.block_until_ready()  # the paper's Table 3 times labelling on its own
         t_label = time.perf_counter()
         tm["label_points_ms"] = (t_label - t0) * 1e3
-        d_i = self._segment_obstacle_distance(
-            spec, self.pano_params, jnp.asarray(pos[:2], jnp.float32), jnp.float32(yaw), pad,
-            valid, jnp.asarray(self._band_z),
-        )  # fmt: skip
-        cover, overlap = self._segment_areas(self.roadmap, spec, pos, yaw, pad, valid)
         hist = self._segment_class_histogram(spec, mask, self.n_classes)
-        theta = pano.segment_directions_world(spec, jnp.float32(yaw))
-        d_i, cover, overlap, hist, theta, labels = jax.device_get(
-            (d_i, cover, overlap, hist, theta, labels)
-        )
-        self.segments = SegmentObservation(
-            obstacle_distance_m=np.asarray(d_i, np.float32),
-            cover_area_m2=np.asarray(cover, np.float32),
-            overlap_area_m2=np.asarray(overlap, np.float32),
-            class_histogram=np.asarray(hist, np.float32),
-            segment_yaw_rad=np.asarray(theta, np.float32),
-        )
+        advisory = segment_inputs.scan_inputs(
+            spec, self.pano_params, self.roadmap, pos, yaw, pad, valid, self._band_z,
+            self._segment_obstacle_distance, self._segment_areas,
+        )  # fmt: skip
+        hist, labels = jax.device_get((hist, labels))
+        self.segments = SegmentObservation(advisory, np.asarray(hist, np.float32))
         t1 = time.perf_counter()
         tm["segment_stats_ms"] = (t1 - t_label) * 1e3  # semantic match: histograms, d_i, areas
         tm["perception_ms"] = (t1 - t0) * 1e3

@@ -28,13 +28,14 @@ so real episodes can be replayed by the DoUT experiments.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
 
+from get_jax.dout import segment_inputs
+from get_jax.dout.advisory import AdvisoryInputs
 from get_jax.dout.evaluator import Evaluator
-from get_jax.dout.loop import LoopConfig, SegmentInputs, dout_decide
+from get_jax.dout.loop import LoopConfig, dout_decide
 from get_jax.dout.protocol import FeedbackMemory, Proposer, ProposerObservation
 from get_jax.dout.protocol import Task as ProposerTask
 from get_jax.dout.sequence import DecisionSequence
@@ -187,7 +188,7 @@ class ReasoningSearch:
         seg = maps.segments
         assert seg is not None, "integrate an observation first"
         yaw = float(ctx.pose_xy_yaw[2])
-        prev = yaw if self.prev_heading_rad is None else self.prev_heading_rad
+        prev = segment_inputs.previous_heading(self.prev_heading_rad, yaw)
         hist, names, rgb, n_checked = self._marked(ctx)
         self.class_names = names
         image = None
@@ -204,20 +205,14 @@ class ReasoningSearch:
             obstacle_distance_m=seg.obstacle_distance_m,
             decision_id=ctx.decision_index,
         )
-        cover, overlap = seg.cover_area_m2, seg.overlap_area_m2
+        inputs = seg.advisory.replace(prev_heading_rad=np.float32(prev))
         if self.searched_old is not None:
             cover, overlap = revisit_mod.searched_segment_areas(
                 seg.segment_yaw_rad, ctx.pose_xy_yaw[:2], maps.global_values,
                 maps.global_origin_xy_m, maps.global_resolution_m, self.searched_old,
                 self.revisit_max_range_m,
             )  # fmt: skip
-        inputs = SegmentInputs(
-            obstacle_distance_m=seg.obstacle_distance_m,
-            cover_area_m2=cover,
-            overlap_area_m2=overlap,
-            segment_yaw_rad=seg.segment_yaw_rad,
-            prev_heading_rad=float(prev),
-        )
+            inputs = inputs.replace(cover_area_m2=cover, overlap_area_m2=overlap)
         res = dout_decide(
             self.proposer,
             self.evaluator,
@@ -235,16 +230,7 @@ class ReasoningSearch:
             ranking, seg.segment_yaw_rad, np.asarray(ctx.pose_xy_yaw, np.float32), maps.local,
             maps.clearance_grid(),
         )  # fmt: skip
-        self.rows.append(
-            {
-                "class_histogram": hist,
-                "obstacle_distance_m": seg.obstacle_distance_m,
-                "cover_area_m2": cover,
-                "overlap_area_m2": overlap,
-                "segment_yaw_rad": seg.segment_yaw_rad,
-                "prev_heading_rad": float(prev),
-            }
-        )
+        self.rows.append({"class_histogram": hist, **inputs.values})
         rec = res.record
         record = {
             "dout": rec.to_dict(),
@@ -263,10 +249,12 @@ class ReasoningSearch:
         goal = None
         if choice.found:
             # C_r of the direction taken: how much of its LiDAR-covered free space was explored
-            record["chosen_revisit"] = float(res.evaluation.revisit[choice.segment])
+            if "revisit" in res.evaluation.terms:
+                record["chosen_revisit"] = float(res.evaluation.terms["revisit"][choice.segment])
             goal = choice.target_xy_m
-            th = float(seg.segment_yaw_rad[choice.segment]) + choice.angle_offset_rad
-            self.prev_heading_rad = math.atan2(math.sin(th), math.cos(th))
+            self.prev_heading_rad = segment_inputs.heading_of(
+                seg.segment_yaw_rad, choice.segment, choice.angle_offset_rad
+            )
         return Decision(
             mode=REASONING,
             goal_xy_m=goal,
@@ -343,15 +331,12 @@ class ReasoningSearch:
         if self.class_names is not None:
             class_names = self.class_names
         t = self.task
-        st = lambda k: np.stack([r[k] for r in self.rows]).astype(np.float32)  # noqa: E731
         pt = self.proposer_task()
+        names = [k for k in self.rows[0] if k != "class_histogram"]  # the advisory inputs
+        st = lambda k: np.stack([r[k] for r in self.rows]).astype(np.float32)  # noqa: E731
         return DecisionSequence(
             class_histogram=st("class_histogram"),
-            obstacle_distance_m=st("obstacle_distance_m"),
-            cover_area_m2=st("cover_area_m2"),
-            overlap_area_m2=st("overlap_area_m2"),
-            segment_yaw_rad=st("segment_yaw_rad"),
-            prev_heading_rad=np.asarray([r["prev_heading_rad"] for r in self.rows], np.float32),
+            inputs=AdvisoryInputs({k: st(k) for k in names}),
             task_index=np.zeros(len(self.rows), np.int32),
             class_names=tuple(class_names),
             tasks=(pt,),

@@ -1,4 +1,3 @@
-import dataclasses
 from pathlib import Path
 
 import jax
@@ -8,21 +7,24 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from get_jax.dout import advisory as adv
+from get_jax.dout.advisory import AdvisoryInputs
 from get_jax.dout.evaluator import (
-    AdvisoryInputs,
     Evaluator,
     EvaluatorParams,
     EvaluatorSpec,
-    numpy_reference_ranking,
-    numpy_reference_scores,
+    evaluate,
     order_from_propositions,
     rank_batch,
     rank_batch_kernel,
     rank_kernel,
     score_batch,
+    score_batch_into,
+    score_kernel,
     top1_batch,
 )
 from get_jax.testing import TraceCounter
+from tests.dout._evaluator_ref import numpy_reference_ranking, numpy_reference_scores
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
@@ -48,8 +50,24 @@ def random_inputs(rng, n=N, t=None):
 
 def to_inputs(order, d, cover, overlap, yaw, prev):
     f = lambda a: jnp.asarray(np.asarray(a, np.float32))  # noqa: E731
-    return AdvisoryInputs(
-        jnp.asarray(order, jnp.int32), f(d), f(cover), f(overlap), f(yaw), f(prev)
+    return AdvisoryInputs.of(
+        order=jnp.asarray(order, jnp.int32),
+        obstacle_distance_m=f(d),
+        cover_area_m2=f(cover),
+        overlap_area_m2=f(overlap),
+        segment_yaw_rad=f(yaw),
+        prev_heading_rad=f(prev),
+    )
+
+
+def map_side(d, cover, overlap, yaw, prev):
+    """The inputs the map stack and the decision loop hand the Evaluator (all but Order)."""
+    return AdvisoryInputs.of(
+        obstacle_distance_m=d,
+        cover_area_m2=cover,
+        overlap_area_m2=overlap,
+        segment_yaw_rad=yaw,
+        prev_heading_rad=prev,
     )
 
 
@@ -61,8 +79,18 @@ def test_paper_config_loads_with_readable_names():
     ev = Evaluator.from_config(cfg.evaluator)
     p = ev.params
     got = (float(p.w_order), float(p.w_safety), float(p.w_revisit), float(p.w_turn))
-    assert got == PAPER
+    assert got == PAPER and tuple(np.asarray(p.w).tolist()) == PAPER
     assert float(p.d_safe_m) == 1.0
+    assert ev.spec.names == ("order", "safety", "revisit", "turn")
+    # the config's keys are the table's, no more, no fewer
+    keys = set(cfg.evaluator) - {"num_segments", "nan_policy"}
+    assert keys == set(adv.config_keys(adv.CRITERIA))
+    assert p.config() == dict(zip(adv.config_keys(adv.CRITERIA), (*PAPER, 1.0), strict=True))
+    assert adv.default_weights(adv.CRITERIA) == PAPER and adv.D_SAFE.default == 1.0
+    # the ablation sweeps' overrides still work
+    with initialize_config_dir(str(CONFIGS), version_base=None):
+        off = compose(config_name=None, overrides=["+evaluator=paper", "evaluator.w_safety=0"])
+    assert float(Evaluator.from_config(off.evaluator).params.w_safety) == 0.0
 
 
 def test_hand_computed_decision():
@@ -77,7 +105,7 @@ def test_hand_computed_decision():
     yaw = np.zeros(n)
     yaw[0] = np.pi
     ev = Evaluator()
-    r = ev.evaluate(ev.make_inputs(list(range(n)), d, cover, overlap, yaw, 0.0))
+    r = ev.evaluate(ev.make_inputs(list(range(n)), map_side(d, cover, overlap, yaw, 0.0)))
     expected = 2.5 * np.arange(n, dtype=float)
     expected[1] += 10.0 * 0.25
     expected[2] += 3.0
@@ -85,6 +113,9 @@ def test_hand_computed_decision():
     np.testing.assert_allclose(r.scores, expected, rtol=1e-6)
     assert r.ranking.tolist() == np.lexsort((np.arange(n), expected)).tolist()
     np.testing.assert_allclose(r.sorted_scores, np.sort(expected), rtol=1e-6)
+    assert r.safety[1] == 0.25 and r.revisit[2] == 1.0 and r.turn[0] == 2.0
+    assert list(r.to_dict()) == ["ranking", "sorted_scores", "scores", "safety", "revisit", "turn",
+                                 "invalid"]  # fmt: skip
 
 
 @settings(deadline=None, max_examples=40)
@@ -98,7 +129,7 @@ def test_matches_numpy_port(seed, w):
     ref = numpy_reference_scores(
         w, 1.0, order, f32(d), f32(cover), f32(overlap), f32(yaw), f32(prev)
     )
-    np.testing.assert_allclose(r.terms.score, ref, rtol=1e-5, atol=1e-4)
+    np.testing.assert_allclose(r.scores, ref, rtol=1e-5, atol=1e-4)
     # JAX's ranking sorts the reference scores (up to float32 rounding).
     assert np.all(np.diff(ref[r.ranking]) >= -1e-3)
     assert sorted(r.ranking.tolist()) == list(range(N))
@@ -126,7 +157,7 @@ def test_ties_broken_by_proposer_order(seed, n_tied):
     pos = {int(s): k for k, s in enumerate(r.ranking)}
     tied_sorted = sorted(tied.tolist(), key=lambda i: order[i])
     assert [pos[i] for i in tied_sorted] == sorted(pos[i] for i in tied_sorted)
-    ref = numpy_reference_ranking(np.asarray(r.terms.score), order)
+    ref = numpy_reference_ranking(np.asarray(r.scores), order)
     assert r.ranking.tolist() == ref.tolist()
 
 
@@ -145,11 +176,13 @@ def test_nan_is_ranked_last_explicitly_never_silently(seed, k, field):
     bad_idx = rng.choice(N, k, replace=False)
     arr = np.asarray(getattr(clean, field)).copy()
     arr[bad_idx] = np.nan
-    dirty = dataclasses.replace(clean, **{field: jnp.asarray(arr)})
+    dirty = clean.replace(**{field: jnp.asarray(arr)})
     params = EvaluatorParams.create()
     r0 = jax.device_get(rank_kernel(SPEC, params, clean))
     r1 = jax.device_get(rank_kernel(SPEC, params, dirty))
-    assert set(np.flatnonzero(r1.terms.invalid).tolist()) == set(bad_idx.tolist())
+    assert set(np.flatnonzero(r1.invalid).tolist()) == set(bad_idx.tolist())
+    # criteria NaN on invalid segments, but Order (the Proposer's list) stays defined
+    assert np.all(np.isnan(r1.terms[1:, bad_idx])) and np.all(r1.terms[0] == order)
     assert set(r1.ranking[-k:].tolist()) == set(bad_idx.tolist())
     assert np.all(np.isinf(r1.sorted_scores[-k:]))
     # The valid segments keep their relative order.
@@ -168,6 +201,7 @@ def test_nan_is_ranked_last_explicitly_never_silently(seed, k, field):
     ev_last = Evaluator(nan_policy="last")
     res = ev_last.evaluate(ev_last.make_inputs(props, prev_heading_rad=float(prev), **vals))
     assert res.to_dict()["invalid"] == sorted(bad_idx.tolist())
+    assert res.ranking.tolist() == np.asarray(r1.ranking).tolist()
 
 
 def test_inf_distance_means_no_obstacle_and_nan_heading_invalidates_all():
@@ -177,13 +211,13 @@ def test_inf_distance_means_no_obstacle_and_nan_heading_invalidates_all():
     r = jax.device_get(
         rank_kernel(SPEC, EvaluatorParams.create(), to_inputs(order, d, cover, overlap, yaw, prev))
     )
-    assert not r.terms.invalid.any() and r.terms.safety[3] == 0.0
+    assert not r.invalid.any() and r.terms[1, 3] == 0.0
     r = jax.device_get(
         rank_kernel(
             SPEC, EvaluatorParams.create(), to_inputs(order, d, cover, overlap, yaw, np.nan)
         )
     )
-    assert r.terms.invalid.all()
+    assert r.invalid.all()
     assert r.ranking.tolist() == np.argsort(order).tolist()  # all last, then by Proposer order
 
 
@@ -200,7 +234,8 @@ def test_changing_weights_never_recompiles():
     rng = np.random.default_rng(3)
     x = to_inputs(*random_inputs(rng, t=4))
     for _ in range(3):
-        jax.block_until_ready(fb(SPEC, EvaluatorParams.stack(rng.uniform(0, 5, (6, 4)), 1.0), x))
+        p = EvaluatorParams.stack(rng.uniform(0, 5, (6, 4)), d_safe_m=rng.uniform(0.5, 2))
+        jax.block_until_ready(fb(SPEC, p, x))
     assert counter_b.count == 1
 
 
@@ -215,7 +250,7 @@ def test_batched_over_weights_and_decisions_matches_single():
     inputs = to_inputs(order, d, cover, overlap, yaw, prev)
     weights = rng.uniform(0, 10, (w, 4))
     weights[0, 0] = 0.0
-    params = EvaluatorParams.stack(weights, rng.uniform(0.5, 2.0, w))
+    params = EvaluatorParams.stack(weights, d_safe_m=rng.uniform(0.5, 2.0, w))
     scores = np.asarray(score_batch(SPEC, params, inputs))
     ranks = np.asarray(rank_batch(SPEC, params, inputs))
     top1 = np.asarray(top1_batch(SPEC, params, inputs))
@@ -224,8 +259,9 @@ def test_batched_over_weights_and_decisions_matches_single():
         p = jax.tree.map(lambda x, a=a: x[a], params)
         for b in range(t):
             x = jax.tree.map(lambda v, b=b: v[b], inputs)
-            r = rank_kernel(SPEC, p, x)
-            np.testing.assert_allclose(scores[a, b], r.terms.score, rtol=1e-6)
+            r = evaluate(SPEC, p, x)
+            # the batched scores are the (jitted) single-decision kernel's, bit for bit
+            np.testing.assert_array_equal(scores[a, b], r.scores)
             assert ranks[a, b].tolist() == np.asarray(r.ranking).tolist()
             assert top1[a, b] == int(r.ranking[0])
     ref = numpy_reference_scores(
@@ -259,10 +295,67 @@ def test_bad_shapes_and_params_are_refused():
     with pytest.raises(ValueError, match="prev_heading_rad"):
         ev.make_inputs(list(range(N)), prev_heading_rad=float("nan"), **ok)
     with pytest.raises(ValueError, match="obstacle_distance_m"):
-        ev.make_inputs(list(range(N)), np.zeros(3), np.ones(N), np.ones(N), np.zeros(N), 0.0)
+        ev.make_inputs(list(range(N)), map_side(np.zeros(3), *ok_rest(ok), 0.0))
     with pytest.raises(ValueError, match="permutation"):
-        ev.make_inputs([0] * N, np.zeros(N), np.ones(N), np.ones(N), np.zeros(N), 0.0)
+        ev.make_inputs([0] * N, prev_heading_rad=0.0, **ok)
+    with pytest.raises(ValueError, match=r"missing \['prev_heading_rad'\]"):
+        ev.make_inputs(list(range(N)), **ok)
+    with pytest.raises(ValueError, match="obstacle_distance_mm"):
+        ev.make_inputs(list(range(N)), prev_heading_rad=0.0, obstacle_distance_mm=1, **ok)
     with pytest.raises(ValueError, match="finite"):
         EvaluatorParams.create(w_order=float("nan"))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="w_turn must be >= 0"):
+        EvaluatorParams.create(w_turn=-1.0)
+    with pytest.raises(ValueError, match="negative values of \\['w_revisit'\\]"):
+        EvaluatorParams.stack(np.array([[1.0, 1.0, -0.5, 1.0]]))
+    with pytest.raises(ValueError, match=r"\(W, 4\)"):
+        EvaluatorParams.stack(np.ones((3, 5)))
+    with pytest.raises(ValueError, match="w_savety"):
+        EvaluatorParams.from_config({"w_savety": 1.0})
+    with pytest.raises(ValueError, match="unknown advisory criterion 'width'"):
+        Evaluator.from_config({"criteria": ["order", "width"]})
+    with pytest.raises(ValueError, match="unknown advisory criterion"):
+        adv.resolve(["safety", "nope"])
+    with pytest.raises(ValueError, match="more than once"):
+        EvaluatorSpec(criteria=(adv.ORDER, adv.SAFETY, adv.SAFETY))
+    with pytest.raises(ValueError, match="empty"):
+        EvaluatorSpec(criteria=())
+    with pytest.raises(ValueError, match="params are for the criteria"):
+        Evaluator(EvaluatorSpec(criteria=adv.CRITERIA[:2]), EvaluatorParams.create())
+    with pytest.raises(ValueError, match="params are for the criteria"):
+        score_kernel(EvaluatorSpec(criteria=adv.CRITERIA[:3]), EvaluatorParams.create(), None)
+    x = to_inputs(*random_inputs(np.random.default_rng(0)))
+    with pytest.raises(ValueError, match=r"missing \['segment_yaw_rad'\]"):
+        rank_kernel(SPEC, EvaluatorParams.create(), AdvisoryInputs(
+            {k: v for k, v in x.values.items() if k != "segment_yaw_rad"}))  # fmt: skip
+    with pytest.raises(ValueError, match="cover_area_m2 must end in shape"):
+        rank_kernel(SPEC, EvaluatorParams.create(), x.replace(cover_area_m2=jnp.ones(7)))
+    with pytest.raises(ValueError, match="nan_policy"):
         Evaluator(nan_policy="ignore")
+    with pytest.raises(ValueError, match="num_segments"):
+        EvaluatorSpec(num_segments=0)
+
+
+def ok_rest(ok):
+    return ok["cover_area_m2"], ok["overlap_area_m2"], ok["segment_yaw_rad"]
+
+
+def test_score_batch_into_writes_the_same_scores_into_the_donated_buffer():
+    rng = np.random.default_rng(4)
+    x = to_inputs(*random_inputs(rng, t=9))
+    params = EvaluatorParams.stack(rng.uniform(0, 10, (5, 4)), d_safe_m=rng.uniform(0.5, 2, 5))
+    want = np.asarray(score_batch(SPEC, params, x))
+    out = score_batch_into(SPEC, params, x, jnp.full((5, 9, N), -1.0, jnp.float32))
+    np.testing.assert_array_equal(np.asarray(out), want)
+    out = score_batch_into(SPEC, params, x, out)  # the buffer is reused call after call
+    np.testing.assert_array_equal(np.asarray(out), want)
+    with pytest.raises(ValueError, match="out must be float32"):
+        score_batch_into(SPEC, params, x, jnp.zeros((5, 9, N - 1), jnp.float32))
+
+
+def test_spec_round_trips_through_its_dict_by_criterion_names():
+    spec = EvaluatorSpec(11)
+    d = spec.to_dict()
+    assert d == {"num_segments": 11, "criteria": ["order", "safety", "revisit", "turn"]}
+    assert EvaluatorSpec.from_dict(d) == spec and hash(EvaluatorSpec.from_dict(d)) == hash(spec)
+    assert EvaluatorSpec.from_dict({"num_segments": 11}) == spec  # manifests written before

@@ -2,8 +2,9 @@
 
 import numpy as np
 
+from get_jax.dout.advisory import AdvisoryInputs
 from get_jax.dout.evaluator import Evaluator
-from get_jax.dout.loop import LoopConfig, SegmentInputs, dout_decide
+from get_jax.dout.loop import LoopConfig, dout_decide
 from get_jax.dout.protocol import FeedbackMemory, ProposerObservation, Task
 from get_jax.dout.simulated import SimulatedProposer, SimulatedProposerConfig
 from get_jax.perception.panorama import (
@@ -52,7 +53,13 @@ def test_decision_from_perception_outputs():
     obs = ProposerObservation(
         N, class_histogram=hist, class_names=("road", "vehicle"), obstacle_distance_m=d
     )
-    seg = SegmentInputs(d, np.full(N, 10.0, np.float32), np.zeros(N, np.float32), theta, yaw)
+    seg = AdvisoryInputs.of(
+        obstacle_distance_m=d,
+        cover_area_m2=np.full(N, 10.0, np.float32),
+        overlap_area_m2=np.zeros(N, np.float32),
+        segment_yaw_rad=theta,
+        prev_heading_rad=yaw,
+    )
     res = dout_decide(
         proposer,
         Evaluator(),

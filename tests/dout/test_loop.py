@@ -3,9 +3,10 @@ import json
 import numpy as np
 import pytest
 
+from get_jax.dout.advisory import AdvisoryInputs
 from get_jax.dout.criteria import default_order
 from get_jax.dout.evaluator import Evaluator
-from get_jax.dout.loop import LoopConfig, SegmentInputs, dout_decide
+from get_jax.dout.loop import LoopConfig, dout_decide
 from get_jax.dout.protocol import (
     TIMEOUT,
     TRUNCATED,
@@ -41,7 +42,7 @@ class Scripted:
 
 
 def segs(d=None):
-    return SegmentInputs(
+    return AdvisoryInputs.of(
         obstacle_distance_m=np.full(N, 5.0, np.float32) if d is None else d,
         cover_area_m2=np.full(N, 10.0, np.float32),
         overlap_area_m2=np.zeros(N, np.float32),

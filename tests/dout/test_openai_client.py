@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
+from get_jax.dout.advisory import AdvisoryInputs
 from get_jax.dout.evaluator import Evaluator
 from get_jax.dout.factory import make_proposer
-from get_jax.dout.loop import LoopConfig, SegmentInputs, dout_decide
+from get_jax.dout.loop import LoopConfig, dout_decide
 from get_jax.dout.loopback import ChatServer, Scripted, completion
 from get_jax.dout.openai_client import OpenAIProposer, OpenAIProposerConfig, ProposerConfigError
 from get_jax.dout.protocol import FeedbackMemory, ProposerObservation, Task
@@ -71,7 +72,7 @@ def test_feedback_memory_is_in_the_next_request():
     with ChatServer([Scripted(body=completion(GOOD))]) as srv:
         p = proposer(srv)
         ev = Evaluator()
-        seg = SegmentInputs(np.full(N, 5.0), np.full(N, 10.0), np.zeros(N), np.zeros(N), 0.0)
+        seg = segment_inputs()
         obs = ProposerObservation(N, image=IMAGE, decision_id=7)
         res = dout_decide(p, ev, TASK, obs, seg, mem, LoopConfig())
         ask(p, mem)
@@ -210,7 +211,7 @@ def test_loop_falls_back_on_every_fault_never_raises():
     for f in faults:
         with ChatServer([f]) as srv:
             p = proposer(srv, max_retries=1)
-            seg = SegmentInputs(np.full(N, 5.0), np.full(N, 10.0), np.zeros(N), np.zeros(N), 0.0)
+            seg = segment_inputs()
             res = dout_decide(
                 p,
                 Evaluator(),
@@ -249,3 +250,13 @@ def test_every_profile_instantiates(name, monkeypatch):
         assert p.config.model == cfg["model"] and p.config.image.width > 0
     if name == "learnlm":
         assert p.config.gateway
+
+
+def segment_inputs() -> AdvisoryInputs:
+    return AdvisoryInputs.of(
+        obstacle_distance_m=np.full(N, 5.0),
+        cover_area_m2=np.full(N, 10.0),
+        overlap_area_m2=np.zeros(N),
+        segment_yaw_rad=np.zeros(N),
+        prev_heading_rad=0.0,
+    )

@@ -10,14 +10,12 @@ import hashlib
 import json
 from pathlib import Path
 
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from experiments import rescore as rs
 from experiments.report import build_report
 from get_jax.dout.evaluator import (
-    AdvisoryInputs,
     Evaluator,
     EvaluatorParams,
     EvaluatorSpec,
@@ -56,11 +54,7 @@ def test_recorded_evaluations_are_reproduced_exactly() -> None:
     assert len(recs) == seq.num_decisions
     ev = Evaluator()
     for t, rec in enumerate(recs):
-        s = seq.segments(t)
-        e = ev.evaluate(
-            ev.make_inputs(rec["used_order"], s.obstacle_distance_m, s.cover_area_m2,
-                           s.overlap_area_m2, s.segment_yaw_rad, s.prev_heading_rad)
-        )  # fmt: skip
+        e = ev.evaluate(ev.make_inputs(rec["used_order"], seq.segments(t)))
         assert e.to_dict() == rec["evaluation"], f"decision {t}"
 
 
@@ -82,15 +76,9 @@ def test_batched_scores_rankings_and_top1_are_unchanged() -> None:
     want = EXPECTED["batched"]
     seq = DecisionSequence.load(RUN / "sequence_0_0.npz")
     order = order_from_propositions(np.asarray([r["used_order"] for r in _records()]))
-    params = EvaluatorParams.stack(np.asarray(want["weights"], np.float32), want["d_safe_m"])
-    x = AdvisoryInputs(
-        order=jnp.asarray(order),
-        obstacle_distance_m=jnp.asarray(seq.obstacle_distance_m),
-        cover_area_m2=jnp.asarray(seq.cover_area_m2),
-        overlap_area_m2=jnp.asarray(seq.overlap_area_m2),
-        segment_yaw_rad=jnp.asarray(seq.segment_yaw_rad),
-        prev_heading_rad=jnp.asarray(seq.prev_heading_rad),
-    )
+    w = np.asarray(want["weights"], np.float32)
+    params = EvaluatorParams.stack(w, d_safe_m=want["d_safe_m"])
+    x = seq.inputs.replace(order=order)
     spec = EvaluatorSpec(11)
     scores = np.ascontiguousarray(np.asarray(score_batch(spec, params, x), "<f4"))
     assert list(scores.shape) == want["scores_shape"]

@@ -11,14 +11,13 @@ import numpy as np
 import pytest
 
 from experiments import rescore as rs
-from get_jax.dout.evaluator import (
-    Evaluator,
-    EvaluatorParams,
+from get_jax.dout.evaluator import Evaluator, EvaluatorParams, order_from_propositions
+from get_jax.dout.sequence import synthetic_sequence
+from tests.dout._evaluator_ref import (
+    numpy_criteria,
     numpy_reference_ranking,
     numpy_reference_scores,
-    order_from_propositions,
 )
-from get_jax.dout.sequence import synthetic_sequence
 
 T_PER_RUN = 12
 
@@ -34,10 +33,7 @@ def _write_run(run_dir: Path, seed: int, weights=rs.PAPER_WEIGHTS) -> dict[str, 
     lines, used, executed = [], [], []
     for t in range(seq.num_decisions):
         d = rng.permutation(11).tolist()
-        s = seq.segments(t)
-        inputs = ev.make_inputs(d, s.obstacle_distance_m, s.cover_area_m2, s.overlap_area_m2,
-                                s.segment_yaw_rad, s.prev_heading_rad)  # fmt: skip
-        e = ev.evaluate(inputs)
+        e = ev.evaluate(ev.make_inputs(d, seq.segments(t)))
         found = t % 4 != 3
         seg = int(e.ranking[t % 2]) if found else None  # sometimes the 2nd-ranked segment
         rec = {
@@ -77,10 +73,7 @@ def _numpy_metrics(dec: rs.RecordedDecisions, w: np.ndarray, d_safe: float = 1.0
     _, r_ref = top(rs.PAPER_WEIGHTS)
     chosen, ref_top = r_w[:, 0], r_ref[:, 0]
     t = np.arange(len(chosen))
-    c_s = np.maximum(0.0, d_safe - dec.obstacle_distance_m.astype(np.float64)) ** 2
-    cover = dec.cover_area_m2.astype(np.float64)
-    c_r = np.where(cover > 0, dec.overlap_area_m2 / np.where(cover > 0, cover, 1.0), 0.0)
-    c_d = 1.0 - np.cos(dec.segment_yaw_rad - dec.prev_heading_rad[:, None])
+    c_s, c_r, c_d, _ = numpy_criteria(d_safe, **{k: v for k, v in x.items() if k != "order"})
     pos_ref = np.argmax(r_w == ref_top[:, None], axis=1)
     ranks = [dec.order[t, chosen]]
     for c in (c_s, c_r, c_d):

@@ -1,4 +1,5 @@
-"""Sparse roadmap, explored raster, per-segment areas (C_r inputs), unexplored regions."""
+"""Sparse roadmap, explored raster, unexplored regions (the per-segment areas of C_r built on
+the explored raster: tests/dout/test_segment_inputs.py)."""
 
 from __future__ import annotations
 
@@ -14,11 +15,9 @@ from hypothesis import strategies as st
 
 from get_jax.mapping import roadmap as rm
 from get_jax.mapping.grid2d import FREE, OCCUPIED, UNKNOWN, Grid2D
-from get_jax.perception.panorama import PanoramaSpec
 from get_jax.testing import TraceCounter
 
 ROOT = Path(__file__).resolve().parents[2]
-PANO = PanoramaSpec(width_px=352, height_px=176, n_segments=11)
 SPEC = rm.RoadmapSpec(
     max_nodes=128,
     max_edges=512,
@@ -46,17 +45,6 @@ def drive(spec, params, grid, xs, y, state=None, cands=None):
     return state
 
 
-def corridor_scan(robot_xy: np.ndarray, half_width: float = 2.0) -> np.ndarray:
-    """One return per azimuth bin on the corridor walls, at band height."""
-    b = np.arange(SPEC.azimuth_bins)
-    az = -np.pi + (b + 0.5) * 2 * np.pi / SPEC.azimuth_bins
-    s = np.abs(np.sin(az))
-    r = np.where(s > 1e-6, half_width / np.maximum(s, 1e-6), 1e3)
-    r = np.minimum(r, 30.0)
-    pts = np.stack([robot_xy[0] + r * np.cos(az), robot_xy[1] + r * np.sin(az), 0.5 + 0 * r], -1)
-    return pts.astype(np.float32)
-
-
 def check_graph(state: rm.RoadmapState, grid_values: np.ndarray, spacing: float) -> None:
     n = int(state.n_nodes)
     nodes = np.asarray(state.nodes_xy_m)[:n]
@@ -80,54 +68,27 @@ def test_corridor_west_explored_east_not() -> None:
     state = drive(SPEC, PARAMS, grid, np.arange(2.0, 22.01, 0.5), 5.0)
     check_graph(state, np.asarray(grid.values), 1.0)
     assert int(state.n_nodes) == 21 and int(state.n_edges) >= 20
-    robot = np.array([22.0, 5.0], np.float32)
-    ranges = rm.scan_free_ranges_jit(
-        SPEC, PARAMS, jnp.array([22.0, 5.0, 0.0]), jnp.asarray(corridor_scan(robot))
-    )
-    cover, overlap = rm.segment_areas(SPEC, PANO, state, ranges, jnp.asarray(robot), 0.0)
-    ratio = np.asarray(rm.repeat_ratio(overlap, cover))
-    cover = np.asarray(cover)
-    assert cover.sum() == pytest.approx(
-        2 * 4.0 * 20.0, rel=0.05
-    )  # corridor 4 m wide, 20 m each way
-    west = [0, 10]  # D_0, D_(N-1) point behind (west); the heading (east) is D_5
-    assert np.all(ratio[west] > 0.95)
-    assert ratio[5] < 0.25
     # explored fraction of the corridor's free cells: the band along x in [2, 22] plus two
-    # half-discs of radius 2 m at the ends, over the 40 m x 4 m corridor
+    # half-discs of radius 2 m at the ends, over the 40 m x 4 m corridor (the per-segment
+    # areas of this corridor: tests/dout/test_segment_inputs.py)
     known = np.asarray(rm.grid_on_explored_lattice(SPEC, state, grid)) == FREE
     frac = float(rm.explored_fraction(state, jnp.asarray(known)))
     assert frac == pytest.approx((80.0 + 4 * np.pi) / 160.0, abs=0.01)
 
 
-def test_segment_areas_analytic_disc_and_half_plane() -> None:
-    spec = rm.RoadmapSpec(
-        max_nodes=8,
-        max_edges=8,
-        explored_size_cells=(200, 200),
-        explored_resolution_m=0.1,
-        area_window_cells=160,
+def test_roadmap_knows_nothing_of_panorama_segments() -> None:
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, get_jax.mapping.roadmap; "
+        "print(sorted(m for m in sys.modules if m.startswith(('get_jax.perception', "
+        "'get_jax.dout'))))"
     )
-    state = rm.init_roadmap(spec, jnp.zeros(2))
-    robot = jnp.array([10.0, 10.0])
-    radius = 5.0
-    ranges = jnp.full(spec.azimuth_bins, radius)
-    cover, overlap = rm.segment_areas(spec, PANO, state, ranges, robot, 0.3)
-    seg_area = np.pi * radius**2 / 11
-    np.testing.assert_allclose(np.asarray(cover), seg_area, rtol=0.03)
-    assert np.all(np.asarray(overlap) == 0.0)
-    # explored = west half-plane x < 10 m: overlap per segment = the segment's share of |az| > 90°
-    explored = np.zeros((200, 200), bool)
-    explored[:100] = True
-    state = rm.RoadmapState(**{**state.__dict__, "explored": jnp.asarray(explored)})
-    yaw = 0.3
-    cover, overlap = rm.segment_areas(spec, PANO, state, ranges, robot, yaw)
-    az = np.linspace(-np.pi, np.pi, 200001)[:-1]
-    rel = (az - yaw + np.pi) % (2 * np.pi) - np.pi
-    seg = np.floor(((np.pi - rel) % (2 * np.pi)) * 11 / (2 * np.pi)).astype(int) % 11
-    west = np.abs(az) > np.pi / 2
-    share = np.array([west[seg == i].mean() for i in range(11)])
-    np.testing.assert_allclose(np.asarray(overlap), share * seg_area, atol=0.04 * seg_area)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
+    assert not hasattr(rm, "segment_areas") and not hasattr(rm.Roadmap, "segment_areas")
 
 
 def test_free_candidates_need_a_collision_free_link() -> None:
@@ -184,33 +145,6 @@ def test_bad_poses_and_points_are_masked() -> None:
         for a, b in zip(jax.tree.leaves(after), jax.tree.leaves(before), strict=True):
             np.testing.assert_array_equal(np.asarray(a), b)
     robot = jnp.array([10.0, 5.0, 0.0])
-    pts = jnp.asarray(corridor_scan(np.array([10.0, 5.0])))
-    clean = rm.scan_free_ranges_jit(SPEC, PARAMS, robot, pts)
-    junk = jnp.array([[np.nan, 1, 1], [np.inf, 5, 0.5], [11, 5, np.nan], [10.5, 5.0, 0.5]])
-    dirty = rm.scan_free_ranges_jit(
-        SPEC,
-        PARAMS,
-        robot,
-        jnp.concatenate([pts, junk]),
-        jnp.concatenate([jnp.ones(len(pts), bool), jnp.array([True, True, True, False])]),
-    )
-    np.testing.assert_array_equal(np.asarray(dirty), np.asarray(clean))
-    # empty scan: nothing covered, C_r defined as 0
-    empty = rm.scan_free_ranges_jit(SPEC, PARAMS, robot, jnp.zeros((0, 3)))
-    assert np.all(np.asarray(empty) == 0.0)
-    cover, overlap = rm.segment_areas(SPEC, PANO, state, empty, robot[:2], 0.0)
-    assert np.all(np.asarray(cover) == 0) and np.all(
-        np.asarray(rm.repeat_ratio(overlap, cover)) == 0
-    )
-    # non-finite pose in the area kernel: zeros
-    cover, _ = rm.segment_areas(SPEC, PANO, state, clean, jnp.array([np.nan, 5.0]), 0.0)
-    assert np.all(np.asarray(cover) == 0)
-    cover, _ = rm.segment_areas(SPEC, PANO, state, clean, robot[:2], np.inf)
-    assert np.all(np.asarray(cover) == 0)
-    with pytest.raises(ValueError, match="points_world"):
-        rm.scan_free_ranges(SPEC, PARAMS, robot, jnp.zeros((5, 2)))
-    with pytest.raises(ValueError, match="free_range_m"):
-        rm.segment_areas_kernel(SPEC, PANO, state, jnp.zeros(7), robot[:2], 0.0)
     with pytest.raises(ValueError, match="candidates"):
         rm.update_roadmap_kernel(
             SPEC, PARAMS, state, grid, robot[:2], jnp.zeros((3, 3)), jnp.ones(3, bool)
@@ -224,17 +158,10 @@ def test_shell_validates_and_runs() -> None:
         shell.update(grid, [x, 5.0])
     check_graph(shell.state, np.asarray(grid.values), 1.0)
     assert int(shell.state.n_nodes) >= 4
-    cover, overlap = shell.segment_areas(
-        PANO, [6.0, 5.0, 0.0], 0.0, corridor_scan(np.array([6.0, 5.0]))
-    )
-    assert np.asarray(cover).sum() > 0
-    assert np.all(np.asarray(overlap) <= np.asarray(cover) + 1e-6)
     with pytest.raises(ValueError, match="finite"):
         shell.update(grid, [np.nan, 5.0])
     with pytest.raises(ValueError, match="shape"):
         shell.update(grid, [1.0, 2.0, 3.0])
-    with pytest.raises(ValueError, match="finite"):
-        shell.segment_areas(PANO, [np.inf, 5.0, 0.0], 0.0, np.zeros((0, 3)))
 
 
 def test_unexplored_regions_and_fraction() -> None:

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from get_jax.dout import evaluator as ev
+from get_jax.dout import segment_inputs as si
 from get_jax.mapping import esdf as esdf_mod
 from get_jax.mapping import octomap as om
 from get_jax.mapping import octomap_query as oq
@@ -149,7 +150,7 @@ def test_roadmap_kernels_equal_in_process(bundle, maps, cfg):
         n = p - 77
         pts[:n] = (robot + rng.uniform([-20, -20, -0.5], [20, 20, 2.0], (n, 3))).astype(np.float32)
         valid = np.arange(p) < n
-        want = a.segment_areas(spec, robot, 0.4, pts, valid)
+        want = si.segment_areas(a, spec, robot, 0.4, pts, valid)
         got = k["segment_areas"](b, spec, robot, 0.4, pts, valid)
         for x, y in zip(got, want, strict=True):
             assert np.array_equal(np.asarray(x), np.asarray(y))
@@ -164,13 +165,19 @@ def test_evaluator_and_esdf_equal_in_process(bundle, maps, cfg):
     d = rng.uniform(0.2, 5.0, n).astype(np.float32)
     d[2] = np.inf
     cover = rng.uniform(1, 50, n).astype(np.float32)
-    inputs = evaluator.make_inputs(rng.permutation(n), d, cover, cover * 0.4,
-                                   rng.uniform(-3, 3, n), 0.3)  # fmt: skip
+    inputs = evaluator.make_inputs(
+        rng.permutation(n), obstacle_distance_m=d, cover_area_m2=cover,
+        overlap_area_m2=cover * 0.4, segment_yaw_rad=rng.uniform(-3, 3, n), prev_heading_rad=0.3,
+    )  # fmt: skip
     want = jax.device_get(ev.evaluate(evaluator.spec, evaluator.params, inputs))
     got = jax.device_get(k["evaluate"](evaluator.spec, evaluator.params, inputs))
     for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
         assert np.array_equal(a, b, equal_nan=True)
     assert type(got) is ev.Ranking
+    assert bundle.manifest["specs"]["evaluator"]["criteria"] == list(evaluator.spec.names)
+    with pytest.raises(ValueError, match="advisory inputs missing"):
+        k["evaluate"](evaluator.spec, evaluator.params,
+                      ev.AdvisoryInputs({"order": inputs.order}))  # fmt: skip
     # ESDF window: the map stack's spec on a random local grid
     shape = maps.local_shape
     values = rng.choice(np.array([-1, 0, 0, 0, 1], np.int8), shape)
