@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -230,13 +230,13 @@ class AdvisoryTerms:
         return self.score == np.inf
 
 
-@pytree_dataclass
-class Ranking:
-    """The Evaluator's ranked list D* with the scores and criteria it came from."""
+class Ranking(NamedTuple):
+    """The Evaluator's ranked list D* and the scores it came from (the criteria themselves:
+    :func:`score_kernel`). Two outputs, as each output of a jitted call costs ~4 us on the CPU,
+    and a NamedTuple, which JAX rebuilds faster than a dataclass (~2 us a call)."""
 
     ranking: jax.Array  # (N,) int32, D*: segment indices, best first
     scores: jax.Array  # (N,) float32, C_i per segment index (+inf for invalid)
-    terms: jax.Array  # (C, N) float32, C_c,i per criterion (table order) and segment index
 
     @property
     def sorted_scores(self) -> Any:
@@ -391,11 +391,18 @@ def score_kernel(
 
 
 def rank_kernel(spec: EvaluatorSpec, params: EvaluatorParams, inputs: AdvisoryInputs) -> Ranking:
-    """Score one decision and sort ascending: D* (N,), ties by the Proposer's order."""
-    t = score_kernel(spec, params, inputs)
-    # Primary key score (+inf last), secondary key Order(i): a strict total order.
-    ranking = jnp.lexsort((inputs.order, t.score)).astype(jnp.int32)
-    return Ranking(ranking=ranking, scores=t.score, terms=t.terms)
+    """Score one decision and sort ascending: D* (N,) and C (N,), ties by the Proposer's
+    order."""
+    score = score_kernel(spec, params, inputs).score
+    return Ranking(ranking=_ranking(score, inputs.order), scores=score)
+
+
+def _ranking(score: jax.Array, order: jax.Array) -> jax.Array:
+    """D* (N,) int32: segments ascending by score, ties by Order (a strict total order). One
+    sort of the materialised scores: ranking by counting predecessors in an (N, N) comparison
+    was faster on the CPU but let XLA recompute the scores inside the comparison (the two
+    broadcasts of one score differed in the last bit), which broke the permutation."""
+    return jnp.lexsort((order, score)).astype(jnp.int32)
 
 
 def _top1(n: int, score_at: Any, order_at: Any) -> jax.Array:
@@ -509,7 +516,8 @@ def rank_batch_kernel(
 def top1_batch_kernel(
     spec: EvaluatorSpec, params: EvaluatorParams, inputs: AdvisoryInputs
 ) -> jax.Array:
-    """D*_0 (W, T) int32 for W weight vectors x T decisions (what the ablation sweeps need)."""
+    """D*_0 (W, T) int32 for W weight vectors x T decisions (what the ablation sweeps need).
+    (A segment-major copy of the terms, for contiguous per-segment rows, measured no faster.)"""
     s = batch_scores(spec, params, inputs)
     order = inputs.order
     return _top1(spec.num_segments, lambda i: s[..., i], lambda i: order[None, :, i])
@@ -535,8 +543,10 @@ def _evaluation_table(spec: EvaluatorSpec, params: EvaluatorParams, packed: jax.
     x = {order[0].name: packed[0].astype(jnp.int32)}
     x.update({f.name: packed[1 + i].astype(f.dtype) for i, f in enumerate(per_segment)})
     x.update({f.name: packed[k + i, 0].astype(f.dtype) for i, f in enumerate(per_decision)})
-    r = rank_kernel(spec, params, AdvisoryInputs(x))
-    return jnp.concatenate([r.ranking.astype(jnp.float32)[None], r.scores[None], r.terms])
+    x = AdvisoryInputs(x)
+    t = score_kernel(spec, params, x)
+    ranking = _ranking(t.score, x.order).astype(jnp.float32)
+    return jnp.concatenate([ranking[None], t.score[None], t.terms])
 
 
 evaluate = jax.jit(rank_kernel)
@@ -641,6 +651,7 @@ class Evaluator:
         self._rows = per_segment + per_decision  # packed rows 1.. (after Order)
         self._packed_shape = (1 + len(self._rows), self.spec.num_segments)
         self._recorded = tuple(c.name for c in self.spec.criteria if c.recorded)
+        self._criteria_names = self.spec.names
 
     @staticmethod
     def from_config(
@@ -681,7 +692,7 @@ class Evaluator:
                 f"evaluator inputs missing {missing} (the criteria "
                 f"{self.spec.names} read {self._names[1:]})"
             )
-        out: dict[str, Any] = {"order": order_from_propositions(propositions, n)}
+        out: dict[str, Any] = {adv.ORDER_INPUT.name: order_from_propositions(propositions, n)}
         bad = False
         for f in self._fields:
             v = np.asarray(given[f.name], f.dtype)
@@ -713,7 +724,7 @@ class Evaluator:
         x = inputs.values
         try:
             packed = np.empty(self._packed_shape, np.float32)
-            packed[0] = x["order"]
+            packed[0] = x[adv.ORDER_INPUT.name]
             for i, f in enumerate(self._rows):
                 packed[1 + i] = x[f.name]
         except KeyError:
@@ -727,7 +738,7 @@ class Evaluator:
             ranking=ranking,
             sorted_scores=scores[ranking],
             scores=scores,
-            terms=dict(zip(self.spec.names, terms, strict=True)),
+            terms=dict(zip(self._criteria_names, terms, strict=True)),
             invalid=scores == np.inf,
             recorded=self._recorded,
         )

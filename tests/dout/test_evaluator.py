@@ -182,7 +182,9 @@ def test_nan_is_ranked_last_explicitly_never_silently(seed, k, field):
     r1 = jax.device_get(rank_kernel(SPEC, params, dirty))
     assert set(np.flatnonzero(r1.invalid).tolist()) == set(bad_idx.tolist())
     # criteria NaN on invalid segments, but Order (the Proposer's list) stays defined
-    assert np.all(np.isnan(r1.terms[1:, bad_idx])) and np.all(r1.terms[0] == order)
+    t1 = jax.device_get(score_kernel(SPEC, params, dirty))
+    assert np.all(np.isnan(t1.terms[1:, bad_idx])) and np.all(t1.terms[0] == order)
+    np.testing.assert_array_equal(t1.score, r1.scores)
     assert set(r1.ranking[-k:].tolist()) == set(bad_idx.tolist())
     assert np.all(np.isinf(r1.sorted_scores[-k:]))
     # The valid segments keep their relative order.
@@ -211,7 +213,10 @@ def test_inf_distance_means_no_obstacle_and_nan_heading_invalidates_all():
     r = jax.device_get(
         rank_kernel(SPEC, EvaluatorParams.create(), to_inputs(order, d, cover, overlap, yaw, prev))
     )
-    assert not r.invalid.any() and r.terms[1, 3] == 0.0
+    t = jax.device_get(
+        score_kernel(SPEC, EvaluatorParams.create(), to_inputs(order, d, cover, overlap, yaw, prev))
+    )
+    assert not r.invalid.any() and t.terms[1, 3] == 0.0
     r = jax.device_get(
         rank_kernel(
             SPEC, EvaluatorParams.create(), to_inputs(order, d, cover, overlap, yaw, np.nan)
