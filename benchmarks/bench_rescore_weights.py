@@ -4,14 +4,17 @@ Batch: W = 10^4 weight vectors (``experiments.rescore.weight_vectors``: the pape
 off, Dirichlet samples) x T = 1,000 recorded decisions (a synthetic ``dout.sequence`` and random
 Proposer lists) x N = 11 segments, every metric of ``experiments.rescore`` (D*_0 change vs the
 paper, agreement with the recorded and executed choices, mean rank per criterion, position of
-the paper's choice) in ONE jitted call (``rescore_batch``, warm).
+the paper's choice) as ``experiments.rescore.rescore`` computes them: one jitted call for the
+weight-independent part (``rescore_prepare``) and ONE jitted call over all the weights
+(``rescore_weights``), warm.
 
-Reference, in the same run: a Python loop over the same weights calling the same jitted kernel
-one weight vector at a time (W = 1 per call, same metrics, checked equal); only the first
-``LOOP_SUBSET`` weights are timed and the time is extrapolated linearly to 10^4 (said so in the
-result). Also reported: a loop over weights and decisions calling the single-decision evaluator
-(``dout.evaluator.evaluate``, D* only, no metrics), timed on 2 weights x T decisions and
-extrapolated to 10^4 x T calls, i.e. what re-running the Evaluator decision by decision costs.
+Reference, in the same run: a Python loop over the same weights calling the jitted kernel
+one weight vector at a time (``rescore_batch``, W = 1 per call, same metrics, checked equal);
+only the first ``LOOP_SUBSET`` weights are timed and the time is extrapolated linearly to 10^4
+(said so in the result). Also reported: a loop over weights and decisions calling the
+single-decision evaluator (``dout.evaluator.evaluate``, D* only, no metrics), timed on 2
+weights x T decisions and extrapolated to 10^4 x T calls, i.e. what re-running the Evaluator
+decision by decision costs.
 
 Bar: the batched call is >= 20x faster than the per-weight loop (ratio <= 0.05).
 """
@@ -29,6 +32,8 @@ from experiments.rescore import (
     PAPER_WEIGHTS,
     RecordedDecisions,
     rescore_batch,
+    rescore_prepare,
+    rescore_weights,
     weight_vectors,
 )
 from get_jax.dout.evaluator import (
@@ -73,10 +78,14 @@ def main() -> None:
     weights, _ = weight_vectors(W, seed=0)
     params = EvaluatorParams.stack(weights)
 
+    def batched_call() -> jax.Array:
+        prep = rescore_prepare(spec, ref, inputs, rec, exe)
+        return rescore_weights(spec, params, inputs, prep)
+
     t0 = time.perf_counter()
-    batched = np.asarray(jax.block_until_ready(rescore_batch(spec, params, ref, inputs, rec, exe)))
+    batched = np.asarray(jax.block_until_ready(batched_call()))
     first_call_ms = (time.perf_counter() - t0) * 1e3
-    ours = time_ms(lambda: rescore_batch(spec, params, ref, inputs, rec, exe), runs=5, warmup=1)
+    ours = time_ms(batched_call, runs=5, warmup=1)
 
     singles = [EvaluatorParams.stack(weights[i : i + 1]) for i in range(LOOP_SUBSET)]
     jax.block_until_ready(rescore_batch(spec, singles[0], ref, inputs, rec, exe))  # compile W=1

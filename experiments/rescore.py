@@ -22,7 +22,8 @@ paper's ``order, safety, revisit, turn``, so l1..l4 = ``w_order, w_safety, w_rev
 of Eq. merge_criteria; the criteria's parameters, ``d_safe_m``, fixed) with the batched
 evaluator (:func:`get_jax.dout.evaluator.top1_batch_kernel`: the weight-independent criteria
 once per decision, the weighted sum per weight and decision, unrolled over segments) and the
-metrics reduced over decisions, in ONE jitted call (:data:`rescore_batch`). Every name below
+metrics reduced over decisions, in ONE jitted call over the weights (:data:`rescore_weights`,
+after one call for everything weight-independent, :data:`rescore_prepare`). Every name below
 (weights, kinds, metrics) comes from the table; a sequence must hold the inputs its criteria
 read. The call is chunked over weights only when
 ``W_chunk * T * N`` would exceed ``--max-elements`` (default 2^27: 10^4 weights x 1,200
@@ -87,17 +88,19 @@ import sys
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax import lax
 
 from get_jax.dout import advisory as adv
 from get_jax.dout.advisory import CRITERIA, AdvisoryInputs, Criterion
 from get_jax.dout.evaluator import (
     EvaluatorParams,
     EvaluatorSpec,
+    fixed_terms_kernel,
     merge_scores,
     order_from_propositions,
     score_kernel,
@@ -363,6 +366,113 @@ def _criterion_ranks(values: jax.Array) -> jax.Array:
     return jnp.sum(v[None, :] < v[:, None], axis=1).astype(jnp.int32)
 
 
+class RescorePrep(NamedTuple):
+    """The weight-independent part of a re-scoring (arrays over T decisions of N segments),
+    computed once per pooled set of decisions by :func:`rescore_prepare_kernel`."""
+
+    fixed: tuple[jax.Array, jax.Array]  # evaluator.fixed_terms_kernel: (F, T, N), (T, N) bool
+    ref_top: jax.Array  # (T,) int32, D*_0 under the reference weights
+    packed: tuple[jax.Array, ...]  # (T, N) int32 each: the packed words of the per-segment
+    # counts (3 flags, the C criterion ranks; _packing)
+    crit: jax.Array  # (C, T, N) float32, the criteria under the reference's parameters
+    ref_invalid: jax.Array  # (T, N) bool, invalid segments under the reference
+
+
+def rescore_prepare_kernel(
+    spec: EvaluatorSpec,
+    reference: EvaluatorParams,
+    inputs: AdvisoryInputs,
+    recorded_top: jax.Array,
+    executed: jax.Array,
+) -> RescorePrep:
+    """Everything of :func:`rescore_kernel` that does not depend on the weights, once: the
+    weight-independent criteria, the reference's choice and criteria, and per (decision,
+    segment) the packed counts (``table[t, i, m]``: metric m's count if segment i were the
+    choice at decision t). Computed in a call of its own: inside the weights' call XLA fused
+    C_d's cosine and the reference's scores into the (W, T) pass, for every weight (3x)."""
+    n = spec.num_segments
+    c = len(spec.criteria)
+    ref_top = jax.vmap(top1_kernel, in_axes=(None, None, 0))(spec, reference, inputs)  # (T,)
+    terms = jax.vmap(score_kernel, in_axes=(None, None, 0))(spec, reference, inputs)
+    seg = jnp.arange(n, dtype=jnp.int32)[None, :]  # (1, N)
+    table = jnp.stack(
+        [
+            seg != ref_top[:, None],
+            seg == recorded_top[:, None],
+            (seg == executed[:, None]) & (executed[:, None] >= 0),
+            *(jax.vmap(_criterion_ranks)(terms.terms[:, k]) for k in range(c)),
+        ],
+        axis=-1,
+    ).astype(jnp.int32)  # (T, N, 3 + C)
+    fields = _packing(n, c)
+    zero = jnp.zeros(table.shape[:2], jnp.int32)
+    packed = tuple(
+        sum((table[..., m] << sh for m, (w2, sh, _) in enumerate(fields[:-1]) if w2 == wd), zero)
+        for wd in range(fields[-1][0] + 1)
+    )
+    return RescorePrep(
+        fixed=fixed_terms_kernel(spec, inputs),
+        ref_top=ref_top,
+        packed=packed,
+        crit=jnp.moveaxis(terms.terms, 1, 0),
+        ref_invalid=terms.invalid,
+    )
+
+
+def rescore_weights_kernel(
+    spec: EvaluatorSpec, params: EvaluatorParams, inputs: AdvisoryInputs, prep: RescorePrep
+) -> jax.Array:
+    """Metric counts (W, M) int32 of W weight vectors (params with a leading axis W) from the
+    weight-independent :class:`RescorePrep` (see :func:`rescore_kernel`)."""
+    n = spec.num_segments
+    c = len(spec.criteria)
+    top = top1_batch_kernel(spec, params, inputs, prep.fixed)  # (W, T) D*_0(w)
+    ref_top = prep.ref_top
+    fields = _packing(n, c)
+    # The small counts of a (decision, segment) packed into int32 words (3 flag bits, then the
+    # C + 1 ranks of `bits` bits; one word for up to 5 criteria at N = 11), selected for the
+    # chosen segment in ONE elementwise pass over (W, T) unrolled over N, then unpacked and
+    # summed over decisions (exact integer sums). One pass per metric, or a gather, was 3-10x
+    # slower on XLA's CPU backend.
+    picked = [
+        sum(jnp.where(top == i, p[None, :, i], jnp.int32(0)) for i in range(n)) for p in prep.packed
+    ]  # (W, T) each
+    # last count: segments ahead of the reference's choice r in D*(w) (score, then Order), with
+    # C_i(w) = sum_c w_c C_c,i from the criteria under the reference's parameters.
+    lam = [params.w[:, k, None] for k in range(c)]  # (W, 1) each
+    t_idx = jnp.arange(inputs.order.shape[0])
+
+    def score(i: int | None) -> jax.Array:  # (W, T); i None: the reference's choice r
+        def pick(v: jax.Array) -> jax.Array:
+            return (v[:, i] if i is not None else v[t_idx, ref_top])[None, :]
+
+        return merge_scores(lam, [pick(v) for v in prep.crit], pick(prep.ref_invalid))
+
+    s_ref = score(None)
+    o_ref = inputs.order[t_idx, ref_top][None, :]
+    ahead = sum(
+        (
+            ((s_i < s_ref) | ((s_i == s_ref) & (inputs.order[None, :, i] < o_ref)))
+            & (ref_top != i)[None, :]
+        ).astype(jnp.int32)
+        for i, s_i in ((i, score(i)) for i in range(n))
+    )
+    ahead = jnp.where(top == ref_top[None, :], 0, ahead)  # the Evaluator's top: 0 by definition
+    wd, sh, _ = fields[-1]
+    picked[wd] = picked[wd] + (ahead << sh)
+    # Unpacked and summed over decisions in ONE variadic reduction, so the compiler computes
+    # the choice pass once per (weight, decision): one reduction per metric recomputed it for
+    # every metric (7x slower), as did one expression over a trailing metric axis (3x).
+    counts = [(picked[wd] >> sh) & mask for wd, sh, mask in fields]  # (W, T) each
+    zeros = tuple(jnp.int32(0) for _ in counts)
+
+    def add(a: tuple[jax.Array, ...], b: tuple[jax.Array, ...]) -> tuple[jax.Array, ...]:
+        return tuple(x + y for x, y in zip(a, b, strict=True))
+
+    sums = lax.reduce(tuple(counts), zeros, add, (1,))
+    return jnp.stack(sums, axis=-1)  # (W, M) int32
+
+
 def rescore_kernel(
     spec: EvaluatorSpec,
     params: EvaluatorParams,
@@ -378,66 +488,12 @@ def rescore_kernel(
 
     params: leading axis W; reference: scalar params; inputs: leading axis T; recorded_top (T,)
     int32; executed (T,) int32 (-1: no local target). The criterion ranks and the scores of
-    ``reference_choice_rank`` use the reference's parameters.
+    ``reference_choice_rank`` use the reference's parameters. :func:`rescore` runs it as two
+    jitted calls, :data:`rescore_prepare` once and :data:`rescore_weights` per chunk of weights
+    (the same result; one call of this composition is 2x slower on the CPU).
     """
-    n = spec.num_segments
-    c = len(spec.criteria)
-    top = top1_batch_kernel(spec, params, inputs)  # (W, T) D*_0(w)
-    ref_top = jax.vmap(top1_kernel, in_axes=(None, None, 0))(spec, reference, inputs)  # (T,)
-    terms = jax.vmap(score_kernel, in_axes=(None, None, 0))(spec, reference, inputs)
-    seg = jnp.arange(n, dtype=jnp.int32)[None, :]  # (1, N)
-    # table[t, i, m]: metric m's count if segment i were the choice at decision t (T, N, 3 + C)
-    table = jnp.stack(
-        [
-            seg != ref_top[:, None],
-            seg == recorded_top[:, None],
-            (seg == executed[:, None]) & (executed[:, None] >= 0),
-            *(jax.vmap(_criterion_ranks)(terms.terms[:, k]) for k in range(c)),
-        ],
-        axis=-1,
-    ).astype(jnp.int32)
-    # The small counts of a (decision, segment) packed into int32 words (3 flag bits, then the
-    # C + 1 ranks of `bits` bits; one word for up to 5 criteria at N = 11), selected for the
-    # chosen segment in ONE elementwise pass over (W, T) unrolled over N, then unpacked and
-    # summed over decisions (exact integer sums). One pass per metric, or a gather, was 3-10x
-    # slower on XLA's CPU backend.
-    fields = _packing(n, c)
-    words = sorted({wd for wd, _, _ in fields})
-    packed = {
-        wd: sum(table[..., m] << sh for m, (w2, sh, _) in enumerate(fields[:-1]) if w2 == wd)
-        for wd in words
-    }  # (T, N) each
-    picked = {
-        wd: sum(jnp.where(top == i, p[None, :, i], jnp.int32(0)) for i in range(n))
-        for wd, p in packed.items()
-    }  # (W, T) each
-    # last count: segments ahead of the reference's choice r in D*(w) (score, then Order), with
-    # C_i(w) = sum_c w_c C_c,i from the weight-independent criteria.
-    crit = [terms.terms[:, k] for k in range(c)]  # (T, N) each
-    lam = [params.w[:, k] for k in range(c)]  # (W,) each
-    t_idx = jnp.arange(inputs.order.shape[0])
-
-    def score(i: int | None) -> jax.Array:  # (W, T); i None: the reference's choice r
-        def pick(v: jax.Array) -> jax.Array:
-            return (v[:, i] if i is not None else v[t_idx, ref_top])[None, :]
-
-        return merge_scores([w[:, None] for w in lam], [pick(v) for v in crit], pick(terms.invalid))
-
-    s_ref = score(None)
-    o_ref = inputs.order[t_idx, ref_top][None, :]
-    ahead = sum(
-        (
-            ((s_i < s_ref) | ((s_i == s_ref) & (inputs.order[None, :, i] < o_ref)))
-            & (ref_top != i)[None, :]
-        ).astype(jnp.int32)
-        for i, s_i in ((i, score(i)) for i in range(n))
-    )
-    ahead = jnp.where(top == ref_top[None, :], 0, ahead)  # the Evaluator's top: 0 by definition
-    wd, sh, _ = fields[-1]
-    picked[wd] = picked.get(wd, jnp.int32(0)) + (ahead << sh)
-    return jnp.stack(
-        [jnp.sum((picked[wd] >> sh) & mask, axis=1) for wd, sh, mask in fields], axis=-1
-    )  # (W, M) int32
+    prep = rescore_prepare_kernel(spec, reference, inputs, recorded_top, executed)
+    return rescore_weights_kernel(spec, params, inputs, prep)
 
 
 def _packing(n: int, num_criteria: int) -> list[tuple[int, int, int]]:
@@ -457,6 +513,8 @@ def _packing(n: int, num_criteria: int) -> list[tuple[int, int, int]]:
 
 
 rescore_batch = jax.jit(rescore_kernel)
+rescore_prepare = jax.jit(rescore_prepare_kernel)
+rescore_weights = jax.jit(rescore_weights_kernel)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -512,10 +570,11 @@ def rescore(
     pad = n_chunks * chunk - len(w)
     w_pad = np.concatenate([w, np.repeat(w[-1:], pad, axis=0)]) if pad else w
     t0 = time.perf_counter()
+    prep = rescore_prepare(spec, ref, inputs, rec, exe)
     outs = []
     for k in range(n_chunks):
         p = EvaluatorParams.stack(w_pad[k * chunk : (k + 1) * chunk], criteria, **p_used)
-        outs.append(rescore_batch(spec, p, ref, inputs, rec, exe))
+        outs.append(rescore_weights(spec, p, inputs, prep))
     counts = np.concatenate([np.asarray(jax.block_until_ready(o)) for o in outs])[: len(w)]
     ms = (time.perf_counter() - t0) * 1e3
     names = metric_names(criteria)

@@ -456,7 +456,23 @@ def rank_by_counting_kernel(
     return _rank_by_counting(spec.num_segments, lambda i: score[i], lambda i: order[i])
 
 
-def batch_scores(spec: EvaluatorSpec, params: EvaluatorParams, inputs: AdvisoryInputs):
+def fixed_terms_kernel(spec: EvaluatorSpec, inputs: AdvisoryInputs) -> tuple[jax.Array, jax.Array]:
+    """The weight-independent part of the batched scores of T decisions (inputs with a leading
+    axis T): the criteria without parameters ``(F, T, N)`` float32 (in table order among them)
+    and the invalid-input mask ``(T, N)`` bool. The batched kernels compute it themselves; a
+    caller whose one jitted call would let XLA fuse it (C_d's cosine) into a large consumer
+    computes it in a call of its own and passes it in (``fixed=``; ``experiments.rescore``)."""
+    o, bad = jax.vmap(lambda x: _decision_terms(spec, x))(inputs)
+    stacked = jnp.stack(o) if o else jnp.zeros((0, *bad.shape), jnp.float32)
+    return stacked, bad
+
+
+def batch_scores(
+    spec: EvaluatorSpec,
+    params: EvaluatorParams,
+    inputs: AdvisoryInputs,
+    fixed: tuple[jax.Array, jax.Array] | None = None,
+):
     """Scores ``(W, T, N)`` float32 for W weight vectors x T decisions (params with a leading
     axis W, inputs with a leading axis T); equal bit for bit to :func:`score_kernel`'s.
 
@@ -476,7 +492,16 @@ def batch_scores(spec: EvaluatorSpec, params: EvaluatorParams, inputs: AdvisoryI
             f"batched inputs need order (T, {spec.num_segments}), got {np.shape(inputs.order)}"
         )
     _check(spec, params, inputs)
-    once, bad = _computed_once(*jax.vmap(lambda x: _decision_terms(spec, x))(inputs))
+    if fixed is None:
+        once, bad = _computed_once(*jax.vmap(lambda x: _decision_terms(spec, x))(inputs))
+    else:
+        stacked, bad = fixed
+        n_fixed = len(_split(spec)[0])
+        t_n = np.shape(inputs.order)
+        if tuple(stacked.shape) != (n_fixed, *t_n) or tuple(bad.shape) != t_n:
+            raise ValueError(f"fixed terms must be ({n_fixed}, *{t_n}) and {t_n}, got "
+                             f"{stacked.shape} and {bad.shape}")  # fmt: skip
+        once = [stacked[k] for k in range(n_fixed)]
     each = jax.vmap(jax.vmap(lambda p, x: _tuned_terms(spec, p, x), (None, 0)), (0, None))(
         params.criterion_params, inputs
     )  # (W, T, N) each
@@ -514,11 +539,15 @@ def rank_batch_kernel(
 
 
 def top1_batch_kernel(
-    spec: EvaluatorSpec, params: EvaluatorParams, inputs: AdvisoryInputs
+    spec: EvaluatorSpec,
+    params: EvaluatorParams,
+    inputs: AdvisoryInputs,
+    fixed: tuple[jax.Array, jax.Array] | None = None,
 ) -> jax.Array:
-    """D*_0 (W, T) int32 for W weight vectors x T decisions (what the ablation sweeps need).
-    (A segment-major copy of the terms, for contiguous per-segment rows, measured no faster.)"""
-    s = batch_scores(spec, params, inputs)
+    """D*_0 (W, T) int32 for W weight vectors x T decisions (what the ablation sweeps need);
+    ``fixed``: :func:`fixed_terms_kernel`'s result, if computed apart. (A segment-major copy
+    of the terms, for contiguous per-segment rows, measured no faster.)"""
+    s = batch_scores(spec, params, inputs, fixed)
     order = inputs.order
     return _top1(spec.num_segments, lambda i: s[..., i], lambda i: order[None, :, i])
 
@@ -555,6 +584,7 @@ score_batch_into = jax.jit(score_batch_into_kernel, donate_argnums=3)
 rank_batch = jax.jit(rank_batch_kernel)
 top1_batch = jax.jit(top1_batch_kernel)
 _evaluate_table = jax.jit(_evaluation_table)
+fixed_terms = jax.jit(fixed_terms_kernel)
 
 
 # ---------------------------------------------------------------------------------------------

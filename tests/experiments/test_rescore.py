@@ -11,7 +11,12 @@ import numpy as np
 import pytest
 
 from experiments import rescore as rs
-from get_jax.dout.evaluator import Evaluator, EvaluatorParams, order_from_propositions
+from get_jax.dout.evaluator import (
+    Evaluator,
+    EvaluatorParams,
+    EvaluatorSpec,
+    order_from_propositions,
+)
 from get_jax.dout.sequence import synthetic_sequence
 from tests.dout._evaluator_ref import (
     numpy_criteria,
@@ -188,10 +193,27 @@ def test_one_trace_for_new_weights_and_for_the_padded_last_chunk(tmp_path: Path,
 
     _write_run(tmp_path / "run", seed=2)
     dec = rs.load_decisions([tmp_path / "run"])
-    counter = TraceCounter(rs.rescore_kernel)
-    monkeypatch.setattr(rs, "rescore_batch", jax.jit(counter))
+    counter = TraceCounter(rs.rescore_weights_kernel)
+    monkeypatch.setattr(rs, "rescore_weights", jax.jit(counter))
     limit = 8 * dec.num_decisions * 11
     for seed in (0, 1):  # new weight values, 3 chunks of 8 (the last one padded): one trace
         w, k = rs.weight_vectors(20, seed=seed)
         assert rs.rescore(dec, w, k, max_elements=limit).chunks == 3
     assert counter.count == 1
+
+
+def test_one_call_composition_equals_prepare_then_weights(tmp_path: Path) -> None:
+    import jax.numpy as jnp
+
+    _write_run(tmp_path / "run", seed=3)
+    dec = rs.load_decisions([tmp_path / "run"])
+    spec = EvaluatorSpec(11)
+    ref = EvaluatorParams.create(*rs.PAPER_WEIGHTS)
+    x = dec.advisory_inputs()
+    rec, exe = jnp.asarray(dec.recorded_top), jnp.asarray(dec.executed)
+    w, _ = rs.weight_vectors(17, seed=2)
+    p = EvaluatorParams.stack(w)
+    one = np.asarray(rs.rescore_batch(spec, p, ref, x, rec, exe))
+    two = np.asarray(rs.rescore_weights(spec, p, x, rs.rescore_prepare(spec, ref, x, rec, exe)))
+    np.testing.assert_array_equal(one, two)
+    assert one.shape == (17, len(rs.METRICS)) and one[0, 0] == 0  # the paper row: unchanged
