@@ -5,7 +5,7 @@ robot round its left; ``D_(N-1)/2`` holds the heading; ``D_(N-1)`` at the right 
 Evaluator scores each segment ``i`` with Eq. ``merge_criteria`` over the criteria table of its
 spec (:mod:`get_jax.dout.advisory`; the paper's by default)::
 
-    C_i = w_1 C_1,i + w_2 C_2,i + ... + w_C C_C,i      (summed in table order)
+    C_i = w_1 C_1,i + w_2 C_2,i + ... + w_C C_C,i      (float32, one summation: merge_scores)
         = l1 * Order(i) + l2 * C_s,i + l3 * C_r,i + l4 * C_d,i   for the paper's table
 
 ``w`` is one weight array ``(C,)`` in table order (``EvaluatorParams.w``; its config keys are
@@ -29,12 +29,13 @@ Kernels are pure (no jit of their own): :func:`criteria_kernel` ``(C, N)``, :fun
 :func:`rank_kernel`, :func:`top1_kernel` for one decision; ``*_batch_kernel`` over W weight
 vectors x T decisions (params with a leading axis W, inputs with a leading axis T). The batched
 kernels compute the weight-independent criteria and the invalid mask once per decision (behind
-an optimisation barrier: XLA would otherwise recompute e.g. the cosine of C_d for every weight)
-and the weighted sum per (weight, decision, segment) in one elementwise pass; the arithmetic of
-every score is the single-decision kernel's, so the batched scores are bit-identical to it.
-Jitted entries at the bottom: ``evaluate``, ``score_batch`` (and ``score_batch_into``, which
-writes into a donated output buffer: on the CPU a fresh 440 MB output costs more in page faults
-than the scoring itself), ``rank_batch``, ``top1_batch``.
+an optimisation barrier, or passed in: :func:`fixed_terms_kernel`; XLA would otherwise
+recompute e.g. the cosine of C_d for every weight) and the weighted sum per (weight, decision,
+segment) in one elementwise pass; every path sums with :func:`merge_scores`, so the batched
+scores, the single decision's and the shell's are bit-identical. Jitted entries at the bottom:
+``evaluate``, ``score_batch`` (and ``score_batch_into``, which writes into a donated output
+buffer: on the CPU a fresh 440 MB output costs more in page faults than the scoring itself),
+``rank_batch``, ``top1_batch``, ``fixed_terms``.
 """
 
 from __future__ import annotations
