@@ -399,11 +399,17 @@ def rank_kernel(spec: EvaluatorSpec, params: EvaluatorParams, inputs: AdvisoryIn
 
 
 def _ranking(score: jax.Array, order: jax.Array) -> jax.Array:
-    """D* (N,) int32: segments ascending by score, ties by Order (a strict total order). One
-    sort of the materialised scores: ranking by counting predecessors in an (N, N) comparison
-    was faster on the CPU but let XLA recompute the scores inside the comparison (the two
-    broadcasts of one score differed in the last bit), which broke the permutation."""
-    return jnp.lexsort((order, score)).astype(jnp.int32)
+    """D* (N,) int32: segments ascending by score, ties by Order (a strict total order).
+
+    One sort of integer keys: the score's bits mapped to an int32 that orders as the float
+    does (``-0.0`` ties ``+0.0``, as in ``jnp.lexsort`` and NumPy; scores are never NaN), then
+    Order. XLA's float sort comparator cost ~5 us more per decision on the CPU. (Ranking by
+    counting predecessors in an (N, N) comparison was faster still but let XLA recompute the
+    scores inside the comparison and broke the permutation.)"""
+    bits = lax.bitcast_convert_type(score, jnp.int32)
+    key = jnp.where(bits < 0, jnp.int32(-(2**31)) - bits, bits)
+    n = score.shape[-1]
+    return lax.sort((key, order, jnp.arange(n, dtype=jnp.int32)), num_keys=2)[2]
 
 
 def _top1(n: int, score_at: Any, order_at: Any) -> jax.Array:

@@ -364,3 +364,22 @@ def test_spec_round_trips_through_its_dict_by_criterion_names():
     assert d == {"num_segments": 11, "criteria": ["order", "safety", "revisit", "turn"]}
     assert EvaluatorSpec.from_dict(d) == spec and hash(EvaluatorSpec.from_dict(d)) == hash(spec)
     assert EvaluatorSpec.from_dict({"num_segments": 11}) == spec  # manifests written before
+
+
+@settings(deadline=None, max_examples=40)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    values=st.lists(
+        st.sampled_from([0.0, -0.0, 1.5, -1.5, 3.0, np.inf, 1e-30, -1e-30, 7.25]),
+        min_size=N,
+        max_size=N,
+    ),
+)
+def test_ranking_orders_scores_as_numpy_does(seed, values):
+    # the sort key of D*: negative, zero (of either sign), tiny, equal and infinite scores
+    from get_jax.dout.evaluator import _ranking
+
+    order = order_from_propositions(np.random.default_rng(seed).permutation(N))
+    scores = np.asarray(values, np.float32)
+    got = np.asarray(jax.jit(_ranking)(jnp.asarray(scores), jnp.asarray(order)))
+    assert got.tolist() == numpy_reference_ranking(scores, order).tolist()
