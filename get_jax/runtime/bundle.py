@@ -87,7 +87,10 @@ from get_jax.perception import panorama as pano
 from get_jax.search.mapstack import KERNEL_NAMES, OTHER_KERNELS
 
 FORMAT = "get_jax.bundle"
-FORMAT_VERSION = 1
+# 2: the evaluator's export takes its criteria table's arguments (weights w (C,), criteria
+# parameters, inputs by name) and segment_areas the explored raster; version-1 bundles are
+# refused (their argument order differs)
+FORMAT_VERSION = 2
 MANIFEST = "manifest.json"
 KERNEL_DIR = "kernels"
 # the callables of Bundle.kernels: the map stack's per-cycle kernels and the evaluator's
