@@ -398,18 +398,29 @@ def rank_kernel(spec: EvaluatorSpec, params: EvaluatorParams, inputs: AdvisoryIn
     return Ranking(ranking=_ranking(score, inputs.order), scores=score)
 
 
+def _sort_key(score: jax.Array) -> jax.Array:
+    """The score's bits mapped to an int32 that orders as the float does (``-0.0`` ties
+    ``+0.0``, as in ``jnp.lexsort`` and NumPy; scores are never NaN)."""
+    bits = lax.bitcast_convert_type(score, jnp.int32)
+    return jnp.where(bits < 0, jnp.int32(-(2**31)) - bits, bits)
+
+
 def _ranking(score: jax.Array, order: jax.Array) -> jax.Array:
     """D* (N,) int32: segments ascending by score, ties by Order (a strict total order).
 
-    One sort of integer keys: the score's bits mapped to an int32 that orders as the float
-    does (``-0.0`` ties ``+0.0``, as in ``jnp.lexsort`` and NumPy; scores are never NaN), then
-    Order. XLA's float sort comparator cost ~5 us more per decision on the CPU. (Ranking by
-    counting predecessors in an (N, N) comparison was faster still but let XLA recompute the
-    scores inside the comparison and broke the permutation.)"""
-    bits = lax.bitcast_convert_type(score, jnp.int32)
-    key = jnp.where(bits < 0, jnp.int32(-(2**31)) - bits, bits)
+    One sort of integer keys (:func:`_sort_key`, then Order): XLA's float sort comparator cost
+    ~5 us more per decision on the CPU. (Ranking by counting predecessors in an (N, N)
+    comparison and scattering the inverse permutation was faster still, but inside the shell's
+    graph it returned a D* with a segment twice, for reasons not found; a sort cannot.)"""
     n = score.shape[-1]
-    return lax.sort((key, order, jnp.arange(n, dtype=jnp.int32)), num_keys=2)[2]
+    return lax.sort((_sort_key(score), order, jnp.arange(n, dtype=jnp.int32)), num_keys=2)[2]
+
+
+def _ranking_and_sorted(score: jax.Array, order: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(D*, C*): :func:`_ranking` and the scores in that order, both from the sort's outputs."""
+    n = score.shape[-1]
+    out = lax.sort((_sort_key(score), order, jnp.arange(n, dtype=jnp.int32), score), num_keys=2)
+    return out[2], out[3]
 
 
 def _top1(n: int, score_at: Any, order_at: Any) -> jax.Array:
@@ -573,7 +584,8 @@ def _packed_layout(spec: EvaluatorSpec) -> tuple[tuple[adv.InputField, ...], ...
 def _evaluation_table(spec: EvaluatorSpec, params: EvaluatorParams, packed: jax.Array) -> jax.Array:
     """The shell's one-transfer form of :func:`rank_kernel`: one decision's inputs packed in one
     (F, N) float32 array (:func:`_packed_layout`; integers are exact below 2^24) -> one
-    (C + 2, N) float32 array: rows D* (exact small integers), C_i, then the C criteria."""
+    (C + 2, N) float32 array: rows D* (exact small integers), C* (the scores of D*), then the
+    C criteria per segment index."""
     order, per_segment, per_decision = _packed_layout(spec)
     k = 1 + len(per_segment)
     x = {order[0].name: packed[0].astype(jnp.int32)}
@@ -581,8 +593,10 @@ def _evaluation_table(spec: EvaluatorSpec, params: EvaluatorParams, packed: jax.
     x.update({f.name: packed[k + i, 0].astype(f.dtype) for i, f in enumerate(per_decision)})
     x = AdvisoryInputs(x)
     t = score_kernel(spec, params, x)
-    ranking = _ranking(t.score, x.order).astype(jnp.float32)
-    return jnp.concatenate([ranking[None], t.score[None], t.terms])
+    # C* from the sort's output: taking C_i from the score instead let XLA recompute the score
+    # in the output's fusion (3x slower)
+    ranking, c_star = _ranking_and_sorted(t.score, x.order)
+    return jnp.concatenate([ranking.astype(jnp.float32)[None], c_star[None], t.terms])
 
 
 evaluate = jax.jit(rank_kernel)
@@ -769,11 +783,13 @@ class Evaluator:
             raise
         table = np.asarray(_evaluate_table(self.spec, self.params, packed))
         ranking = table[0].astype(np.int64)
-        scores = table[1].astype(np.float64)
+        sorted_scores = table[1].astype(np.float64)
+        scores = np.empty_like(sorted_scores)
+        scores[ranking] = sorted_scores
         terms = table[2:].astype(np.float64)
         return Evaluation(
             ranking=ranking,
-            sorted_scores=scores[ranking],
+            sorted_scores=sorted_scores,
             scores=scores,
             terms=dict(zip(self._criteria_names, terms, strict=True)),
             invalid=scores == np.inf,
