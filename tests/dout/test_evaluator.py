@@ -383,3 +383,26 @@ def test_ranking_orders_scores_as_numpy_does(seed, values):
     scores = np.asarray(values, np.float32)
     got = np.asarray(jax.jit(_ranking)(jnp.asarray(scores), jnp.asarray(order)))
     assert got.tolist() == numpy_reference_ranking(scores, order).tolist()
+
+
+@settings(deadline=None, max_examples=40)
+@given(seed=st.integers(0, 2**31 - 1), n_nan=st.integers(0, 3), w0=st.sampled_from([0.0, 2.5]))
+def test_shell_jitted_entry_and_batch_agree_bit_for_bit(seed, n_nan, w0):
+    # the shell (packed transfer, C* from the sort), evaluate (D*, C_i) and score_batch: the
+    # same scores and D*, including NaN (ranked last) and equal-input segments (ties)
+    rng = np.random.default_rng(seed)
+    order, d, cover, overlap, yaw, prev = random_inputs(rng)
+    d[rng.choice(N, n_nan, replace=False)] = np.nan
+    d[:3], cover[:3], overlap[:3], yaw[:3] = d[0], cover[0], overlap[0], yaw[0]
+    params = EvaluatorParams.create(w0, 10.0, 3.0, 1.5)
+    ev = Evaluator(SPEC, params, nan_policy="last")
+    e = ev.evaluate(ev.make_inputs(np.argsort(order), map_side(d, cover, overlap, yaw, prev)))
+    x = to_inputs(order, d, cover, overlap, yaw, prev)
+    r = jax.device_get(evaluate(SPEC, params, x))
+    np.testing.assert_array_equal(e.scores, np.asarray(r.scores, np.float64))
+    assert e.ranking.tolist() == np.asarray(r.ranking).tolist()
+    np.testing.assert_array_equal(e.sorted_scores, e.scores[e.ranking])
+    batch = jax.tree.map(lambda a: a[None], x)
+    s = np.asarray(score_batch(SPEC, EvaluatorParams.stack(np.asarray(params.w)[None]), batch))
+    np.testing.assert_array_equal(s[0, 0], np.asarray(r.scores))
+    assert e.ranking.tolist() == numpy_reference_ranking(e.scores, order).tolist()
