@@ -14,11 +14,15 @@ from experiments import rescore as rs
 from get_jax.dout.evaluator import (
     Evaluator,
     EvaluatorParams,
-    numpy_reference_ranking,
-    numpy_reference_scores,
+    EvaluatorSpec,
     order_from_propositions,
 )
 from get_jax.dout.sequence import synthetic_sequence
+from tests.dout._evaluator_ref import (
+    numpy_criteria,
+    numpy_reference_ranking,
+    numpy_reference_scores,
+)
 
 T_PER_RUN = 12
 
@@ -34,10 +38,7 @@ def _write_run(run_dir: Path, seed: int, weights=rs.PAPER_WEIGHTS) -> dict[str, 
     lines, used, executed = [], [], []
     for t in range(seq.num_decisions):
         d = rng.permutation(11).tolist()
-        s = seq.segments(t)
-        inputs = ev.make_inputs(d, s.obstacle_distance_m, s.cover_area_m2, s.overlap_area_m2,
-                                s.segment_yaw_rad, s.prev_heading_rad)  # fmt: skip
-        e = ev.evaluate(inputs)
+        e = ev.evaluate(ev.make_inputs(d, seq.segments(t)))
         found = t % 4 != 3
         seg = int(e.ranking[t % 2]) if found else None  # sometimes the 2nd-ranked segment
         rec = {
@@ -77,10 +78,7 @@ def _numpy_metrics(dec: rs.RecordedDecisions, w: np.ndarray, d_safe: float = 1.0
     _, r_ref = top(rs.PAPER_WEIGHTS)
     chosen, ref_top = r_w[:, 0], r_ref[:, 0]
     t = np.arange(len(chosen))
-    c_s = np.maximum(0.0, d_safe - dec.obstacle_distance_m.astype(np.float64)) ** 2
-    cover = dec.cover_area_m2.astype(np.float64)
-    c_r = np.where(cover > 0, dec.overlap_area_m2 / np.where(cover > 0, cover, 1.0), 0.0)
-    c_d = 1.0 - np.cos(dec.segment_yaw_rad - dec.prev_heading_rad[:, None])
+    c_s, c_r, c_d, _ = numpy_criteria(d_safe, **{k: v for k, v in x.items() if k != "order"})
     pos_ref = np.argmax(r_w == ref_top[:, None], axis=1)
     ranks = [dec.order[t, chosen]]
     for c in (c_s, c_r, c_d):
@@ -195,10 +193,27 @@ def test_one_trace_for_new_weights_and_for_the_padded_last_chunk(tmp_path: Path,
 
     _write_run(tmp_path / "run", seed=2)
     dec = rs.load_decisions([tmp_path / "run"])
-    counter = TraceCounter(rs.rescore_kernel)
-    monkeypatch.setattr(rs, "rescore_batch", jax.jit(counter))
+    counter = TraceCounter(rs.rescore_weights_kernel)
+    monkeypatch.setattr(rs, "rescore_weights", jax.jit(counter))
     limit = 8 * dec.num_decisions * 11
     for seed in (0, 1):  # new weight values, 3 chunks of 8 (the last one padded): one trace
         w, k = rs.weight_vectors(20, seed=seed)
         assert rs.rescore(dec, w, k, max_elements=limit).chunks == 3
     assert counter.count == 1
+
+
+def test_one_call_composition_equals_prepare_then_weights(tmp_path: Path) -> None:
+    import jax.numpy as jnp
+
+    _write_run(tmp_path / "run", seed=3)
+    dec = rs.load_decisions([tmp_path / "run"])
+    spec = EvaluatorSpec(11)
+    ref = EvaluatorParams.create(*rs.PAPER_WEIGHTS)
+    x = dec.advisory_inputs()
+    rec, exe = jnp.asarray(dec.recorded_top), jnp.asarray(dec.executed)
+    w, _ = rs.weight_vectors(17, seed=2)
+    p = EvaluatorParams.stack(w)
+    one = np.asarray(rs.rescore_batch(spec, p, ref, x, rec, exe))
+    two = np.asarray(rs.rescore_weights(spec, p, x, rs.rescore_prepare(spec, ref, x, rec, exe)))
+    np.testing.assert_array_equal(one, two)
+    assert one.shape == (17, len(rs.METRICS)) and one[0, 0] == 0  # the paper row: unchanged
