@@ -11,7 +11,7 @@ spec:
   max_blocks_per_scan: 32768
   buckets: [4096, 16384, 32768, 65536]
   chunk_rays: 512
-  group_blocks: 1024
+  group_blocks: 512  # keeps the kernel's temporaries under 32 MB (see OctoMapSpec)
   prune: true
 params:
   prob_hit: 0.7

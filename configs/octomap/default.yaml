@@ -10,7 +10,7 @@ spec:
   max_blocks_per_scan: 16384
   buckets: [4096, 16384, 65536]  # scans are padded to the smallest bucket that holds them
   chunk_rays: 512
-  group_blocks: 1024
+  group_blocks: 512  # keeps the kernel's temporaries under 32 MB (see OctoMapSpec)
   prune: true
 params:
   prob_hit: 0.7

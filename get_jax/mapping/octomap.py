@@ -32,9 +32,14 @@ Layout of the work per scan: the host (:func:`prepare_scan`, NumPy) validates th
 computes keys and OctoMap's ray set-up in IEEE float64 (XLA on the CPU contracts ``a*b+c`` into
 FMA and turns ``x/y`` into ``x*(1/y)``, which would change the traversal), sorts rays by length
 and pads them to a bucket size. The kernel (:func:`insert_rays_kernel`, jitted and float64
-inside) steps chunks of rays, scatters miss/hit marks into a per-scan window of blocks around
-the scan, then allocates, updates and prunes the touched blocks. :class:`SemanticOctoMap` is
-the thin shell that does both, holds the state and turns state flags into errors.
+inside) steps chunks of rays over a voxel-linear per-scan window around the scan, marking
+misses and hits, then allocates, updates and prunes the touched blocks. :class:`SemanticOctoMap`
+is the thin shell that does both, holds the state and turns state flags into errors.
+
+The map has an edge, OctoMap's tree has none: a ray whose end lies outside the map is clipped
+at the border. Its voxels inside the map are integrated exactly as OctoMap integrates them (same
+ray set-up from the true end, traversal stopped half a voxel past the map's exit) and its end is
+no hit. Only ends OctoMap cannot address either (beyond its +-32768-voxel key range) are dropped.
 """
 
 from __future__ import annotations
@@ -58,6 +63,7 @@ OCTOMAP_KEY_OFFSET = 32768  # OctoMap's tree_max_val at depth 16
 
 ERR_CAPACITY = 1  # the block pool ran out of free slots: nothing of the scan was applied
 ERR_BLOCKS_PER_SCAN = 2  # the scan touched more than max_blocks_per_scan blocks: not applied
+ERR_TRAVERSAL = 4  # internal: a ray outran its step bound (never expected): not applied
 
 _DBL_MAX = float(np.finfo(np.float64).max)
 
@@ -75,7 +81,10 @@ class OctoMapSpec:
     max_blocks_per_scan: int = 32768  # most blocks one scan may touch
     buckets: tuple[int, ...] = (4096, 16384, 65536, 131072)  # scan sizes padded to (ascending)
     chunk_rays: int = 512  # rays stepped together (divides every bucket)
-    group_blocks: int = 1024  # touched blocks updated together
+    # Touched blocks updated together. The kernel's temporaries (the window plus a group's
+    # block copies) should stay under 32 MB: glibc's malloc then reuses them between calls,
+    # above it maps fresh pages every call (real scan: 8,800 page faults, +20 ms at 1024).
+    group_blocks: int = 512
     prune: bool = True  # prune blocks that are uniformly clamped free (lossless)
     unroll: int = 1  # traversal steps per loop turn (one scatter per turn)
 
@@ -170,7 +179,7 @@ class PreparedRays:
 
     key_origin: jax.Array  # (3,) int32, map voxel key of the sensor origin
     window_block0: jax.Array  # (3,) int32, map block coordinates of the window's corner
-    real: jax.Array  # (P, 7) float64: OctoMap's tMax (3), tDelta (3) at the start, ray length
+    real: jax.Array  # (P, 7) float64: OctoMap's tMax (3), tDelta (3) at the start, stop_m
     ints: jax.Array  # (P, 8) int32: end voxel key (3), step -1/0/1 (3), hit label, flags
 
     @property
@@ -182,11 +191,12 @@ class PreparedRays:
         return self.real[:, 3:6]
 
     @property
-    def length_m(self):  # (P,) float64, ray length (a float32 value, as OctoMap uses)
+    def stop_m(self):  # (P,) float64, traversal limit: the ray's float32 length, or for a ray
+        # leaving the map the distance to the map's exit plus half a voxel, if shorter
         return self.real[:, 6]
 
     @property
-    def key_end(self):  # (P, 3) int32, map voxel key of each ray's (possibly cut) end
+    def key_end(self):  # (P, 3) int32, map voxel key of each ray's (cut) end, clipped to the map
         return self.ints[:, 0:3]
 
     @property
@@ -202,8 +212,12 @@ class PreparedRays:
         return (self.ints[:, 7] & 1) != 0
 
     @property
-    def hit(self):  # (P,) bool, the end voxel is a hit (valid ray within max range)
+    def hit(self):  # (P,) bool, the end voxel is a hit (within max range and inside the map)
         return (self.ints[:, 7] & 2) != 0
+
+    @property
+    def end_inside(self):  # (P,) bool, the (cut) end lies inside the map (else clipped)
+        return (self.ints[:, 7] & 4) != 0
 
 
 def init_state(spec: OctoMapSpec, params: OctoMapParams | None = None) -> OctoMapState:
@@ -241,13 +255,14 @@ class ScanInfo:
     """What :func:`prepare_scan` kept and dropped (counts of input points)."""
 
     n_points: int
-    n_used: int
+    n_used: int  # rays integrated (hit and/or free space), the clipped ones included
     n_masked: int  # valid=False
     n_nonfinite: int  # NaN or +-Inf coordinate
     n_zero_length: int  # point equal to the sensor origin
-    n_outside: int  # end point (after max-range cut) outside the map extent
-    n_truncated: int  # longer than max_range_m: free space only
+    n_outside: int  # used, but the (cut) end lies outside the map: clipped at its border, no hit
+    n_truncated: int  # used, longer than max_range_m: cut there, free space only
     bucket: int
+    n_unaddressable: int = 0  # end beyond OctoMap's key range (+-32768 voxels): dropped whole
 
 
 def _keys_f64(spec: OctoMapSpec, coords_f32: np.ndarray) -> np.ndarray:
@@ -255,6 +270,16 @@ def _keys_f64(spec: OctoMapSpec, coords_f32: np.ndarray) -> np.ndarray:
     res_factor = 1.0 / np.float64(spec.resolution_m)
     k = np.floor(res_factor * coords_f32.astype(np.float64))
     return k.astype(np.int64) - spec.origin_key
+
+
+def _aligned_empty(shape: tuple[int, ...], dtype) -> np.ndarray:
+    """An uninitialised array whose data is 64-byte aligned: JAX's CPU client then uses it in
+    place instead of copying it (a 7 MB ray array cost 10-30 ms to copy)."""
+    dtype = np.dtype(dtype)
+    n = int(np.prod(shape)) * dtype.itemsize
+    raw = np.empty(n + 64, np.uint8)
+    off = -raw.ctypes.data % 64
+    return raw[off : off + n].view(dtype).reshape(shape)
 
 
 def check_origin(spec: OctoMapSpec, origin_world: Any) -> np.ndarray:
@@ -283,9 +308,12 @@ def prepare_scan(
 
     Args: points_world (P, 3) metres (taken as float32, as OctoMap's point3d), origin_world (3,),
     labels (P,) int32 in -1..K-1 or None, valid (P,) bool or None. Points that are masked,
-    NaN/Inf, equal to the origin, or whose (cut) end lies outside the map are dropped whole
-    (counted in the returned ScanInfo). Raises ValueError for a bad origin, bad shapes, labels
-    out of range, a scan larger than the largest bucket, or one wider than the window.
+    NaN/Inf or equal to the origin are dropped, and so are those OctoMap itself cannot address
+    (an end beyond its +-32768-voxel key range). A ray whose (cut) end lies outside the map is
+    clipped at the map's border: the voxels it passes inside the map are integrated as free,
+    exactly as OctoMap's unbounded tree would integrate them, and its end is no hit. Counts are
+    in the returned ScanInfo. Raises ValueError for a bad origin, bad shapes, labels out of
+    range, a scan larger than the largest bucket, or one wider than the window.
     """
     # Huge and non-finite coordinates are masked explicitly; silence NumPy's warnings about them.
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
@@ -298,8 +326,6 @@ def _prepare_scan(spec, params, points_world, origin_world, labels, valid):
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise ValueError(f"points_world must have shape (P, 3), got {pts.shape}")
     n = pts.shape[0]
-    with np.errstate(over="ignore", invalid="ignore"):
-        pts = pts.astype(np.float32)
     lab = np.full(n, -1, np.int32) if labels is None else np.asarray(labels).astype(np.int32)
     if lab.shape != (n,):
         raise ValueError(f"labels must have shape ({n},), got {lab.shape}")
@@ -308,44 +334,52 @@ def _prepare_scan(spec, params, points_world, origin_world, labels, valid):
     ok = np.ones(n, bool) if valid is None else np.asarray(valid, bool).reshape(-1).copy()
     if ok.shape != (n,):
         raise ValueError(f"valid must have shape ({n},), got {ok.shape}")
+    if n > spec.buckets[-1]:
+        raise ValueError(f"scan of {n} points exceeds the largest bucket {spec.buckets[-1]}")
     n_masked = int(n - ok.sum())
-    finite = np.all(np.isfinite(pts), axis=1)
+    # Column-wise (contiguous) float32 coordinates, as OctoMap's point3d.
+    cols = np.ascontiguousarray(pts.T, dtype=np.float32)
+    finite = np.isfinite(cols).all(0)
     n_nonfinite = int((ok & ~finite).sum())
     ok &= finite
-    pts = np.where(ok[:, None], pts, o[None])
-
-    d = pts - o  # float32, as OctoMap's (p - origin)
-    norm_sq = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]  # float32, no FMA
-    norm = np.sqrt(norm_sq.astype(np.float64))  # Vector3::norm() -> double
-    zero = ok & (norm == 0)
-    ok &= ~zero
+    idx = np.flatnonzero(ok)
+    p = cols[:, idx]  # (3, M) float32
+    d = p - o[:, None]  # float32, as OctoMap's (p - origin)
+    norm = np.sqrt((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).astype(np.float64))  # no FMA
+    nonzero = norm != 0
+    n_zero = int((~nonzero).sum())
     max_range = float(params.max_range_m)
-    within = (max_range < 0) | (norm <= max_range)
-    cut = ok & ~within
-    # OctoMap: new_end = origin + direction.normalized() * (float) maxrange, in float32.
-    with np.errstate(invalid="ignore", divide="ignore"):
-        unit = d / np.where(norm > 0, norm, 1.0).astype(np.float32)[:, None]
-        new_end = o + unit * np.float32(max_range)
-    end = np.where(cut[:, None], new_end, pts).astype(np.float32)
-
+    cut = ~((max_range < 0) | (norm <= max_range))
+    if cut.any():
+        # OctoMap: new_end = origin + direction.normalized() * (float) maxrange, in float32.
+        c = np.flatnonzero(cut)
+        unit = d[:, c] / norm[c].astype(np.float32)
+        p[:, c] = o[:, None] + unit * np.float32(max_range)
+    # OctoMap's coordToKeyChecked in float64 (before any integer conversion can overflow).
+    octo = np.floor((1.0 / np.float64(spec.resolution_m)) * p.astype(np.float64))
+    addressable = np.all((octo >= -OCTOMAP_KEY_OFFSET) & (octo < OCTOMAP_KEY_OFFSET), axis=0)
+    octo[:, ~addressable] = 0
+    key_e = octo.astype(np.int64) - spec.origin_key[:, None]  # (3, M) map keys
+    n_unaddressable = int((nonzero & ~addressable).sum())
+    use = nonzero & addressable
+    nv = np.asarray(spec.n_voxels)[:, None]
+    inside = np.all((key_e >= 0) & (key_e < nv), axis=0)
+    n_outside = int((use & ~inside).sum())
+    n_truncated = int((use & cut).sum())
+    sel = np.flatnonzero(use)
+    m = len(sel)
+    idx, p, key_e, cut, inside = idx[sel], p[:, sel], key_e[:, sel], cut[sel], inside[sel]
     key_o = _keys_f64(spec, o[None])[0]
-    key_e = _keys_f64(spec, end)
-    inside = np.all((key_e >= 0) & (key_e < np.asarray(spec.n_voxels)), axis=1)
-    n_outside = int((ok & ~inside).sum())
-    ok &= inside
-    hit = ok & within
-    trace = ok & np.any(key_e != key_o, axis=1)
+    trace = np.any(key_e != key_o[:, None], axis=0)
+    hit = ~cut & inside
+    key_c = np.clip(key_e, 0, nv - 1)  # the end clipped into the map (the window's extent)
 
-    n_used = int(ok.sum())
-    bucket = next((b for b in spec.buckets if b >= n), None)
-    if bucket is None:
-        raise ValueError(f"scan of {n} points exceeds the largest bucket {spec.buckets[-1]}")
-
-    # Window of blocks around every voxel the scan can touch (one voxel of slack per side).
-    if n_used:
-        # Slack clipped to the map: voxels outside it are never stored.
-        lo = np.maximum(np.minimum(key_e[ok].min(0), key_o) - 1, 0)
-        hi = np.minimum(np.maximum(key_e[ok].max(0), key_o) + 1, np.asarray(spec.n_voxels) - 1)
+    bucket = next(b for b in spec.buckets if b >= m)
+    # Window of blocks around every voxel the scan can touch (one voxel of slack per side,
+    # clipped to the map: voxels outside it are never stored).
+    if m:
+        lo = np.maximum(np.minimum(key_c.min(1), key_o) - 1, 0)
+        hi = np.minimum(np.maximum(key_c.max(1), key_o) + 1, nv[:, 0] - 1)
     else:
         lo = hi = key_o
     b_lo, b_hi = np.floor_divide(lo, BLOCK), np.floor_divide(hi, BLOCK)
@@ -357,53 +391,67 @@ def _prepare_scan(spec, params, points_world, origin_world, labels, valid):
         )
 
     # OctoMap computeRayKeys set-up (only meaningful where trace).
-    de = end - o  # float32
-    len_sq = de[:, 0] * de[:, 0] + de[:, 1] * de[:, 1] + de[:, 2] * de[:, 2]
+    de = p - o[:, None]  # float32
+    len_sq = de[0] * de[0] + de[1] * de[1] + de[2] * de[2]
     length = np.sqrt(len_sq.astype(np.float64)).astype(np.float32)  # (float) direction.norm()
-    safe_len = np.where(trace, length, np.float32(1.0))
-    direction = de / safe_len[:, None]  # float32 division, as Vector3::operator/=
+    direction = de / np.where(trace, length, np.float32(1.0))  # float32, Vector3::operator/=
     step = np.sign(direction).astype(np.int32)
     res = np.float64(spec.resolution_m)
-    key_o_octo = key_o + spec.origin_key  # OctoMap key minus 32768
-    border = (key_o_octo.astype(np.float64) + 0.5) * res  # keyToCoord
+    border = (key_o + spec.origin_key + 0.5) * res  # keyToCoord, in double
     half = np.float32(step * res * 0.5).astype(np.float64)  # (float)(step * res * 0.5)
-    voxel_border = border[None, :] + half
     dir64 = direction.astype(np.float64)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t_max = np.where(step != 0, (voxel_border - np.float64(o)[None]) / dir64, _DBL_MAX)
-        t_delta = np.where(step != 0, res / np.abs(dir64), _DBL_MAX)
-    n_steps = np.where(trace, np.abs(key_e - key_o).sum(1), -1)
+    o64 = o.astype(np.float64)[:, None]
+    moving = step != 0
+    safe_dir = np.where(moving, dir64, 1.0)
+    t_max = np.where(moving, (border[:, None] + half - o64) / safe_dir, _DBL_MAX)
+    t_delta = np.where(moving, res / np.abs(safe_dir), _DBL_MAX)
+    stop = length.astype(np.float64)
+    if n_outside:
+        # Stop half a voxel past the map's exit: every voxel inside is passed as OctoMap
+        # passes it, at most one voxel outside (dropped), and the end's own test is kept
+        # wherever the end lies within that half voxel.
+        out = np.flatnonzero(~inside)
+        lo_m = spec.origin_key.astype(np.float64)[:, None] * res
+        hi_m = (spec.origin_key + nv[:, 0]).astype(np.float64)[:, None] * res
+        s = step[:, out]
+        face = np.where(s > 0, hi_m, lo_m)
+        t_exit = np.where(s != 0, (face - o64) / safe_dir[:, out], np.inf).min(0)
+        stop[out] = np.minimum(stop[out], t_exit + 0.5 * res)
+    n_steps = np.where(trace, np.abs(key_c - key_o[:, None]).sum(0), -1)
 
     # Stable radix sort on small ints; padding rays (no trace, no hit) go first.
-    n_steps = n_steps.astype(np.int16 if n_steps.max(initial=0) < 32767 else np.int32)
-    order = np.argsort(n_steps, kind="stable")
-    pad = bucket - n
-    real = np.empty((n, 7), np.float64)
-    real[:, 0:3], real[:, 3:6], real[:, 6] = t_max, t_delta, length
-    ints = np.empty((n, 8), np.int32)
-    ints[:, 0:3], ints[:, 3:6], ints[:, 6] = key_e, step, lab
-    ints[:, 7] = trace.astype(np.int32) | (hit.astype(np.int32) << 1)
-    real_p = np.empty((bucket, 7), np.float64)
-    ints_p = np.empty((bucket, 8), np.int32)
-    real_p[:pad] = (_DBL_MAX,) * 6 + (0.0,)
-    ints_p[:pad] = (0, 0, 0, 0, 0, 0, -1, 0)
-    real_p[pad:] = real[order]
-    ints_p[pad:] = ints[order]
+    order = np.argsort(
+        n_steps.astype(np.int16 if n_steps.max(initial=0) < 32767 else np.int32), kind="stable"
+    )
+    pad = bucket - m
+    real = _aligned_empty((bucket, 7), np.float64)
+    ints = _aligned_empty((bucket, 8), np.int32)
+    real[:pad] = (_DBL_MAX,) * 6 + (0.0,)
+    ints[:pad] = (0, 0, 0, 0, 0, 0, -1, 0)
+    r, i = real[pad:], ints[pad:]
+    r[:, 0:3] = t_max[:, order].T
+    r[:, 3:6] = t_delta[:, order].T
+    r[:, 6] = stop[order]
+    i[:, 0:3] = key_c[:, order].T
+    i[:, 3:6] = step[:, order].T
+    i[:, 6] = lab[idx[order]]
+    i[:, 7] = (trace | (hit << 1) | (inside << 2))[order]
     rays = PreparedRays(
         key_origin=key_o.astype(np.int32),
         window_block0=b_lo.astype(np.int32),
-        real=real_p,
-        ints=ints_p,
+        real=real,
+        ints=ints,
     )
     info = ScanInfo(
         n_points=n,
-        n_used=n_used,
+        n_used=m,
         n_masked=n_masked,
         n_nonfinite=n_nonfinite,
-        n_zero_length=int(zero.sum()),
+        n_zero_length=n_zero,
         n_outside=n_outside,
-        n_truncated=int(cut.sum() - (cut & ~inside).sum()),
+        n_truncated=n_truncated,
         bucket=bucket,
+        n_unaddressable=n_unaddressable,
     )
     return rays, info
 
@@ -411,64 +459,120 @@ def _prepare_scan(spec, params, points_world, origin_world, labels, valid):
 # --------------------------------------------------------------------------- kernel
 
 
-def _window_index(spec: OctoMapSpec, rays: PreparedRays, key: jax.Array, on: jax.Array):
-    """Flat block-major window offsets of (..., 3) map keys; masked-off keys map past the end."""
-    wb = jnp.asarray(spec.window_blocks, jnp.int32)
-    rel = key - rays.window_block0 * BLOCK
-    b, v = rel >> 3, rel & 7
-    inside = jnp.all((rel >= 0) & (b < wb), axis=-1)
-    flat_b = (b[..., 0] * wb[1] + b[..., 1]) * wb[2] + b[..., 2]
-    flat = flat_b * BLOCK_VOXELS + v[..., 0] * 64 + v[..., 1] * 8 + v[..., 2]
-    size = int(np.prod(spec.window_blocks)) * BLOCK_VOXELS
-    return jnp.where(on & inside, flat, size)
+def _padded_window(spec: OctoMapSpec) -> tuple[int, int, int]:
+    """Voxels per axis of the traversal window: its blocks plus padding (x, y: one voxel per
+    side; z: eight, so that every block's z-rows are aligned 8-byte words)."""
+    wb = spec.window_blocks
+    return wb[0] * BLOCK + 2, wb[1] * BLOCK + 2, (wb[2] + 2) * BLOCK
 
 
-def trace_window(spec: OctoMapSpec, rays: PreparedRays) -> jax.Array:
+def trace_window(spec: OctoMapSpec, rays: PreparedRays) -> tuple[jax.Array, jax.Array]:
     """Per-scan marks over the window: 0 untouched, 1 miss, 2 unlabelled hit, 3 + k hit with k.
 
-    Returns a flat (prod(window_blocks) * 512,) uint8 array, block-major.
+    Returns ``(marks, unfinished)``: marks a flat uint8 array over the voxel-linear padded
+    window (:func:`_padded_window`, x-major, z fastest), ``unfinished`` a bool that is True if a
+    ray did not end within its step bound (never expected; the scan is then refused).
+
+    Rays are stepped in chunks of ``chunk_rays`` (sorted by step count, so a chunk's rays end
+    together). A traversal stays within one voxel of the box spanned by its origin and
+    (clipped) end voxels: each step moves one voxel further (in L1) from the origin, so a ray
+    takes at most ``|end - origin|_1 + 3`` steps, the fixed trip count of its chunk; a clipped
+    ray stops within one voxel past the map (see :func:`prepare_scan`), inside the padding. A
+    step is therefore one index add, and the loop body is a few fused ops on (chunk,) arrays:
+    XLA on the CPU runs each op of a loop body as its own task (about 1 us each), which set
+    the design (measured on the real scan: 50 ms against 270 ms with per-axis keys and a
+    bounds test per step).
     """
-    size = int(np.prod(spec.window_blocks)) * BLOCK_VOXELS
+    px, py, pz = _padded_window(spec)
+    size = px * py * pz
+    strides = jnp.asarray([py * pz, pz, 1], jnp.int32)
+    base = rays.window_block0 * BLOCK - jnp.asarray([1, 1, BLOCK], jnp.int32)
+
+    def lin(key):
+        r = key - base
+        return r[..., 0] * strides[0] + r[..., 1] * strides[1] + r[..., 2]
+
+    w_end = jnp.where(rays.end_inside, lin(rays.key_end), -1)  # -1: never reached (clipped)
+    w_step = rays.step * strides  # (P, 3) int32 index step per axis
     c = spec.chunk_rays
     n_chunks = rays.real.shape[0] // c
+    bound = jnp.where(rays.trace, jnp.abs(rays.key_end - rays.key_origin).sum(1) + 3, 0)
+    trips = bound.reshape(n_chunks, c).max(1)
     one = jnp.uint8(1)
+    axes = jnp.arange(3)[:, None]
 
-    def chunk(i, win):
-        chunk_rays = PreparedRays(
-            rays.key_origin,
-            rays.window_block0,
-            lax.dynamic_slice_in_dim(rays.real, i * c, c),
-            lax.dynamic_slice_in_dim(rays.ints, i * c, c),
-        )
-        key_end, t_delta, step = chunk_rays.key_end, chunk_rays.t_delta, chunk_rays.step
-        length, active = chunk_rays.length_m, chunk_rays.trace
-        cur = jnp.broadcast_to(rays.key_origin, (c, 3))
-        win = win.at[_window_index(spec, rays, cur, active)].set(one, mode="drop")
+    def chunk(i, carry):
+        win, unfinished = carry
+        real = lax.dynamic_slice_in_dim(rays.real, i * c, c)
+        t, dt, stop = real[:, 0:3].T, real[:, 3:6].T, real[:, 6]  # (3, c), (3, c), (c,)
+        s = lax.dynamic_slice_in_dim(w_step, i * c, c)
+        s0, s1, s2 = s[:, 0], s[:, 1], s[:, 2]
+        end = lax.dynamic_slice_in_dim(w_end, i * c, c)
+        active = lax.dynamic_slice_in_dim(rays.trace, i * c, c)
+        w = jnp.broadcast_to(lin(rays.key_origin), (c,))
+        win = win.at[jnp.where(active, w, size)].set(one, mode="drop")
 
-        def cond(s):
-            return jnp.any(s[2])
+        def body(_, st):
+            w, t, active, win = st
+            # OctoMap: dim = t0 < t1 ? (t0 < t2 ? 0 : 2) : (t1 < t2 ? 1 : 2)
+            a01 = t[0] < t[1]
+            d0 = a01 & (t[0] < t[2])
+            d1 = ~a01 & (t[1] < t[2])
+            dim = jnp.where(d0, 0, jnp.where(d1, 1, 2))
+            t = jnp.where((dim == axes) & active, t + dt, t)
+            w = jnp.where(active, w + jnp.where(d0, s0, jnp.where(d1, s1, s2)), w)
+            # reached the end voxel, or past the (clipped) length: done, not marked
+            tmin = jnp.minimum(jnp.minimum(t[0], t[1]), t[2])
+            active &= (w != end) & (tmin <= stop)
+            win = win.at[jnp.where(active, w, size)].set(one, mode="drop")
+            return w, t, active, win
 
-        def body(s):
-            cur, t_max, active, win = s
-            idx = []
-            for _ in range(spec.unroll):  # several steps per loop turn, one scatter
-                t0, t1, t2 = t_max[:, 0], t_max[:, 1], t_max[:, 2]
-                dim = jnp.where(t0 < t1, jnp.where(t0 < t2, 0, 2), jnp.where(t1 < t2, 1, 2))
-                pick = (dim[:, None] == jnp.arange(3)) & active[:, None]
-                cur = cur + jnp.where(pick, step, 0)
-                t_max = jnp.where(pick, t_max + t_delta, t_max)
-                reached = jnp.all(cur == key_end, axis=1)
-                too_far = jnp.min(t_max, axis=1) > length
-                active = active & ~reached & ~too_far
-                idx.append(_window_index(spec, rays, cur, active))
-            win = win.at[jnp.concatenate(idx)].set(one, mode="drop")
-            return cur, t_max, active, win
+        w, t, active, win = lax.fori_loop(0, trips[i], body, (w, t, active, win))
+        return win, unfinished | jnp.any(active)
 
-        return lax.while_loop(cond, body, (cur, chunk_rays.t_max, active, win))[3]
-
-    win = lax.fori_loop(0, n_chunks, chunk, jnp.zeros((size,), jnp.uint8))
+    win, unfinished = lax.fori_loop(
+        0, n_chunks, chunk, (jnp.zeros((size,), jnp.uint8), jnp.bool_(False))
+    )
     hit_val = jnp.where(rays.label >= 0, rays.label + 3, 2).astype(jnp.uint8)
-    return win.at[_window_index(spec, rays, rays.key_end, rays.hit)].max(hit_val, mode="drop")
+    win = win.at[jnp.where(rays.hit, w_end, size)].max(hit_val, mode="drop")
+    return win, unfinished
+
+
+def _rows_reduce(a: jax.Array, op) -> jax.Array:
+    """(R,) reduction of a (R, N) array along its rows by the elementwise ``op``: halving
+    while N is even, then a fold over the few columns left. XLA's CPU row reductions over
+    short rows ran 3-10x slower than elementwise ops (measured on (36864, 512) uint8)."""
+    while a.shape[1] > 1 and a.shape[1] % 2 == 0:
+        h = a.shape[1] // 2
+        a = op(a[:, :h], a[:, h:])
+    r = a[:, 0]
+    for j in range(1, a.shape[1]):
+        r = op(r, a[:, j])
+    return r
+
+
+def _touched_blocks(spec: OctoMapSpec, win: jax.Array) -> jax.Array:
+    """(prod(window_blocks),) bool, block-major: the window blocks holding a mark."""
+    wb = spec.window_blocks
+    px, py, pz = _padded_window(spec)
+    v = win.reshape(px, py, pz)[1:-1, 1:-1]  # x, y padding dropped; z padding kept (aligned)
+    for rows in (wb[0], wb[0] * wb[1]):  # max over a block's 8 x-voxels, then its 8 y-voxels
+        v = v.reshape(rows, BLOCK, -1)
+        while v.shape[1] > 1:
+            h = v.shape[1] // 2
+            v = jnp.maximum(v[:, :h], v[:, h:])
+    v = lax.bitcast_convert_type(v.reshape(wb[0] * wb[1], pz // BLOCK, BLOCK), jnp.uint64)
+    return (v[:, 1:-1] != 0).reshape(-1)
+
+
+def _block_marks(spec: OctoMapSpec, win: jax.Array, tidx: jax.Array) -> jax.Array:
+    """(G, 512) uint8 marks of the window blocks with block-major indices ``tidx`` (G,)."""
+    wb = spec.window_blocks
+    win3 = win.reshape(_padded_window(spec))
+    b = jnp.stack([tidx // (wb[1] * wb[2]), (tidx // wb[2]) % wb[1], tidx % wb[2]], axis=1)
+    corner = b * BLOCK + jnp.asarray([1, 1, BLOCK], jnp.int32)
+    cut = jax.vmap(lambda c: lax.dynamic_slice(win3, (c[0], c[1], c[2]), (BLOCK,) * 3))
+    return cut(corner).reshape(-1, BLOCK_VOXELS)
 
 
 def _update_blocks(spec, params, lo, l_old, c_old, marks):
@@ -500,7 +604,8 @@ def insert_rays_kernel(
     Implements OctoMap's once-per-scan update (hit over miss, clamped log-odds) and the
     semantic class update of the module docstring. If the pool lacks free slots or the scan
     touches more than ``max_blocks_per_scan`` blocks, nothing is applied and ``state.error``
-    carries ``ERR_CAPACITY`` / ``ERR_BLOCKS_PER_SCAN``. Returns ``(state, aux)`` with aux
+    carries ``ERR_CAPACITY`` / ``ERR_BLOCKS_PER_SCAN`` (``ERR_TRAVERSAL`` flags a ray that
+    outran its step bound, an internal error never seen). Returns ``(state, aux)`` with aux
     ``n_touched_blocks``, ``n_new_blocks``, ``n_pruned_blocks`` (int32 scalars).
     """
     if not jax.config.jax_enable_x64:
@@ -512,12 +617,12 @@ def insert_rays_kernel(
         "max": _logodds_jnp(params.clamp_max),
     }
     c_min = jnp.asarray(params.class_min).astype(jnp.int8)
-    win = trace_window(spec, rays).reshape(-1, BLOCK_VOXELS)
+    win, unfinished = trace_window(spec, rays)
     wb = tuple(int(w) for w in spec.window_blocks)
     nb = jnp.asarray(spec.n_blocks, jnp.int32)
     t_cap, g = spec.max_blocks_per_scan, spec.group_blocks
 
-    touched = jnp.any(win != 0, axis=1)
+    touched = _touched_blocks(spec, win)
     n_touched = jnp.sum(touched, dtype=jnp.int32)
     tidx = jnp.nonzero(touched, size=t_cap, fill_value=0)[0].astype(jnp.int32)
     tvalid = jnp.arange(t_cap) < n_touched
@@ -530,7 +635,7 @@ def insert_rays_kernel(
     slot0 = jnp.where(tvalid, index_flat[jnp.clip(bflat, 0, index_flat.shape[0] - 1)], 0)
     need = tvalid & (slot0 < 0)
     n_new = jnp.sum(need, dtype=jnp.int32)
-    ok = (n_touched <= t_cap) & (n_new <= state.n_free)
+    ok = (n_touched <= t_cap) & (n_new <= state.n_free) & ~unfinished
     pos = jnp.cumsum(need, dtype=jnp.int32) - 1
     popped = state.free_slots[jnp.clip(state.n_free - 1 - pos, 0, spec.capacity_blocks - 1)]
     slot = jnp.where(need, popped, slot0)
@@ -543,7 +648,7 @@ def insert_rays_kernel(
         log_odds, class_lo, block_key, free_slots, index_flat, n_pruned = carry
         sl = lambda a: lax.dynamic_slice_in_dim(a, i * g, g)  # noqa: E731
         s, s0, on, bk, bf, ti = sl(slot), sl(slot0), sl(apply), sl(bkey), sl(bflat), sl(tidx)
-        marks = win[ti]
+        marks = _block_marks(spec, win, ti)
         l_old = jnp.where(
             (s0 == PRUNED_BLOCK)[:, None],
             lo["min"],
@@ -555,8 +660,8 @@ def insert_rays_kernel(
             jnp.where((s0 == UNKNOWN_BLOCK)[:, None, None], jnp.int8(0), class_lo[s]),
         )
         l_new, c_new = _update_blocks(spec, params, lo, l_old, c_old, marks)
-        prune = on & jnp.all(l_new == lo["min"], axis=1)
-        prune &= jnp.all(c_new == c_min, axis=(1, 2)) & spec.prune
+        prune = on & _rows_reduce(l_new == lo["min"], jnp.logical_and)
+        prune &= _rows_reduce((c_new == c_min).reshape(g, -1), jnp.logical_and) & spec.prune
         keep = on & ~prune
         # A freed slot is cleared (NaN / 0), so the state stays canonical (save/load exact).
         w = jnp.where(on, s, cap)
@@ -586,8 +691,10 @@ def insert_rays_kernel(
     log_odds, class_lo, block_key, free_slots, index_flat, n_pruned = lax.fori_loop(
         0, n_groups, group, carry
     )
-    error = jnp.where(n_touched > t_cap, ERR_BLOCKS_PER_SCAN, 0) | jnp.where(
-        n_new > state.n_free, ERR_CAPACITY, 0
+    error = (
+        jnp.where(n_touched > t_cap, ERR_BLOCKS_PER_SCAN, 0)
+        | jnp.where(n_new > state.n_free, ERR_CAPACITY, 0)
+        | jnp.where(unfinished, ERR_TRAVERSAL, 0)
     )
     new_state = OctoMapState(
         index=index_flat.reshape(state.index.shape),
@@ -659,6 +766,8 @@ def insert_scan(
                 f"scan touched {int(aux['n_touched_blocks'])} blocks, more than "
                 f"max_blocks_per_scan={spec.max_blocks_per_scan}"
             )
+        if err & ERR_TRAVERSAL:
+            reasons.append("internal error: a ray outran its traversal step bound")
         exc = OctoMapError("scan not integrated: " + "; ".join(reasons))
         exc.state = new_state
         raise exc

@@ -27,7 +27,8 @@ def encode(keys: np.ndarray) -> np.ndarray:
 
 
 def octomap_voxels(tree, spec: om.OctoMapSpec) -> tuple[np.ndarray, np.ndarray]:
-    """Every OctoMap leaf expanded to voxels (a pruned leaf of size 2^d voxels covers 8^d).
+    """Every OctoMap leaf expanded to voxels (a pruned leaf of size 2^d voxels covers 8^d),
+    those inside the map's extent only (OctoMap's tree has no edge).
 
     Returns ``(codes (N,) int64 sorted, log_odds (N,) float32)`` in map voxel keys.
     """
@@ -47,8 +48,9 @@ def octomap_voxels(tree, spec: om.OctoMapSpec) -> tuple[np.ndarray, np.ndarray]:
         sel = n == side
         g = np.stack(np.meshgrid(*[np.arange(side)] * 3, indexing="ij"), -1).reshape(-1, 3)
         keys = (k0[sel][:, None, :] + g[None]).reshape(-1, 3)
-        codes.append(encode(keys))
-        vals.append(np.repeat(val[sel], len(g)))
+        inside = np.all((keys >= 0) & (keys < np.asarray(spec.n_voxels)), axis=1)
+        codes.append(encode(keys[inside]))
+        vals.append(np.repeat(val[sel], len(g))[inside])
     codes, vals = np.concatenate(codes), np.concatenate(vals)
     order = np.argsort(codes)
     return codes[order], vals[order]

@@ -158,9 +158,8 @@ BAD_POINTS = {
     "nan": [np.nan, 1.0, 1.0],
     "pos_inf": [np.inf, 0.0, 1.0],
     "neg_inf": [1.0, -np.inf, 1.0],
-    "huge": [1e30, 1e30, 1.0],
+    "huge": [1e30, 1e30, 1.0],  # beyond OctoMap's key range: OctoMap drops it too
     "neg_huge": [-1e30, 2.0, 1.0],
-    "outside": [30.0, 0.0, 1.0],
 }
 
 
@@ -189,6 +188,30 @@ def test_bad_points_are_dropped_and_change_nothing_else(case):
     assert np.all(
         np.isfinite(np.asarray(a.state.log_odds)) | np.isnan(np.asarray(a.state.log_odds))
     )
+
+
+def test_ray_leaving_the_map_marks_its_free_space_inside_and_no_hit():
+    """Clipped at the border (issue 20): free inside the map, no hit, nothing outside stored."""
+    spec = small_spec(window_blocks=(30, 26, 6))
+    params = om.OctoMapParams()
+    origin = np.array([-3.0, 0.0, 1.3])
+    end = np.array([[30.0, 0.0, 1.3], [-3.0, 0.0, 40.0]], np.float32)  # out through x, z
+    m = om.SemanticOctoMap(spec, params)
+    info = m.insert(end, origin, np.array([2, 3]))
+    assert (info.n_used, info.n_outside, info.n_unaddressable) == (2, 2, 0)
+    lo = om.occupancy_logodds(params)
+    # voxel centres from the origin's voxel to the map's faces (x < 24 m, z < 8.6 m)
+    along_x = np.stack([-2.9 + 0.2 * np.arange(135), np.full(135, 0.1), np.full(135, 1.3)], -1)
+    along_z = np.stack([np.full(37, -2.9), np.full(37, 0.1), 1.3 + 0.2 * np.arange(37)], -1)
+    for p in (along_x, along_z):
+        np.testing.assert_array_equal(q.log_odds_at(spec, params, m.state, p), lo["miss"])
+    occ = np.asarray(q.occupancy_at(spec, params, m.state, along_x))
+    assert np.all(occ == 0)
+    keys, _, _ = q.export_voxels(spec, params, m.state)
+    assert len(keys) == 135 + 37 - 1  # the origin voxel is on both rays
+    # Far beyond OctoMap's +-32768-voxel range (6553.6 m at 0.2 m) OctoMap drops the ray.
+    info = om.SemanticOctoMap(spec, params).insert(np.array([[7000.0, 0, 1.3]]), origin)
+    assert (info.n_used, info.n_unaddressable) == (0, 1)
 
 
 def test_empty_scan_changes_nothing():

@@ -83,3 +83,40 @@ def test_moving_scans_log_odds_match_octomap():
     assert c["known_sym_diff"] == 0, c
     assert c["max_abs_log_odds_diff"] <= 1e-5, c
     assert c["occ_ref"] > 500 and c["occ_sym_diff"] == 0, c
+
+
+@pytest.mark.parametrize("max_range", [-1.0, 9.0])
+def test_scans_crossing_the_map_border_match_octomap_inside(max_range):
+    """Rays leaving the map are clipped at its border: inside the map every voxel is exactly
+    OctoMap's (its tree has no edge), the ends outside are no hits."""
+    scene = demo_scene()
+    # A 12.8 x 9.6 x 3.2 m map inside the 40 x 30 m yard: most rays leave it, through every face
+    # (the roofs and trees reach 6.5 m, the ground lies 1.2 m below the sensors).
+    spec = om.OctoMapSpec(
+        resolution_m=0.2,
+        origin_m=(-8.0, -4.0, -0.2),
+        extent_m=(12.8, 9.6, 3.2),
+        n_classes=len(scene.class_names),
+        capacity_blocks=2048,
+        window_blocks=(8, 6, 2),
+        max_blocks_per_scan=2048,
+        buckets=(4096, 8192),
+    )
+    params = om.OctoMapParams(max_range_m=max_range)
+    m = om.SemanticOctoMap(spec, params)
+    tree = octomap_tree(params, spec.resolution_m)
+    n_outside = 0
+    for i in range(6):
+        origin = np.array([-6.9 + 2.3 * i, -3.1 + 1.2 * i, 0.9 + 0.37 * i])
+        pts, lab = scan(scene, origin, n_az=180, n_el=24, max_range_m=30.0, yaw_rad=0.2 * i)
+        pts = pts.astype(np.float32)
+        n_outside += m.insert(pts, origin, lab).n_outside
+        o = origin.astype(np.float32).astype(np.float64)
+        tree.insertPointCloud(pts.astype(np.float64), o, max_range)
+    assert n_outside > 5000
+    ref, ours = octomap_voxels(tree, spec), our_voxels(spec, params, m.state)
+    c = compare(ref, ours)
+    assert c["n_ref"] > 20000 and c["occ_ref"] > 500, c
+    assert c["known_sym_diff"] == 0, c
+    assert c["occ_sym_diff"] == 0 and c["free_sym_diff"] == 0, c
+    assert c["max_abs_log_odds_diff"] == 0.0, c
