@@ -174,50 +174,56 @@ class OctoMapState:
 class PreparedRays:
     """One scan's rays after host set-up, sorted by step count, padded to a bucket size P.
 
-    Packed in two arrays (one host->device copy each); the properties unpack them.
+    Packed in two row-major arrays, one row per quantity (one host->device copy each, rows
+    contiguous for the kernel's chunks); the properties unpack them.
     """
 
     key_origin: jax.Array  # (3,) int32, map voxel key of the sensor origin
     window_block0: jax.Array  # (3,) int32, map block coordinates of the window's corner
-    real: jax.Array  # (P, 7) float64: OctoMap's tMax (3), tDelta (3) at the start, stop_m
-    ints: jax.Array  # (P, 8) int32: end voxel key (3), step -1/0/1 (3), hit label, flags
+    real: jax.Array  # (7, P) float64: OctoMap's tMax (3), tDelta (3) at the start, stop_m
+    ints: jax.Array  # (8, P) int32: end voxel key (3), step -1/0/1 (3), hit label, flags
 
     @property
-    def t_max(self):  # (P, 3) float64, metres along the ray
-        return self.real[:, 0:3]
+    def t_max(self):  # (3, P) float64, metres along the ray
+        return self.real[0:3]
 
     @property
-    def t_delta(self):  # (P, 3) float64
-        return self.real[:, 3:6]
+    def t_delta(self):  # (3, P) float64
+        return self.real[3:6]
 
     @property
     def stop_m(self):  # (P,) float64, traversal limit: the ray's float32 length, or for a ray
         # leaving the map the distance to the map's exit plus half a voxel, if shorter
-        return self.real[:, 6]
+        return self.real[6]
 
     @property
-    def key_end(self):  # (P, 3) int32, map voxel key of each ray's (cut) end, clipped to the map
-        return self.ints[:, 0:3]
+    def key_end(self):  # (3, P) int32, map voxel key of each ray's (cut) end, clipped to the map
+        return self.ints[0:3]
 
     @property
-    def step(self):  # (P, 3) int32
-        return self.ints[:, 3:6]
+    def step(self):  # (3, P) int32
+        return self.ints[3:6]
 
     @property
     def label(self):  # (P,) int32, class of the hit (-1: none)
-        return self.ints[:, 6]
+        return self.ints[6]
 
     @property
     def trace(self):  # (P,) bool, the ray has free voxels to trace (origin voxel != end voxel)
-        return (self.ints[:, 7] & 1) != 0
+        return (self.ints[7] & 1) != 0
 
     @property
     def hit(self):  # (P,) bool, the end voxel is a hit (within max range and inside the map)
-        return (self.ints[:, 7] & 2) != 0
+        return (self.ints[7] & 2) != 0
 
     @property
     def end_inside(self):  # (P,) bool, the (cut) end lies inside the map (else clipped)
-        return (self.ints[:, 7] & 4) != 0
+        return (self.ints[7] & 4) != 0
+
+
+def prepared_rays_shapes(bucket: int) -> list[tuple[tuple[int, ...], Any]]:
+    """(shape, dtype) of each PreparedRays leaf for scans padded to ``bucket`` rays."""
+    return [((3,), np.int32), ((3,), np.int32), ((7, bucket), np.float64), ((8, bucket), np.int32)]
 
 
 def init_state(spec: OctoMapSpec, params: OctoMapParams | None = None) -> OctoMapState:
@@ -337,42 +343,48 @@ def _prepare_scan(spec, params, points_world, origin_world, labels, valid):
     if n > spec.buckets[-1]:
         raise ValueError(f"scan of {n} points exceeds the largest bucket {spec.buckets[-1]}")
     n_masked = int(n - ok.sum())
-    # Column-wise (contiguous) float32 coordinates, as OctoMap's point3d.
-    cols = np.ascontiguousarray(pts.T, dtype=np.float32)
-    finite = np.isfinite(cols).all(0)
+    # Rows of contiguous float32 coordinates (x, y, z), as OctoMap's point3d. Work is done
+    # row-wise: NumPy reductions over a length-3 axis cost more than the arithmetic.
+    p = np.array(pts.T, dtype=np.float32, order="C")
+    finite = np.isfinite(p[0]) & np.isfinite(p[1]) & np.isfinite(p[2])
     n_nonfinite = int((ok & ~finite).sum())
     ok &= finite
-    idx = np.flatnonzero(ok)
-    p = cols[:, idx]  # (3, M) float32
     d = p - o[:, None]  # float32, as OctoMap's (p - origin)
     norm = np.sqrt((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).astype(np.float64))  # no FMA
-    nonzero = norm != 0
-    n_zero = int((~nonzero).sum())
+    zero = ok & (norm == 0)
+    ok &= ~zero
     max_range = float(params.max_range_m)
-    cut = ~((max_range < 0) | (norm <= max_range))
+    cut = ok & (norm > max_range) if max_range >= 0 else np.zeros(n, bool)
     if cut.any():
         # OctoMap: new_end = origin + direction.normalized() * (float) maxrange, in float32.
         c = np.flatnonzero(cut)
-        unit = d[:, c] / norm[c].astype(np.float32)
-        p[:, c] = o[:, None] + unit * np.float32(max_range)
+        p[:, c] = o[:, None] + (d[:, c] / norm[c].astype(np.float32)) * np.float32(max_range)
     # OctoMap's coordToKeyChecked in float64 (before any integer conversion can overflow).
     octo = np.floor((1.0 / np.float64(spec.resolution_m)) * p.astype(np.float64))
-    addressable = np.all((octo >= -OCTOMAP_KEY_OFFSET) & (octo < OCTOMAP_KEY_OFFSET), axis=0)
-    octo[:, ~addressable] = 0
-    key_e = octo.astype(np.int64) - spec.origin_key[:, None]  # (3, M) map keys
-    n_unaddressable = int((nonzero & ~addressable).sum())
-    use = nonzero & addressable
-    nv = np.asarray(spec.n_voxels)[:, None]
-    inside = np.all((key_e >= 0) & (key_e < nv), axis=0)
-    n_outside = int((use & ~inside).sum())
-    n_truncated = int((use & cut).sum())
-    sel = np.flatnonzero(use)
-    m = len(sel)
-    idx, p, key_e, cut, inside = idx[sel], p[:, sel], key_e[:, sel], cut[sel], inside[sel]
-    key_o = _keys_f64(spec, o[None])[0]
-    trace = np.any(key_e != key_o[:, None], axis=0)
-    hit = ~cut & inside
+    within = (octo >= -OCTOMAP_KEY_OFFSET) & (octo < OCTOMAP_KEY_OFFSET)
+    addressable = within[0] & within[1] & within[2]
+    n_unaddressable = int((ok & ~addressable).sum())
+    ok &= addressable
+    octo[:, ~ok] = 0
+    key_e = octo.astype(np.int32) - spec.origin_key.astype(np.int32)[:, None]  # (3, n) map keys
+    nv = np.asarray(spec.n_voxels, np.int32)[:, None]
     key_c = np.clip(key_e, 0, nv - 1)  # the end clipped into the map (the window's extent)
+    is_in = key_c == key_e
+    inside = is_in[0] & is_in[1] & is_in[2]
+    key_o = _keys_f64(spec, o[None])[0].astype(np.int32)
+    dk = np.abs(key_c - key_o[:, None])
+    n_steps = dk[0] + dk[1] + dk[2]  # L1 steps to the (clipped) end voxel
+
+    # Used rays sorted by step count (a stable radix sort on small ints), padding rays first.
+    sel = np.flatnonzero(ok)
+    m = len(sel)
+    steps = n_steps[sel]
+    sel = sel[np.argsort(steps.astype(np.int16 if m and steps.max() < 32767 else np.int32),
+                         kind="stable")]  # fmt: skip
+    p, key_c, inside, cut = p[:, sel], key_c[:, sel], inside[sel], cut[sel]
+    trace = (n_steps[sel] > 0) | ~inside  # OctoMap traces unless origin voxel == end voxel
+    hit = inside & ~cut
+    n_outside, n_truncated = int(m - inside.sum()), int(cut.sum())
 
     bucket = next(b for b in spec.buckets if b >= m)
     # Window of blocks around every voxel the scan can touch (one voxel of slack per side,
@@ -390,22 +402,32 @@ def _prepare_scan(spec, params, points_world, origin_world, labels, valid):
             f"{list(spec.window_blocks)}; set a max_range_m or enlarge window_blocks"
         )
 
-    # OctoMap computeRayKeys set-up (only meaningful where trace).
+    # OctoMap computeRayKeys set-up (only meaningful where trace), written into the rows of
+    # the padded arrays.
+    pad = bucket - m
+    real = _aligned_empty((7, bucket), np.float64)
+    ints = _aligned_empty((8, bucket), np.int32)
+    real[:, :pad] = _DBL_MAX
+    real[6, :pad] = 0.0
+    ints[:, :pad] = 0
+    ints[6, :pad] = -1
+    t_max, t_delta, stop = real[0:3, pad:], real[3:6, pad:], real[6, pad:]
     de = p - o[:, None]  # float32
-    len_sq = de[0] * de[0] + de[1] * de[1] + de[2] * de[2]
-    length = np.sqrt(len_sq.astype(np.float64)).astype(np.float32)  # (float) direction.norm()
+    length = np.sqrt((de[0] * de[0] + de[1] * de[1] + de[2] * de[2]).astype(np.float64))
+    length = length.astype(np.float32)  # (float) direction.norm()
     direction = de / np.where(trace, length, np.float32(1.0))  # float32, Vector3::operator/=
     step = np.sign(direction).astype(np.int32)
     res = np.float64(spec.resolution_m)
     border = (key_o + spec.origin_key + 0.5) * res  # keyToCoord, in double
     half = np.float32(step * res * 0.5).astype(np.float64)  # (float)(step * res * 0.5)
-    dir64 = direction.astype(np.float64)
     o64 = o.astype(np.float64)[:, None]
     moving = step != 0
-    safe_dir = np.where(moving, dir64, 1.0)
-    t_max = np.where(moving, (border[:, None] + half - o64) / safe_dir, _DBL_MAX)
-    t_delta = np.where(moving, res / np.abs(safe_dir), _DBL_MAX)
-    stop = length.astype(np.float64)
+    dir64 = np.where(moving, direction, np.float32(1.0)).astype(np.float64)
+    np.divide(border[:, None] + half - o64, dir64, out=t_max)
+    np.divide(res, np.abs(dir64), out=t_delta)
+    t_max[~moving] = _DBL_MAX
+    t_delta[~moving] = _DBL_MAX
+    stop[:] = length
     if n_outside:
         # Stop half a voxel past the map's exit: every voxel inside is passed as OctoMap
         # passes it, at most one voxel outside (dropped), and the end's own test is kept
@@ -415,29 +437,14 @@ def _prepare_scan(spec, params, points_world, origin_world, labels, valid):
         hi_m = (spec.origin_key + nv[:, 0]).astype(np.float64)[:, None] * res
         s = step[:, out]
         face = np.where(s > 0, hi_m, lo_m)
-        t_exit = np.where(s != 0, (face - o64) / safe_dir[:, out], np.inf).min(0)
+        t_exit = np.where(s != 0, (face - o64) / dir64[:, out], np.inf).min(0)
         stop[out] = np.minimum(stop[out], t_exit + 0.5 * res)
-    n_steps = np.where(trace, np.abs(key_c - key_o[:, None]).sum(0), -1)
-
-    # Stable radix sort on small ints; padding rays (no trace, no hit) go first.
-    order = np.argsort(
-        n_steps.astype(np.int16 if n_steps.max(initial=0) < 32767 else np.int32), kind="stable"
-    )
-    pad = bucket - m
-    real = _aligned_empty((bucket, 7), np.float64)
-    ints = _aligned_empty((bucket, 8), np.int32)
-    real[:pad] = (_DBL_MAX,) * 6 + (0.0,)
-    ints[:pad] = (0, 0, 0, 0, 0, 0, -1, 0)
-    r, i = real[pad:], ints[pad:]
-    r[:, 0:3] = t_max[:, order].T
-    r[:, 3:6] = t_delta[:, order].T
-    r[:, 6] = stop[order]
-    i[:, 0:3] = key_c[:, order].T
-    i[:, 3:6] = step[:, order].T
-    i[:, 6] = lab[idx[order]]
-    i[:, 7] = (trace | (hit << 1) | (inside << 2))[order]
+    ints[0:3, pad:] = key_c
+    ints[3:6, pad:] = step
+    ints[6, pad:] = lab[sel]
+    ints[7, pad:] = trace | (hit << 1) | (inside << 2)
     rays = PreparedRays(
-        key_origin=key_o.astype(np.int32),
+        key_origin=key_o,
         window_block0=b_lo.astype(np.int32),
         real=real,
         ints=ints,
@@ -447,7 +454,7 @@ def _prepare_scan(spec, params, points_world, origin_world, labels, valid):
         n_used=m,
         n_masked=n_masked,
         n_nonfinite=n_nonfinite,
-        n_zero_length=n_zero,
+        n_zero_length=int(zero.sum()),
         n_outside=n_outside,
         n_truncated=n_truncated,
         bucket=bucket,
@@ -488,25 +495,25 @@ def trace_window(spec: OctoMapSpec, rays: PreparedRays) -> tuple[jax.Array, jax.
     strides = jnp.asarray([py * pz, pz, 1], jnp.int32)
     base = rays.window_block0 * BLOCK - jnp.asarray([1, 1, BLOCK], jnp.int32)
 
-    def lin(key):
-        r = key - base
-        return r[..., 0] * strides[0] + r[..., 1] * strides[1] + r[..., 2]
+    def lin(key):  # (3, ...) map keys -> (...) window offsets
+        r = key - base.reshape((3,) + (1,) * (key.ndim - 1))
+        return r[0] * strides[0] + r[1] * strides[1] + r[2]
 
     w_end = jnp.where(rays.end_inside, lin(rays.key_end), -1)  # -1: never reached (clipped)
-    w_step = rays.step * strides  # (P, 3) int32 index step per axis
+    w_step = rays.step * strides[:, None]  # (3, P) int32 index step per axis
     c = spec.chunk_rays
-    n_chunks = rays.real.shape[0] // c
-    bound = jnp.where(rays.trace, jnp.abs(rays.key_end - rays.key_origin).sum(1) + 3, 0)
+    n_chunks = rays.real.shape[1] // c
+    dk = jnp.abs(rays.key_end - rays.key_origin[:, None])
+    bound = jnp.where(rays.trace, dk[0] + dk[1] + dk[2] + 3, 0)
     trips = bound.reshape(n_chunks, c).max(1)
     one = jnp.uint8(1)
     axes = jnp.arange(3)[:, None]
 
     def chunk(i, carry):
         win, unfinished = carry
-        real = lax.dynamic_slice_in_dim(rays.real, i * c, c)
-        t, dt, stop = real[:, 0:3].T, real[:, 3:6].T, real[:, 6]  # (3, c), (3, c), (c,)
-        s = lax.dynamic_slice_in_dim(w_step, i * c, c)
-        s0, s1, s2 = s[:, 0], s[:, 1], s[:, 2]
+        real = lax.dynamic_slice_in_dim(rays.real, i * c, c, axis=1)
+        t, dt, stop = real[0:3], real[3:6], real[6]  # (3, c), (3, c), (c,)
+        s0, s1, s2 = lax.dynamic_slice_in_dim(w_step, i * c, c, axis=1)
         end = lax.dynamic_slice_in_dim(w_end, i * c, c)
         active = lax.dynamic_slice_in_dim(rays.trace, i * c, c)
         w = jnp.broadcast_to(lin(rays.key_origin), (c,))

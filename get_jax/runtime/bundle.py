@@ -325,12 +325,7 @@ def _kernel_exports(maps: Any, evaluator: ev.Evaluator, pano_spec: pano.Panorama
             new_state, aux = om.insert_rays_kernel(ospec, params, state, rays)
             return (*jax.tree.leaves(new_state), *(aux[a] for a in OCTOMAP_AUX))
 
-        r_sds = [
-            _sds((3,), jnp.int32),
-            _sds((3,), jnp.int32),
-            _sds((b, 7), jnp.float64),
-            _sds((b, 8), jnp.int32),
-        ]
+        r_sds = [_sds(shape, dtype) for shape, dtype in om.prepared_rays_shapes(b)]
         out.append(
             _KernelExport(
                 "octomap_insert", b, insert, [*o_sds, *s_sds, *r_sds], True,
