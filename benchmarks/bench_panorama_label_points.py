@@ -1,9 +1,10 @@
 """panorama_label_points: label 20,000 LiDAR points against a 2048 x 1024 semantic mask.
 
-Bar: <= 2 ms median (the paper's Table 3 reports 6.87 ms for "semantic match" on a Jetson Orin
-NX; that figure is in ``details``). There is no library peer, so the same-run reference is a
-straightforward NumPy implementation of the same projection (float32, vectorised); the ratio is
-ours / NumPy. Labels of both are compared (agreement fraction in ``details``).
+Bar: <= 1.5 ms median (issue 22; the paper's Table 3 reports 6.87 ms for "semantic match" on a
+Jetson Orin NX; that figure is in ``details``). There is no library peer, so the same-run
+reference is a straightforward NumPy implementation of the same projection (float32,
+vectorised); the ratio is ours / NumPy. Labels of both are compared (agreement fraction in
+``details``).
 """
 
 from __future__ import annotations
@@ -80,8 +81,8 @@ def main() -> None:
         "NumPy float32 implementation of the same projection (same run); "
         "paper Table 3 semantic match: 6.87 ms",
         ref,
-        bar="<= 2 ms median",
-        passed=ours_med <= 2.0,
+        bar="<= 1.5 ms median (issue 22)",
+        passed=ours_med <= 1.5,
         n_points=N_POINTS,
         mask_shape=[H, W],
         paper_semantic_match_ms=PAPER_MS,

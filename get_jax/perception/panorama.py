@@ -50,6 +50,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax import lax
 
 from get_jax.geometry import make_transform, pose_to_transform, rpy_to_rotation3, wrap_angle
 from get_jax.pytree import pytree_dataclass, spec_dataclass
@@ -472,15 +473,31 @@ def label_points_kernel(
     valid = None if valid is None else jnp.asarray(valid)
     _check_mask(spec, mask)
     _check_points(points_world, valid)
-    u, v, range_m, ok = world_to_pixel(spec, T_world_camera, points_world)
+    # world_to_pixel's arithmetic on (P,) coordinate arrays (no (P, 3) intermediates: XLA's CPU
+    # reductions over a length-3 axis are slow), bit-identical labels.
+    T = jnp.asarray(T_world_camera, jnp.float32)
+    d = _as_float(points_world) - T[:3, 3]
+    x, y, z = (d[:, 0] * T[0, k] + d[:, 1] * T[1, k] + d[:, 2] * T[2, k] for k in range(3))
+    range_m = jnp.sqrt(jnp.sum(jnp.stack([x * x, y * y, z * z]), axis=0))
+    ok = jnp.isfinite(x) & jnp.isfinite(y) & jnp.isfinite(z) & (range_m > 0.0)
+    x, y, z = jnp.where(ok, x, 1.0), jnp.where(ok, y, 0.0), jnp.where(ok, z, 0.0)
+    u, v = ray_to_pixel(spec, jnp.stack([x, y, z], axis=-1))
     el = (PI * 0.5) - v * (PI / spec.height_px)
     ok = ok & (range_m >= params.min_range_m) & (range_m <= params.max_range_m)
     ok = ok & (el >= params.min_elevation_rad) & (el <= params.max_elevation_rad)
     if valid is not None:
         ok = ok & valid.astype(bool)
     col, row = pixel_indices(spec, u, v)
-    labels = mask[row, col].astype(jnp.int32)
-    return jnp.where(ok, labels, -1)
+    n_px = spec.width_px * spec.height_px
+    flat = jnp.where(ok, row * spec.width_px + col, n_px)  # n_px: unknown (-1)
+
+    def read(flat):
+        return mask.reshape(-1).at[flat].get(mode="fill", fill_value=-1).astype(jnp.int32)
+
+    # A non-finite pose labels nothing. The cond is also a fusion boundary: fused into the
+    # gather, the projection ran as a scalar loop, 2.5x slower (0.9 -> 0.35 ms for 20k points).
+    pose_ok = jnp.all(jnp.isfinite(T))
+    return lax.cond(pose_ok, read, lambda f: jnp.full(f.shape, -1, jnp.int32), flat)
 
 
 def segment_obstacle_distance_kernel(
