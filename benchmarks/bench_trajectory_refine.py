@@ -8,7 +8,17 @@ reference: the same kernel with ``linesearch="zoom"`` (``optax.lbfgs`` and its z
 search). Also reported: the final cost of scipy's L-BFGS-B (40 iterations) on the
 same cost, as a check of optimisation quality, and both medians again in a child process pinned
 to one core (``details.pinned_one_core``). Bar: ≤ 2 ms median with the default threads (the
-paper reports 8.64 ms per refinement on a Jetson Orin NX).
+paper reports 8.64 ms per refinement on a Jetson Orin NX), and every case valid or one where no
+valid trajectory exists, with the reason in ``cases[i].no_valid_trajectory``.
+
+Why a case can have no valid trajectory: ``valid`` includes keeping the safety distance (1 m),
+and the scenes do not guarantee room for it (the goal area is cleared for only 0.6 m, the A*
+path is planned with the robot radius, 0.4 m). Each case reports the ESDF clearance of the
+start and of the local goal, and the best clearance of any route between them through the
+grid (the largest c with both in one 8-connected component of cells with distance >= c), once
+within 2 m of the A* path (its passage: the refinement is local and keeps to it) and once over
+the whole window. A goal or start inside the safety distance, or a passage whose clearance is
+below it, admits no valid trajectory for this path.
 """
 
 from __future__ import annotations
@@ -23,7 +33,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
-from scipy import optimize
+from scipy import ndimage, optimize
 
 from benchmarks.common import median, setup, time_ms, write_result
 from get_jax.mapping import esdf as E
@@ -33,6 +43,59 @@ from get_jax.planning.astar import astar, inflate_obstacles
 RES = 0.1
 SIZE = (400, 400)
 PAPER_MS = 8.64
+PASSAGE_M = 2.0  # cells within this distance of the A* path make up its passage
+
+
+def best_clearance(distance: np.ndarray, a: np.ndarray, b: np.ndarray, allowed=None) -> float:
+    """Largest c such that cells a and b lie in one 8-connected component of the cells with
+    ``distance >= c`` (and ``allowed``): the clearance of the best grid route between them."""
+    d = np.where(allowed, distance, -np.inf) if allowed is not None else distance
+    eight = np.ones((3, 3), bool)
+
+    def joined(c: float) -> bool:
+        lab, _ = ndimage.label(d >= c, structure=eight)
+        return bool(lab[tuple(a)]) and lab[tuple(a)] == lab[tuple(b)]
+
+    hi = float(min(d[tuple(a)], d[tuple(b)]))
+    if not np.isfinite(hi) or joined(hi):
+        return hi
+    lo = float(np.min(distance)) - 1.0  # every allowed cell qualifies
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if joined(mid) else (lo, mid)
+    return lo
+
+
+def why_no_valid(params, status: int, d_start: float, start_slope: float, d_goal: float,
+                 passage: float, anywhere: float) -> str | None:  # fmt: skip
+    """The reason no valid trajectory exists for this case, or None if one may exist.
+
+    ``start_slope``: d(ESDF)/ds along the fixed start velocity (m/m)."""
+    if status & ~T.UNSAFE:  # only a missed safety distance can be explained by the map
+        return None
+    d_safe = float(params.safety_distance_m)
+    inside = f"m from an obstacle, inside the {d_safe} m safety distance"
+    if d_goal < d_safe:
+        return f"the local goal lies {d_goal:.2f} {inside}"
+    if d_start < d_safe:
+        return f"the start lies {d_start:.2f} {inside}"
+    if d_start - d_safe < 1e-5 and start_slope < 0:
+        return (
+            f"the start lies at the safety distance ({d_start:.3f} m) and its fixed start "
+            f"velocity heads closer (clearance slope {start_slope:.2f} m/m): p(t) enters it at once"
+        )
+    if passage < d_safe:
+        why = (
+            f"the A* path's passage has at most {passage:.2f} m clearance (< {d_safe} m safety "
+            f"distance) between start and local goal"
+        )
+        if anywhere >= d_safe:
+            why += (
+                f"; a route with {anywhere:.2f} m exists elsewhere, which the refinement "
+                "(local, around its initial path) does not take"
+            )
+        return why
+    return None
 
 
 def scene(seed: int):
@@ -97,11 +160,32 @@ def measure() -> tuple[list[float], list[float], list[dict]]:
         )  # fmt: skip
         ours += t_ours
         ref += t_ref
+        grid = np.asarray(win.distance_m)
+        origin = np.asarray(win.origin_xy_m, np.float64)
+        cell = lambda xy, origin=origin: np.floor((np.asarray(xy) - origin) / RES).astype(int)  # noqa: E731
+        c_start, c_goal = cell(path[0]), cell(goal)
+        d_start, d_goal = float(grid[tuple(c_start)]), float(grid[tuple(c_goal)])
+        on_path = np.zeros(SIZE, bool)
+        on_path[tuple(a.path_cells.T)] = True
+        passage_cells = ndimage.distance_transform_edt(~on_path) * RES <= PASSAGE_M
+        passage = best_clearance(grid, c_start, c_goal, passage_cells)
+        anywhere = best_clearance(grid, c_start, c_goal)
+        v0 = (q0[2] - q0[0]) / (2 * dt)  # the fixed start velocity p'(0)
+        start = jnp.asarray(path[:1], jnp.float32)
+        grad = np.asarray(E.esdf_distance_and_gradient(es, win, start)[1][0])
+        slope = float(grad @ v0 / max(np.linalg.norm(v0), 1e-12))
+        why = None
+        if not bool(r.valid):
+            why = why_no_valid(params, int(r.status), d_start, slope, d_goal, passage, anywhere)
         cases.append(
             dict(seed=seed - 1, ours_ms=median(t_ours), shell_ms=median(t_shell),
                  ref_ms=median(t_ref), valid=bool(r.valid),
                  collision_free=not bool(int(r.status) & (T.COLLISION | T.START_IN_OBSTACLE)),
                  problems=T.status_text(int(r.status)),
+                 no_valid_trajectory=why,
+                 explained=bool(r.valid) or why is not None,
+                 start_clearance_m=d_start, start_clearance_slope=slope, goal_clearance_m=d_goal,
+                 passage_clearance_m=passage, best_clearance_m=anywhere,
                  cost_initial=float(r.cost_initial), cost_final=float(r.cost_final),
                  optax_zoom_cost_final=zoom_cost, scipy_lbfgsb_cost_final=float(sr.fun),
                  min_distance_m=float(r.min_distance_m), time_scale=float(r.time_scale))
@@ -130,13 +214,18 @@ def main() -> None:
     ours, ref, cases = measure()
     pinned = pinned_medians()
     ours_med = median(ours)
+    explained = all(c["explained"] for c in cases)
     write_result(
         "trajectory_refine",
         ours,
         "the same refine kernel with optax.lbfgs's zoom line search (linesearch='zoom')",
         ref,
-        bar="<= 2 ms median (paper: 8.64 ms on a Jetson Orin NX)",
-        passed=bool(ours_med <= 2.0),
+        bar="<= 2 ms median (paper: 8.64 ms on a Jetson Orin NX); every case valid or "
+        "shown to have no valid trajectory",
+        passed=bool(ours_med <= 2.0 and explained),
+        n_valid=sum(c["valid"] for c in cases),
+        n_without_valid_trajectory=sum(c["no_valid_trajectory"] is not None for c in cases),
+        all_cases_valid_or_explained=explained,
         paper_ms=PAPER_MS,
         ratio_to_paper=ours_med / PAPER_MS,
         n_control=T.TrajectorySpec().n_control,

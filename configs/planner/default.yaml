@@ -37,6 +37,7 @@ trajectory:
     w_feasible: 50.0
     w_endpoint: 20.0
     safety_distance_m: 1.0
+    safety_margin_m: 0.1  # hinge acts below d_safe + margin (without: curves ended just inside d_safe)
     collision_distance_m: 0.4  # robot radius
     v_max_mps: 1.0
     a_max_mps2: 1.0

@@ -325,7 +325,14 @@ def needs_rebuild(
 # Queries
 
 
-def _interp_one(spec: EsdfSpec, window: EsdfWindow, point: jax.Array) -> jax.Array:
+# XLA on the CPU splits a gather fusion whose operands exceed 512 KiB in all over two threads,
+# however few values it reads; in a loop of small steps (trajectory refinement) the hand-offs
+# cost more than the gathers. ``distance_strips`` cuts the grid into strips of at most 448 KiB
+# (room for the fusion's other operands).
+_GATHER_SPLIT_BYTES = 448 * 1024
+
+
+def _interp_one(spec: EsdfSpec, window: EsdfWindow, point: jax.Array, strips=None) -> jax.Array:
     """Bi/trilinear distance at one point ((2,) or (3,) world, m)."""
     nd = spec.ndim
     res = jnp.float32(spec.resolution_m)
@@ -339,26 +346,53 @@ def _interp_one(spec: EsdfSpec, window: EsdfWindow, point: jax.Array) -> jax.Arr
     i0 = jnp.clip(jnp.floor(u), 0.0, size - 2.0)
     t = u - i0
     i0 = i0.astype(jnp.int32)
+    # One 2^nd patch per point (under vmap: a single gather, not one per corner).
+    if strips is None:
+        patch = lax.dynamic_slice(window.distance_m, tuple(i0[a] for a in range(nd)), (2,) * nd)
+    else:
+        step = strips[0].shape[0] - 1  # strip k holds rows [k * step, k * step + step + 1)
+        k_of = jnp.minimum(i0[0] // step, len(strips) - 1)
+        patch = None
+        for k, strip in enumerate(strips):
+            start = (jnp.clip(i0[0] - k * step, 0, strip.shape[0] - 2),) + tuple(i0[1:])
+            pk = lax.dynamic_slice(strip, start, (2,) * nd)
+            patch = pk if patch is None else jnp.where(k_of == k, pk, patch)
     value = jnp.zeros((), jnp.float32)
     for corner in range(2**nd):
         bits = [(corner >> a) & 1 for a in range(nd)]
         w = jnp.prod(jnp.stack([t[a] if b else 1.0 - t[a] for a, b in enumerate(bits)]))
-        idx = tuple(i0[a] + b for a, b in enumerate(bits))
-        value = value + w * window.distance_m[idx]
+        value = value + w * patch[tuple(bits)]
     return jnp.where(inside, value, window.outside_distance_m)
 
 
-def esdf_distance(spec: EsdfSpec, window: EsdfWindow, points_m: jax.Array) -> jax.Array:
+def distance_strips(spec: EsdfSpec, window: EsdfWindow) -> tuple[jax.Array, ...]:
+    """The window's distance grid cut along x into strips of at most 448 KiB that overlap by
+    one row, for ``esdf_distance(..., strips=...)`` (same values; see ``_GATHER_SPLIT_BYTES``).
+    Cut them once, outside a loop of lookups."""
+    d = window.distance_m
+    row_bytes = int(np.prod(d.shape[1:])) * d.dtype.itemsize
+    rows = max(3, _GATHER_SPLIT_BYTES // row_bytes)  # rows per strip (step + 1)
+    n = d.shape[0]
+    if rows >= n:
+        return (d,)
+    step = rows - 1
+    return tuple(d[k : min(k + rows, n)] for k in range(0, n - 1, step))
+
+
+def esdf_distance(
+    spec: EsdfSpec, window: EsdfWindow, points_m: jax.Array, strips=None
+) -> jax.Array:
     """(P, 2) (or (P, 3) for a 3-D window) world points, m -> (P,) float32 signed distance, m.
 
     Bilinear (trilinear) between cell centres; in the outer half cell the value is held at the
     border cells' (clamped). Outside the window, at non-finite points or on an invalid window:
     ``window.outside_distance_m``. Differentiable with ``jax.grad`` (zero gradient outside).
+    ``strips``: optional ``distance_strips(spec, window)`` (identical results).
     """
     points_m = jnp.asarray(points_m, jnp.float32)
     if points_m.ndim != 2 or points_m.shape[-1] != spec.ndim:
         raise ValueError(f"points must have shape (P, {spec.ndim}), got {points_m.shape}")
-    return jax.vmap(lambda p: _interp_one(spec, window, p))(points_m)
+    return jax.vmap(lambda p: _interp_one(spec, window, p, strips))(points_m)
 
 
 def esdf_distance_and_gradient(

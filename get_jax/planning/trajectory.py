@@ -16,14 +16,15 @@ Cost (Fast-Planner's terms; ``S`` samples per segment, sums over samples weighte
 approximate time integrals)::
 
     J = w_smooth   · Σ_i |jerk_i|² dt                                          smoothness
-      + w_collision· Σ_s max(0, d_safe - d(p_s))² dt/S                         collision
+      + w_collision· Σ_s max(0, d_safe + margin - d(p_s))² dt/S                collision
       + w_feasible · Σ_s [ max(0, |v_s|² - v_max²)² + max(0, |a_s|² - a_max²)²
                          + max(0, ω_s² - ω_max²)² ] dt/S                      feasibility
       + w_endpoint · |p(T) - goal|²                                            endpoint
 
 ``d`` is the ESDF's signed, bilinear distance (``get_jax.mapping.esdf.esdf_distance``), ``d_safe``
-the safety distance (1 m), ``ω = (v × a) / (|v|² + v_eps²)`` the yaw rate of a robot whose
-heading follows its velocity (regularised near standstill, where a unicycle turns in place).
+the safety distance (1 m), ``margin`` (0.1 m) keeps feasible curves off its edge, and
+``ω = (v × a) / (|v|² + v_eps²)`` is the yaw rate of a robot whose heading follows its
+velocity (regularised near standstill, where a unicycle turns in place).
 The first three control points are fixed: they encode the start position, velocity and zero
 acceleration (``p(0) = Q_1``, ``v(0) = (Q_2 - Q_0) / (2 dt)``).
 
@@ -64,7 +65,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from get_jax.mapping.esdf import EsdfSpec, EsdfWindow, esdf_distance
+from get_jax.mapping.esdf import EsdfSpec, EsdfWindow, distance_strips, esdf_distance
 from get_jax.pytree import pytree_dataclass, spec_dataclass
 
 START_IN_OBSTACLE = 1
@@ -121,6 +122,9 @@ class TrajectoryParams:
     w_feasible: Any = 50.0  # () weight of the v / a / yaw-rate hinges
     w_endpoint: Any = 20.0  # () weight of |p(T) - goal|², 1/m²
     safety_distance_m: Any = 1.0  # () d_safe, m
+    # () the collision hinge acts below d_safe + margin, m: the squared hinge's gradient vanishes
+    # at its knee, so without a margin feasible curves settled a few cm inside d_safe (UNSAFE)
+    safety_margin_m: Any = 0.1
     collision_distance_m: Any = 0.4  # () robot radius: closer is a collision, m
     v_max_mps: Any = 1.0  # () speed limit, m/s
     a_max_mps2: Any = 1.0  # () acceleration limit, m/s²
@@ -194,15 +198,20 @@ def trajectory_cost(
     control_points: jax.Array,
     dt_s: jax.Array,
     goal_xy_m: jax.Array,
+    strips: tuple[jax.Array, ...] | None = None,
 ) -> jax.Array:
-    """() float32: the cost J of the module docstring for (n, 2) control points."""
+    """() float32: the cost J of the module docstring for (n, 2) control points.
+
+    ``strips``: optional ``esdf.distance_strips(esdf_spec, window)``, cut once outside a loop
+    of evaluations (same value)."""
     q = control_points
     jerk = (q[3:] - 3 * q[2:-1] + 3 * q[1:-2] - q[:-3]) / dt_s**3
     smooth = jnp.sum(jerk * jerk) * dt_s
     pos, vel, acc = evaluate(q, dt_s, spec.n_samples)
     w_sample = dt_s / spec.n_samples
-    d = esdf_distance(esdf_spec, window, pos)
-    collision = jnp.sum(_hinge2(params.safety_distance_m - d)) * w_sample
+    d = esdf_distance(esdf_spec, window, pos, strips)
+    d_target = params.safety_distance_m + params.safety_margin_m
+    collision = jnp.sum(_hinge2(d_target - d)) * w_sample
     v2 = jnp.sum(vel * vel, -1)
     a2 = jnp.sum(acc * acc, -1)
     om = _yaw_rate(vel, acc, params.v_eps_mps)
@@ -322,10 +331,11 @@ def refine_kernel(
     dt = jnp.asarray(dt_s, jnp.float32)
     goal = jnp.asarray(goal_xy_m, jnp.float32)
     fixed = q0[:N_FIXED]
+    strips = distance_strips(esdf_spec, window)
 
     def fun(free: jax.Array) -> jax.Array:
         q = jnp.concatenate([fixed, free], 0)
-        return trajectory_cost(spec, params, esdf_spec, window, q, dt, goal)
+        return trajectory_cost(spec, params, esdf_spec, window, q, dt, goal, strips)
 
     x0 = q0[N_FIXED:]
     inputs_finite = jnp.all(jnp.isfinite(q0)) & jnp.isfinite(dt) & jnp.all(jnp.isfinite(goal))
