@@ -6,7 +6,9 @@ The real 88,206-point scan (``../shared/data/octomap_scan.dat.bz2``, sensor at t
 included) made taller (-2..14 m) because the scan reaches 10 m. Reference: pyoctomap's
 ``insertPointCloud`` into a fresh OcTree, same points and parameters, in the same process.
 Also reports whether the result is exact (occupied set, known set, log-odds) and the bytes per
-known voxel beside OctoMap's ``memoryUsage()``.
+known voxel: ours in use (blocks in use + the dense index) and allocated (the whole pool of
+``capacity_blocks``), OctoMap's by its own ``memoryUsage()`` (node bytes) and measured (the
+growth of glibc's heap in use while a fresh tree takes the scan: its nodes as allocated).
 
     .venv/bin/python -m benchmarks.bench_octomap_insert_real_scan
 """
@@ -14,6 +16,8 @@ known voxel beside OctoMap's ``memoryUsage()``.
 from __future__ import annotations
 
 import bz2
+import ctypes
+import gc
 import time
 
 import jax
@@ -48,6 +52,36 @@ def _octomap_tree(params, res):
     t.setClampingThresMin(params.clamp_min)
     t.setClampingThresMax(params.clamp_max)
     return t
+
+
+def _heap_in_use() -> int | None:
+    """Bytes glibc's malloc holds for the process (mallinfo2), None off glibc."""
+
+    class _MallInfo2(ctypes.Structure):
+        _fields_ = [
+            (n, ctypes.c_size_t)
+            for n in ("arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks",
+                      "uordblks", "fordblks", "keepcost")
+        ]  # fmt: skip
+
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        libc.mallinfo2.restype = _MallInfo2
+    except (OSError, AttributeError):
+        return None
+    m = libc.mallinfo2()
+    return int(m.uordblks + m.hblkhd)
+
+
+def _octomap_heap_bytes(params, res, pts, origin, max_range) -> int | None:
+    """Heap growth while a fresh OcTree takes the scan (the tree's nodes as allocated)."""
+    gc.collect()
+    h0 = _heap_in_use()
+    tree = _octomap_tree(params, res)
+    tree.insertPointCloud(pts, origin, max_range)
+    h1 = _heap_in_use()
+    del tree
+    return None if h0 is None or h1 is None else h1 - h0
 
 
 def _octomap_known(tree, spec):
@@ -105,7 +139,11 @@ def _case(pts, max_range):
     occ_diff = len(np.setxor1d(ours_codes[lo > 0], ref_codes[ref_lo > 0]))
     free_diff = len(np.setxor1d(ours_codes[lo <= 0], ref_codes[ref_lo <= 0]))
     n_blocks = spec.capacity_blocks - int(state.n_free)
-    used_bytes = n_blocks * spec.bytes_per_block + int(np.prod(spec.n_blocks)) * 4
+    index_bytes = int(np.prod(spec.n_blocks)) * 4
+    used_bytes = n_blocks * spec.bytes_per_block + index_bytes
+    allocated = sum(int(np.asarray(v).nbytes) for v in vars(state).values())
+    heap = _octomap_heap_bytes(params, spec.resolution_m, pts, origin, max_range)
+    n_known = len(lo)
     return {
         "ours_ms": ours_ms,
         "ref_ms": ref_ms,
@@ -117,10 +155,21 @@ def _case(pts, max_range):
         "known_voxels": int(len(lo)),
         "blocks_touched": int(aux["n_touched_blocks"]),
         "ours_bytes_used": used_bytes,
-        "ours_bytes_per_known_voxel": used_bytes / len(lo),
-        "ours_block_bytes_per_known_voxel": n_blocks * spec.bytes_per_block / len(lo),
+        "ours_bytes_per_known_voxel": used_bytes / n_known,
+        "ours_block_bytes_per_known_voxel": n_blocks * spec.bytes_per_block / n_known,
+        "ours_index_bytes_per_known_voxel": index_bytes / n_known,
+        "ours_bytes_allocated": allocated,
+        "ours_allocated_bytes_per_known_voxel": allocated / n_known,
         "octomap_memory_usage_bytes": int(tree.memoryUsage()),
         "octomap_bytes_per_known_voxel": tree.memoryUsage() / len(ref_lo),
+        "octomap_heap_bytes": heap,
+        "octomap_heap_bytes_per_known_voxel": None if heap is None else heap / len(ref_lo),
+        "bytes_per_known_voxel_vs_octomap_memory_usage": used_bytes
+        / n_known
+        / (tree.memoryUsage() / len(ref_lo)),
+        "bytes_per_known_voxel_vs_octomap_heap": None
+        if heap is None
+        else used_bytes / n_known / (heap / len(ref_lo)),
         "n_classes": spec.n_classes,
     }
 
@@ -130,7 +179,7 @@ def main() -> None:
     pts = np.loadtxt(bz2.open(SHARED_DATA / "octomap_scan.dat.bz2"))
     unlimited = _case(pts, -1.0)
     ten = _case(pts, 10.0)
-    bar = 0.2
+    bar = 0.15
     write_result(
         "octomap_insert_real_scan",
         unlimited["ours_ms"],
@@ -139,6 +188,13 @@ def main() -> None:
         bar=f"ratio <= {bar} at 0.1 m, unlimited range, exact result",
         passed=bool(unlimited["ratio"] <= bar and unlimited["exact_log_odds"]),
         n_points=len(pts),
+        memory_bar="bytes per known voxel in use <= 2x OctoMap's (issue 22; unlimited range)",
+        memory_within_2x_of_octomap_memory_usage=bool(
+            unlimited["bytes_per_known_voxel_vs_octomap_memory_usage"] <= 2.0
+        ),
+        memory_within_2x_of_octomap_heap=None
+        if unlimited["bytes_per_known_voxel_vs_octomap_heap"] is None
+        else bool(unlimited["bytes_per_known_voxel_vs_octomap_heap"] <= 2.0),
         resolution_m=0.1,
         map="campus 320 x 210 m at 0.1 m (z -2..14 m), sparse blocks, K=10",
         runs=RUNS,
