@@ -7,6 +7,8 @@ classes. Map: ``configs/octomap/campus.yaml`` (0.1 m, K = 10, max range 30 m). R
 pyoctomap fed the same scans (same sensor model and max range). Reports the state's total bytes
 (bar: <= 2 GB), the bytes of the blocks in use, known voxels, bytes per known voxel beside
 OctoMap's ``memoryUsage()`` per known voxel, and per-scan insert times (ratio ours / OctoMap).
+Rays leaving the map are clipped at its border (their free space inside is integrated, as
+OctoMap's edgeless tree does); OctoMap's known voxels are counted in all and inside the map.
 
     .venv/bin/python -m benchmarks.bench_octomap_memory_campus_drive
 """
@@ -79,7 +81,7 @@ def main() -> None:
 
     m = om.SemanticOctoMap(spec, params)
     tree = _octomap_tree(params, spec.resolution_m)
-    ours_ms, ref_ms, n_points, dropped = [], [], 0, 0
+    ours_ms, ref_ms, n_points, clipped, dropped = [], [], 0, 0, 0
     sim_s = 0.0
     for k, pose in enumerate(poses):
         t0 = time.perf_counter()
@@ -95,7 +97,8 @@ def main() -> None:
         tree.insertPointCloud(pts.astype(np.float64), o, params.max_range_m)
         ref_ms.append((time.perf_counter() - t0) * 1e3)
         n_points += len(pts)
-        dropped += info.n_outside
+        clipped += info.n_outside
+        dropped += info.n_points - info.n_used
         if k % 50 == 0 or k == len(poses) - 1:
             print(
                 f"scan {k + 1}/{len(poses)}: {len(pts)} points, ours {ours_ms[-1]:.0f} ms, "
@@ -108,10 +111,16 @@ def main() -> None:
     state_bytes = sum(int(np.asarray(v).nbytes) for v in vars(m.state).values())
     used_bytes = n_blocks * spec.bytes_per_block + int(np.prod(spec.n_blocks)) * 4
     t0 = time.perf_counter()
-    ref_known = 0
-    res3 = spec.resolution_m**3
+    ref_known, ref_known_inside = 0, 0
+    res = spec.resolution_m
+    lo_key = spec.origin_key
+    hi_key = lo_key + np.asarray(spec.n_voxels)
     for leaf in tree.begin_leafs():
-        ref_known += round(leaf.getSize() ** 3 / res3)
+        n = round(leaf.getSize() / res)
+        ref_known += n**3
+        k0 = np.round((np.asarray(leaf.getCoordinate()) - leaf.getSize() / 2) / res).astype(int)
+        span = np.minimum(k0 + n, hi_key) - np.maximum(k0, lo_key)
+        ref_known_inside += int(np.prod(np.maximum(span, 0)))
     count_s = time.perf_counter() - t0
     ref_mem = int(tree.memoryUsage())
     passed = bool(state_bytes <= BAR_BYTES and int(m.state.error) == 0)
@@ -126,7 +135,8 @@ def main() -> None:
         drive_m=driven_m,
         n_scans=len(poses),
         n_points=n_points,
-        points_outside_map_dropped=dropped,
+        rays_clipped_at_map_border=clipped,
+        points_dropped=dropped,
         resolution_m=spec.resolution_m,
         extent_m=list(spec.extent_m),
         n_classes=spec.n_classes,
@@ -140,6 +150,7 @@ def main() -> None:
         ours_bytes_per_known_voxel_total=state_bytes / max(known, 1),
         octomap_memory_usage_bytes=ref_mem,
         octomap_known_voxels=ref_known,
+        octomap_known_voxels_inside_map=ref_known_inside,
         octomap_bytes_per_known_voxel=ref_mem / max(ref_known, 1),
         octomap_leaf_nodes=int(tree.getNumLeafNodes()),
         octomap_leaf_count_s=count_s,

@@ -4,7 +4,7 @@
 spec:
   resolution_m: 0.1
   origin_m: [0.0, 0.0, -1.6]  # the sim campus world spans [0, 320] x [0, 210] m
-  extent_m: [320.0, 210.0, 9.6]  # z -1.6..8 m; returns above 8 m are dropped with their ray
+  extent_m: [320.0, 210.0, 9.6]  # z -1.6..8 m; rays leaving it are clipped at its border
   n_classes: 10  # configs/scene/campus.yaml class_names
   capacity_blocks: 256000
   window_blocks: [56, 56, 12]  # covers a scan cut at max_range_m = 20 m around the sensor
