@@ -30,7 +30,9 @@ def test_first_episode_finds_the_target(two_episodes):
     assert 0 < r0["spl"] <= 1
     assert r0["path_length_m"] >= r0["shortest_path_m"] * 0.99
     assert r0["decisions"] > 5 and r0["time_s"] <= 300.0
-    assert sum(r0["time_per_mode_s"].values()) == pytest.approx(r0["time_s"], rel=1e-6)
+    # the runner rounds each mode's time to 1 ms
+    modes = r0["time_per_mode_s"]
+    assert sum(modes.values()) == pytest.approx(r0["time_s"], abs=5e-4 * len(modes) + 1e-9)
     assert isinstance(r0["collisions"], int)
     assert r0["collisions_static"] + r0["collisions_moving"] == r0["collisions"]
     assert r0["explored_history"] and all(0 <= f <= 1 for _, f in r0["explored_history"])
