@@ -32,6 +32,8 @@ SEARCH = {  # experiment -> (primary config, module)
     "module_timing": ("config", "experiments.search"),
     "ablation_weights": ("config", "experiments.search"),
     "gmm_fading": ("config", "experiments.search"),
+    "proposer_ladder": ("config", "experiments.search"),
+    "ablation_additions": ("config", "experiments.search"),
     "dout_vs_dot": ("dout_learning", "experiments.dout_learning"),
     "proposer_learning": ("dout_learning", "experiments.dout_learning"),
 }
@@ -100,6 +102,26 @@ def test_ablation_and_fading_compose() -> None:
     assert cfg.run.change_task and cfg.run.episodes >= 4 and cfg.method.name == "get"
 
 
+def test_ladder_and_additions_compose() -> None:
+    cfg = _compose("proposer_ladder")
+    rungs = ["random", "heading", "simulated", "oracle"]
+    assert _sweep(cfg) == {"proposer": rungs, "scene": ["campus", "buildings"]}
+    for rung in rungs:  # every rung is a proposer profile
+        assert (CONFIGS / "proposer" / f"{rung}.yaml").is_file()
+    assert cfg.method.name == "get" and list(cfg.run.seeds) == list(range(30))
+    cfg = _compose("ablation_additions")
+    toggles = _sweep(cfg)["+ablate"]
+    assert toggles[0] == "none" and len(set(toggles)) == len(toggles)
+    assert {p.stem for p in (CONFIGS / "ablate").glob("*.yaml")} == set(toggles)
+    for toggle in toggles:  # each toggle composes and changes GET's config (none: nothing)
+        with initialize_config_dir(str(CONFIGS), version_base="1.3"):
+            base = compose("config", overrides=["method=get"])
+            changed = compose("config", overrides=["method=get", f"+ablate={toggle}"])
+        differs = OmegaConf.to_container(base) != OmegaConf.to_container(changed)
+        assert differs is (toggle != "none"), toggle
+    assert list(cfg.run.seeds) == list(range(30))
+
+
 def test_dout_experiments_compose_against_dout_learning() -> None:
     cfg = _compose("dout_vs_dot")
     assert cfg.dot is True and list(cfg.variants) == ["learning_on"]
@@ -133,6 +155,9 @@ TINY = {  # experiment -> overrides giving 2 sweep points
                          "evaluator.w_revisit=3.0", "evaluator.w_turn=1.5",
                          "run.time_budget_s=8"],
     "gmm_fading": ["run.episodes=2", "run.time_budget_s=8"],
+    "proposer_ladder": ["proposer=heading,oracle", "scene=small", "run.oracle_tau=true",
+                        "run.time_budget_s=8"],
+    "ablation_additions": ["+ablate=none,commit", "scene=small", "run.time_budget_s=8"],
     "dout_vs_dot": ["sequence.num_tasks=2", "sequence.decisions_per_task=2"],
     "proposer_learning": ["sequence.num_tasks=2", "sequence.decisions_per_task=2",
                           "proposer.score_noise=0.05,0.3", "proposer.learning_rate=1.0"],
@@ -234,6 +259,24 @@ def test_tiny_gmm_fading(tmp_path: Path) -> None:
         recs = _episodes(job)
         assert [r["episode"] for r in recs] == [0, 1] and all(r["change_task"] for r in recs)
     assert fades == {0.0, 0.3}
+
+
+def test_tiny_proposer_ladder(tmp_path: Path) -> None:
+    rungs = set()
+    for job in _tiny(tmp_path, "proposer_ladder"):
+        rungs.add(dict(o.split("=", 1) for o in _overrides(job))["proposer"])
+        dec = [json.loads(x) for x in (job / "decisions_0_0.jsonl").read_text().splitlines()]
+        douts = [d for d in dec if "dout" in d]
+        assert douts and all(-1.0 <= d["oracle"]["tau_ranked"] <= 1.0 for d in douts)
+    assert rungs == {"heading", "oracle"}
+
+
+def test_tiny_ablation_additions(tmp_path: Path) -> None:
+    toggles = set()
+    for job in _tiny(tmp_path, "ablation_additions"):
+        toggles.add(dict(o.split("=", 1) for o in _overrides(job))["+ablate"])
+        assert _episodes(job)[0]["method"] == "get"
+    assert toggles == {"none", "commit"}
 
 
 def test_tiny_dout_vs_dot(tmp_path: Path) -> None:
