@@ -4,12 +4,13 @@ Scenes: 5 random 40 m × 40 m windows (0.1 m) with blocky obstacles; the initial
 path on the map inflated by 0.4 m from the window centre to a local target ~8 m away (the
 horizon is 27 × 0.3 m). Ours: ``get_jax.planning.trajectory.refine`` (40 L-BFGS iterations
 with the backtracking line search, time re-allocation and validation, in one jit). Same-run
-reference: the same kernel with ``linesearch="zoom"`` (``optax.lbfgs`` and its zoom line
-search). Also reported: the final cost of scipy's L-BFGS-B (40 iterations) on the
-same cost, as a check of optimisation quality, and both medians again in a child process pinned
-to one core (``details.pinned_one_core``). Bar: ≤ 2 ms median with the default threads (the
-paper reports 8.64 ms per refinement on a Jetson Orin NX), and every case valid or one where no
-valid trajectory exists, with the reason in ``cases[i].no_valid_trajectory``.
+reference: ``optax.lbfgs`` with its zoom (strong Wolfe) line search, 40 iterations on the same
+cost in one jit (the optimisation only: no time re-allocation or validation). Also reported:
+the final cost of scipy's L-BFGS-B (40 iterations) on the same cost, as a check of optimisation
+quality, and both medians again in a child process pinned to one core
+(``details.pinned_one_core``). Bar: ≤ 2 ms median with the default threads (the paper reports
+8.64 ms per refinement on a Jetson Orin NX), and every case valid or one where no valid
+trajectory exists, with the reason in ``cases[i].no_valid_trajectory``.
 
 Why a case can have no valid trajectory: ``valid`` includes keeping the safety distance (1 m),
 and the scenes do not guarantee room for it (the goal area is cleared for only 0.6 m, the A*
@@ -23,7 +24,6 @@ below it, admits no valid trajectory for this path.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import subprocess
@@ -33,6 +33,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 from scipy import ndimage, optimize
 
 from benchmarks.common import median, setup, time_ms, write_result
@@ -137,16 +138,16 @@ def measure() -> tuple[list[float], list[float], list[dict]]:
         r = jax.device_get(T.refine(*args))
         t_shell = time_ms(lambda path=path, win=win: refiner.refine(path, win), runs=7, block=False)
 
-        zspec = dataclasses.replace(spec, linesearch="zoom")
-        zargs = (zspec, *args[1:])
-        t_ref = time_ms(lambda zargs=zargs: T.refine(*zargs), runs=15, warmup=2)
-        zoom_cost = float(T.refine(*zargs).cost_final)
         fixed = jnp.asarray(q0[: T.N_FIXED], jnp.float32)
         x0 = jnp.asarray(q0[T.N_FIXED :], jnp.float32)
 
         def cost(x, win=win, fixed=fixed, dt=dt, goal=goal):
             q = jnp.concatenate([fixed, x.reshape(-1, 2)], 0)
             return T.trajectory_cost(spec, params, es, win, q, dt, goal)
+
+        zoom = optax_zoom(spec, cost)
+        t_ref = time_ms(lambda zoom=zoom, x0=x0: zoom(x0), runs=15, warmup=2)
+        zoom_cost = float(zoom(x0)[1])
 
         vg = jax.jit(jax.value_and_grad(lambda x, cost=cost: cost(x)))
 
@@ -193,6 +194,34 @@ def measure() -> tuple[list[float], list[float], list[dict]]:
     return ours, ref, cases
 
 
+def optax_zoom(spec: T.TrajectorySpec, cost):
+    """The reference optimiser: jitted ``x0 -> (x, cost(x))`` by ``optax.lbfgs`` with its zoom
+    line search (same memory, iterations and line-search cap as ours); non-finite steps are
+    rejected as ours are."""
+    opt = optax.lbfgs(
+        memory_size=spec.memory_size,
+        linesearch=optax.scale_by_zoom_linesearch(max_linesearch_steps=spec.linesearch_steps),
+    )
+    value_and_grad = optax.value_and_grad_from_state(cost)
+
+    def step(_, carry):
+        x, state = carry
+        value, grad = value_and_grad(x, state=state)
+        grad = jnp.where(jnp.isfinite(grad), grad, 0.0)
+        updates, new_state = opt.update(grad, state, x, value=value, grad=grad, value_fn=cost)
+        new_x = optax.apply_updates(x, updates)
+        ok = jnp.all(jnp.isfinite(new_x))
+        state = jax.tree.map(lambda a, b: jnp.where(ok, a, b), new_state, state)
+        return jnp.where(ok, new_x, x), state
+
+    @jax.jit
+    def run(x0):
+        x, _ = jax.lax.fori_loop(0, spec.n_iterations, step, (x0, opt.init(x0)))
+        return x, cost(x)
+
+    return run
+
+
 def pinned_medians() -> dict:
     """Ours / reference medians in a child process pinned to one core (DESIGN §7: small-op
     loops can run faster on one core than on the default thread pool; measure both)."""
@@ -218,7 +247,7 @@ def main() -> None:
     write_result(
         "trajectory_refine",
         ours,
-        "the same refine kernel with optax.lbfgs's zoom line search (linesearch='zoom')",
+        "optax.lbfgs with its zoom line search on the same cost (optimisation only)",
         ref,
         bar="<= 2 ms median (paper: 8.64 ms on a Jetson Orin NX); every case valid or "
         "shown to have no valid trajectory",

@@ -29,7 +29,6 @@ trajectory:
     n_check: 10  # validation samples per segment
     n_iterations: 40  # fixed L-BFGS iterations (no gradient-norm stop)
     memory_size: 10
-    linesearch: backtracking  # or zoom (optax.lbfgs's zoom line search)
     linesearch_steps: 6  # most line-search evaluations per iteration
   params:
     w_smooth: 1.0

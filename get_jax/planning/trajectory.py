@@ -28,17 +28,14 @@ velocity (regularised near standstill, where a unicycle turns in place).
 The first three control points are fixed: they encode the start position, velocity and zero
 acceleration (``p(0) = Q_1``, ``v(0) = (Q_2 - Q_0) / (2 dt)``).
 
-Optimiser. optax L-BFGS for a fixed ``spec.n_iterations`` inside one jit (a gradient-norm stop
-never fires on these hinge costs; DESIGN §7), with one of two line searches
-(``spec.linesearch``): ``"backtracking"`` (default) takes L-BFGS directions from
-``optax.scale_by_lbfgs`` (the preconditioner inside ``optax.lbfgs``) and tries steps 1, 1/2,
-1/4, ... (at most ``linesearch_steps`` evaluations) until Armijo decrease, else drops the step;
-a direction that is not a descent direction (the costs are not convex) restarts the memory from
-steepest descent. ``"zoom"`` is ``optax.lbfgs`` with its zoom (strong Wolfe) line search. On
-the benchmark scenes (``benchmarks/bench_trajectory_refine.py``, both in the same run, the same
-cap of 6 evaluations per line search) the two took about the same time (ratio 0.7–1.0), and
-the zoom search ended at 3–40% higher costs, the backtracking one within 1–5% of scipy's
-L-BFGS-B; hence the default. Non-finite trial points are rejected.
+Optimiser. L-BFGS for a fixed ``spec.n_iterations`` inside one jit (a gradient-norm stop never
+fires on these hinge costs; DESIGN §7): directions from ``optax.scale_by_lbfgs`` (the
+preconditioner inside ``optax.lbfgs``), steps 1, 1/2, 1/4, ... (at most ``linesearch_steps``
+evaluations) until Armijo decrease, else the step is dropped; a direction that is not a descent
+direction (the costs are not convex) restarts the memory from steepest descent. Non-finite trial
+points are rejected. ``optax.lbfgs`` with its zoom (strong Wolfe) line search is the same-run
+reference in ``benchmarks/bench_trajectory_refine.py``, with scipy's L-BFGS-B as a check of the
+final cost.
 
 Time re-allocation. Scaling time by ``k`` (``dt -> k dt``) scales v by 1/k, a by 1/k² and ω by
 1/k; ``k = max(1, v/v_max, sqrt(a/a_max), ω/ω_max)`` over dense samples (at most
@@ -99,16 +96,11 @@ class TrajectorySpec:
     n_check: int = 10  # validation samples per segment
     n_iterations: int = 40  # L-BFGS iterations (fixed; no early stop)
     memory_size: int = 10  # L-BFGS history
-    linesearch: str = "backtracking"  # "backtracking" (hand-rolled) or "zoom" (optax.lbfgs)
     linesearch_steps: int = 6  # most line-search evaluations per iteration
 
     def __post_init__(self) -> None:
         if self.n_control < N_FIXED + 2:
             raise ValueError(f"n_control must be >= {N_FIXED + 2}, got {self.n_control}")
-        if self.linesearch not in ("backtracking", "zoom"):
-            raise ValueError(
-                f"linesearch must be 'backtracking' or 'zoom', got {self.linesearch!r}"
-            )
         if min(self.n_samples, self.n_check, self.n_iterations, self.memory_size) < 1:
             raise ValueError(f"sample counts and iterations must be >= 1, got {self}")
 
@@ -286,29 +278,6 @@ def _optimise_backtracking(spec: TrajectorySpec, fun, x0: jax.Array):
     return x, f, f0
 
 
-def _optimise_zoom(spec: TrajectorySpec, fun, x0: jax.Array):
-    """``optax.lbfgs`` with its zoom line search. Returns (x, f(x), f(x0))."""
-    opt = optax.lbfgs(
-        memory_size=spec.memory_size,
-        linesearch=optax.scale_by_zoom_linesearch(max_linesearch_steps=spec.linesearch_steps),
-    )
-    value_and_grad = optax.value_and_grad_from_state(fun)
-
-    def step(_, carry):
-        x, state = carry
-        value, grad = value_and_grad(x, state=state)
-        grad = jnp.where(jnp.isfinite(grad), grad, 0.0)
-        updates, new_state = opt.update(grad, state, x, value=value, grad=grad, value_fn=fun)
-        new_x = optax.apply_updates(x, updates)
-        ok = jnp.all(jnp.isfinite(new_x))
-        x = jnp.where(ok, new_x, x)
-        state = jax.tree.map(lambda a, b: jnp.where(ok, a, b), new_state, state)
-        return x, state
-
-    x, _ = jax.lax.fori_loop(0, spec.n_iterations, step, (x0, opt.init(x0)))
-    return x, fun(x), fun(x0)
-
-
 def refine_kernel(
     spec: TrajectorySpec,
     params: TrajectoryParams,
@@ -339,8 +308,7 @@ def refine_kernel(
 
     x0 = q0[N_FIXED:]
     inputs_finite = jnp.all(jnp.isfinite(q0)) & jnp.isfinite(dt) & jnp.all(jnp.isfinite(goal))
-    optimise = _optimise_zoom if spec.linesearch == "zoom" else _optimise_backtracking
-    x, cost, f0 = optimise(spec, fun, x0)
+    x, cost, f0 = _optimise_backtracking(spec, fun, x0)
     cost0 = f0
     q = jnp.concatenate([fixed, x], 0)
     finite = inputs_finite & jnp.all(jnp.isfinite(q)) & jnp.isfinite(cost)

@@ -53,8 +53,8 @@ def dense(control_points: np.ndarray, dt: float, n: int = 40):
     return p, speed, np.linalg.norm(a, axis=1), om
 
 
-def refiner(linesearch: str = "backtracking", **params) -> T.TrajectoryRefiner:
-    spec = T.TrajectorySpec(linesearch=linesearch)
+def refiner(**params) -> T.TrajectoryRefiner:
+    spec = T.TrajectorySpec()
     return T.TrajectoryRefiner(spec, T.TrajectoryParams(**params), ES)
 
 
@@ -115,10 +115,9 @@ def test_cost_gradient_matches_finite_differences():
     assert all(v > 0 for v in terms.values()), terms  # every term is exercised
 
 
-@pytest.mark.parametrize("linesearch", ["backtracking", "zoom"])
-def test_straight_free_path_stays_straight(linesearch):
+def test_straight_free_path_stays_straight():
     win = window(walled())
-    r = refiner(linesearch).refine(np.array([[2.0, 6.0], [10.0, 6.0]]), win)
+    r = refiner().refine(np.array([[2.0, 6.0], [10.0, 6.0]]), win)
     assert r.valid and r.problems == [] and r.time_scale == 1.0
     np.testing.assert_allclose(r.control_points[:, 1], 6.0, atol=1e-4)
     assert np.all(np.diff(r.control_points[:, 0]) > 0)
@@ -128,13 +127,12 @@ def test_straight_free_path_stays_straight(linesearch):
     assert speed.max() <= 1.0 + 1e-4 and om.max() < 1e-3
 
 
-@pytest.mark.parametrize("linesearch", ["backtracking", "zoom"])
-def test_sharp_corner_smoothed_within_yaw_rate(linesearch):
+def test_sharp_corner_smoothed_within_yaw_rate():
     win = window(walled())
     path = np.array([[2.0, 2.5], [6.0, 2.5], [6.0, 9.0]])  # a 90 degree A*-like corner
     q0, dt0, _ = T.initial_control_points(path, 30, 0.3, 0.8)
     assert dense(q0, dt0)[3].max() > 1.5  # the raw corner is far beyond the yaw-rate limit
-    r = refiner(linesearch).refine(path, win)
+    r = refiner().refine(path, win)
     assert r.valid, r.problems
     p, speed, acc, om = dense(r.control_points, r.dt_s)
     assert om.max() <= 1.0 + 1e-3 and speed.max() <= 1.0 + 1e-3 and acc.max() <= 1.0 + 1e-3
@@ -262,7 +260,6 @@ def test_config_composes():
         node = compose(config_name=None, overrides=["+planner=default"]).planner
     r = T.TrajectoryRefiner.from_config(node.trajectory, ES)
     assert r.spec.n_control == 30 and r.params.safety_distance_m == 1.0
-    assert r.spec.linesearch == "backtracking"
-    with pytest.raises(ValueError, match="linesearch"):
-        T.TrajectorySpec(linesearch="wolfe")
+    with pytest.raises(TypeError, match="linesearch"):  # one line search, not an option
+        T.TrajectorySpec(linesearch="zoom")
     assert r.params.v_max_mps == r.params.a_max_mps2 == r.params.yaw_rate_max_radps == 1.0
