@@ -111,6 +111,60 @@ NUMERIC_KEYS = ("path_length_m", "time_s", "spl")
 CELL_KEYS = {"method", "scene", "run.seeds", "run.episodes", "hydra.launcher.n_jobs"}
 
 
+def weight_order() -> tuple[str, ...]:
+    """The registered criteria's config keys in the paper's order: ``w_order`` (λ1),
+    ``w_safety`` (λ2), ``w_revisit`` (λ3), ``w_turn`` (λ4), then their parameters."""
+    crit = adv.registered()
+    return (*adv.weight_keys(crit), *(k for k in adv.config_keys(crit) if not k.startswith("w_")))
+
+
+def weight_labels() -> dict[str, str]:
+    """Readable labels of the weight keys: ``w_order`` -> ``λ1 order``, ...; parameters keep
+    their key (``d_safe_m``)."""
+    keys = adv.weight_keys(adv.registered())
+    out = {k: f"λ{i + 1} {k[2:]}" for i, k in enumerate(keys)}
+    return {**out, **{k: k for k in weight_order() if k not in out}}
+
+
+def paper_weights() -> dict[str, float]:
+    """The paper's weights (the criteria table's defaults): ``{"w_order": 2.5, ...}``."""
+    crit = adv.registered()
+    return dict(zip(adv.weight_keys(crit), map(float, adv.default_weights(crit)), strict=True))
+
+
+def bare_key(key: str) -> str:
+    """An override key without its group path and ``+``: ``evaluator.w_turn`` -> ``w_turn``."""
+    return key.lstrip("+~").rsplit(".", 1)[-1]
+
+
+def _key_rank(key: str) -> tuple[int, str]:
+    order = weight_order()
+    b = bare_key(key)
+    return (order.index(b) if b in order else len(order), key)
+
+
+def ordered_keys(keys: Iterable[str]) -> list[str]:
+    """Swept keys with the weights first, in λ1..λ4 order, the rest alphabetically."""
+    return sorted(set(keys), key=_key_rank)
+
+
+def setting_label(pairs: Iterable[tuple[str, str]] | str) -> str:
+    """The swept values of a job, readably: ``λ1 order=2.5, λ4 turn=0, fade_rate=0.3``
+    (weights by their λ label, other keys without their group path). Accepts ``k=v,k=v``."""
+    if isinstance(pairs, str):
+        pairs = [tuple(x.split("=", 1)) for x in _split_variant(pairs)]
+    labels = weight_labels()
+    items = sorted(pairs, key=lambda kv: _key_rank(kv[0]))
+    return ", ".join(f"{labels.get(bare_key(k), bare_key(k))}={v}" for k, v in items)
+
+
+def _split_variant(variant: str) -> list[str]:
+    """``k=v,k=v`` split at the commas that start a new ``key=`` (values may hold commas)."""
+    if not variant:
+        return []
+    return [x for x in re.split(r",(?=[+~\w.\-]+=)", variant) if "=" in x]
+
+
 def weight_re() -> re.Pattern[str]:
     """Override keys that set an evaluator weight or criterion parameter: any ``evaluator.``
     key, or a bare config key of a registered criterion (``w_order``, ..., ``d_safe_m``)."""
@@ -144,7 +198,7 @@ class RunData:
     @property
     def variant(self) -> str:
         """The swept settings other than method / scene / seeds, as ``k=v,k=v`` ('' if none)."""
-        keys = sorted(k for k in self.swept if k not in CELL_KEYS)
+        keys = ordered_keys(k for k in self.swept if k not in CELL_KEYS)
         return ",".join(f"{k}={self.swept[k]}" for k in keys)
 
     @property
@@ -612,7 +666,7 @@ def _scene_order(scenes: Iterable[str]) -> list[str]:
 
 def _label(method: str, variant: str) -> str:
     base = METHOD_LABELS.get(method, method)
-    return f"{base} [{variant}]" if variant else base
+    return f"{base} [{setting_label(variant)}]" if variant else base
 
 
 def _cells(runs: list[RunData]) -> dict[tuple[str, str, str], list[RunData]]:
@@ -783,6 +837,7 @@ def table_module_timing(
     rows = []
     for (scene, method, variant), rs in _cells(runs).items():
         vals: dict[str, list[float]] = {k: [] for k in TIMING_KEYS}
+        first: dict[str, list[float]] = {k: [] for k in TIMING_KEYS}  # the skipped timings
         n_dec, lacking = 0, 0
         for r in rs:
             seen = dict.fromkeys(TIMING_KEYS, 0)
@@ -802,14 +857,21 @@ def table_module_timing(
                         seen[k] += 1
                         if k == "model_ms" or seen[k] > timing_skip:
                             vals[k].append(float(w[k]))
+                        else:
+                            first[k].append(float(w[k]))
         row: dict[str, Any] = {"scene": scene, "method": method, "variant": variant}
+        with_compile = [k for k in TIMING_KEYS if not vals[k] and first[k]]
         for k in TIMING_KEYS:
-            row[k] = _stats(vals[k])[0]
+            row[k] = _stats(vals[k] or first[k])[0]
         row["decisions"] = n_dec
         row["model_decisions"] = len(vals["model_ms"])
         st = _cell_status(rs, n_dec, "decisions with wall_ms")
         if lacking and n_dec:
             st = f"partial: {lacking} episodes without a readable decisions file"
+        if with_compile and n_dec:
+            note = (f"{', '.join(TIMING_KEYS[k] for k in with_compile)}: at most {timing_skip} "
+                    "timings per run, compilation included")  # fmt: skip
+            st = f"partial: {note}" if st == "ok" else f"{st}; {note}"
         row["status"] = st
         rows.append(row)
     return rows
@@ -825,11 +887,14 @@ def table_ablation(runs: list[RunData]) -> list[dict[str, Any]]:
             str(r.sweep),
             _scene_of(r) or "?",
             _method_of(r) or "?",
-            tuple(sorted(r.weights.items())),
+            tuple((k, r.weights[k]) for k in ordered_keys(r.weights)),
         )
         groups.setdefault(key, []).append(r)
     rows = []
-    for (sweep, scene, method, weights), rs in sorted(groups.items()):
+    paper = paper_weights()
+    for (sweep, scene, method, weights), rs in sorted(
+        groups.items(), key=lambda kv: (kv[0][:3], [_weight_value(v) for _, v in kv[0][3]])
+    ):
         eps = [e for r in rs for e in r.episodes]
         pm, ps, _ = _stats(e["path_length_m"] for e in eps)
         tm, ts, _ = _stats(e["time_s"] for e in eps)
@@ -839,6 +904,11 @@ def table_ablation(runs: list[RunData]) -> list[dict[str, Any]]:
                 "scene": scene,
                 "method": method,
                 "setting": ",".join(f"{k}={v}" for k, v in weights),
+                "label": setting_label(weights),
+                "paper_weights": all(
+                    bare_key(k) not in paper or _weight_value(v) == paper[bare_key(k)]
+                    for k, v in weights
+                ),
                 **{k: v for k, v in weights},
                 "episodes": len(eps),
                 "success_rate": float(np.mean([bool(e["success"]) for e in eps])) if eps else None,
@@ -851,6 +921,13 @@ def table_ablation(runs: list[RunData]) -> list[dict[str, Any]]:
             }
         )
     return rows
+
+
+def _weight_value(v: str) -> float:
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return math.nan
 
 
 def _mapping(x: Any) -> dict[str, Any]:
@@ -933,43 +1010,55 @@ def _figure(nrows: int = 1, ncols: int = 1, **kw: Any) -> Any:
     return fig, fig.subplots(nrows, ncols, **sub)
 
 
-def plot_bars(rows: list[dict[str, Any]]) -> bytes | None:
-    """Path length and time per method and scene (mean, error bar = std)."""
+def _colours(n: int) -> list[Any]:
+    """``n`` distinct colours (tab10 up to 10, tab20 up to 20, then a continuous map)."""
+    from matplotlib import colormaps
+
+    if n <= 10:
+        return [colormaps["tab10"](i) for i in range(n)]
+    if n <= 20:
+        return [colormaps["tab20"](i) for i in range(n)]
+    return [colormaps["viridis"](i / max(1, n - 1)) for i in range(n)]
+
+
+def _legend_below(fig: Any, handles: list[Any], labels: list[str]) -> None:
+    """A figure legend under the axes, in as many columns as fit: it never covers the data."""
+    ncol = max(1, min(len(labels), 4 if max((len(x) for x in labels), default=0) > 24 else 6))
+    fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=ncol,
+               fontsize=7, frameon=False)  # fmt: skip
+
+
+def plot_bars(rows: list[dict[str, Any]], title: str = "first-time search") -> bytes | None:
+    """Path length and time per method and scene (mean, error bar = std); the legend under the
+    axes, one colour per method."""
     scenes = list(dict.fromkeys(r["scene"] for r in rows))
     cols = list(dict.fromkeys(_label(r["method"], r["variant"]) for r in rows))
     if not rows:
         return None
-    fig, axes = _figure(1, 2, figsize=(min(20.0, max(6.0, 1.4 * len(scenes) * len(cols))), 3.6))
+    colours = _colours(len(cols))
+    fig, axes = _figure(1, 2, figsize=(min(14.0, max(7.0, 0.5 * len(scenes) * len(cols) + 4)),
+                                       3.6))  # fmt: skip
     width = 0.8 / max(1, len(cols))
     x = np.arange(len(scenes))
+    handles = []
     for ax, (key, unit) in zip(axes, (("path_length", "m"), ("time", "s")), strict=True):
+        handles = []
         for j, col in enumerate(cols):
             mean, std = [], []
             for s in scenes:
-                r = next(
-                    (
-                        r
-                        for r in rows
-                        if r["scene"] == s and _label(r["method"], r["variant"]) == col
-                    ),
-                    None,
-                )
-                mean.append(
-                    np.nan
-                    if r is None or r[f"{key}_avg_{unit}"] is None
-                    else r[f"{key}_avg_{unit}"]
-                )
-                std.append(
-                    0.0 if r is None or r[f"{key}_std_{unit}"] is None else r[f"{key}_std_{unit}"]
-                )
-            ax.bar(
-                x + (j - (len(cols) - 1) / 2) * width, mean, width, yerr=std, capsize=3, label=col
-            )
+                r = next((r for r in rows
+                          if r["scene"] == s and _label(r["method"], r["variant"]) == col), None)
+                avg = None if r is None else r[f"{key}_avg_{unit}"]
+                sd = None if r is None else r[f"{key}_std_{unit}"]
+                mean.append(np.nan if avg is None else avg)
+                std.append(0.0 if sd is None else sd)
+            handles.append(ax.bar(x + (j - (len(cols) - 1) / 2) * width, mean, width, yerr=std,
+                                  capsize=2, color=colours[j], label=col))  # fmt: skip
         ax.set_xticks(x, [SCENE_LABELS.get(s, s) for s in scenes])
         ax.set_ylabel(f"{key.replace('_', ' ')} ({unit})")
-        ax.set_title(f"first-time search: {key.replace('_', ' ')}")
-    axes[0].legend(fontsize=7)
+        ax.set_title(f"{title}: {key.replace('_', ' ')}")
     fig.tight_layout()
+    _legend_below(fig, handles, cols)
     return _png(fig)
 
 
@@ -1050,40 +1139,52 @@ def plot_rescore(rescore: list[RescoreData]) -> bytes | None:
 
 
 def plot_ablation(rows: list[dict[str, Any]]) -> bytes | None:
-    """Heat map: one row per weight setting, columns success rate / mean path / time / SPL,
-    coloured per column (normalised), annotated with the values."""
+    """Heat maps of the weight ablation: one row per weight setting (λ1..λ4 order), one column
+    per scene; success rate on a fixed 0..1 scale and mean path length in metres, each with its
+    colour bar; the paper's weights marked (a box and "paper" in the row label)."""
     if not rows:
         return None
-    metrics = [("success_rate", "success"), ("path_length_avg_m", "path (m)"),
-               ("time_avg_s", "time (s)"), ("spl", "SPL")]  # fmt: skip
-    labels = [
-        (
-            f"{r['scene']}/{r['method']}: "
-            if len({(x["scene"], x["method"]) for x in rows}) > 1
-            else ""
-        )
-        + r["setting"]
-        for r in rows
-    ]
-    vals = np.array([[_num(r[k]) for k, _ in metrics] for r in rows])
-    norm = np.full(vals.shape, np.nan)
-    for j in range(vals.shape[1]):
-        col = vals[:, j]
-        ok = np.isfinite(col)
-        if ok.any():
-            lo, hi = np.min(col[ok]), np.max(col[ok])
-            norm[:, j] = (col - lo) / (hi - lo) if hi > lo else 0.5
-            if metrics[j][0] in ("path_length_avg_m", "time_avg_s"):
-                norm[:, j] = 1.0 - norm[:, j]  # shorter is better: same colour sense
-    fig, ax = _figure(figsize=(6.5, 0.9 + 0.35 * len(rows)))
-    ax.imshow(np.ma.masked_invalid(norm), cmap="viridis", vmin=0, vmax=1, aspect="auto")
-    for i in range(vals.shape[0]):
-        for j in range(vals.shape[1]):
-            txt = "–" if not np.isfinite(vals[i, j]) else f"{vals[i, j]:.2f}"
-            ax.text(j, i, txt, ha="center", va="center", fontsize=7, color="w")
-    ax.set_xticks(range(len(metrics)), [m for _, m in metrics])
-    ax.set_yticks(range(len(rows)), labels, fontsize=7)
-    ax.set_title("ablation of the evaluator weights (brighter = better)")
+    keys = list(dict.fromkeys((r["method"], r["setting"]) for r in rows))
+    scenes = _scene_order(r["scene"] for r in rows)
+    by = {(r["method"], r["setting"], r["scene"]): r for r in rows}
+    one_method = len({m for m, _ in keys}) == 1
+    label_of = {(r["method"], r["setting"]): r.get("label") or r["setting"] for r in rows}
+    paper_row = {(r["method"], r["setting"]): bool(r.get("paper_weights")) for r in rows}
+    ylabels = [("" if one_method else f"{m}: ") + label_of[(m, st)]
+               + ("  (paper)" if paper_row[(m, st)] else "") for m, st in keys]  # fmt: skip
+    panels = [("success_rate", "success rate", "viridis", (0.0, 1.0), "{:.2f}"),
+              ("path_length_avg_m", "mean path (m), shorter is better", "viridis_r", None,
+               "{:.0f}")]  # fmt: skip
+    fig, axes = _figure(1, 2, figsize=(4.0 + 1.6 * len(scenes), 1.4 + 0.32 * len(keys)),
+                        squeeze=False)  # fmt: skip
+    from matplotlib.patches import Rectangle
+
+    for ax, (metric, title, cmap, lim, fmt) in zip(axes[0], panels, strict=True):
+        vals = np.array([[_num((by.get((m, st, sc)) or {}).get(metric)) for sc in scenes]
+                         for m, st in keys])  # fmt: skip
+        finite = vals[np.isfinite(vals)]
+        lo, hi = lim if lim else ((finite.min(), finite.max()) if finite.size else (0.0, 1.0))
+        if hi <= lo:
+            hi = lo + 1.0
+        im = ax.imshow(np.ma.masked_invalid(vals), cmap=cmap, vmin=lo, vmax=hi, aspect="auto")
+        for i in range(vals.shape[0]):
+            for j in range(vals.shape[1]):
+                v = vals[i, j]
+                txt = "–" if not np.isfinite(v) else fmt.format(v)
+                dark = np.isfinite(v) and (v - lo) / (hi - lo) < 0.5
+                dark = dark if cmap == "viridis" else not dark
+                ax.text(j, i, txt, ha="center", va="center", fontsize=7,
+                        color="w" if dark else "k")  # fmt: skip
+        for i, k in enumerate(keys):
+            if paper_row[k]:
+                ax.add_patch(Rectangle((-0.5, i - 0.5), len(scenes), 1.0, fill=False,
+                                       edgecolor="red", linewidth=2.0))  # fmt: skip
+        ax.set_xticks(range(len(scenes)), [SCENE_LABELS.get(x, x) for x in scenes], fontsize=7)
+        ax.set_yticks(range(len(keys)), ylabels if ax is axes[0][0] else [], fontsize=7)
+        ax.set_title(title, fontsize=8)
+        fig.colorbar(im, ax=ax, fraction=0.08, pad=0.03)
+    fig.suptitle("ablation of the Evaluator weights (red box: the paper's weights)", fontsize=9)
+    fig.tight_layout()
     return _png(fig)
 
 
@@ -1182,7 +1283,8 @@ def _md_ablation(rows: list[dict[str, Any]]) -> str:
     header = ["Scene", "Method", "Setting", "episodes", "success", "path avg (m)", "path std",
               "time avg (s)", "SPL", "Status"]  # fmt: skip
     body = [
-        [r["scene"], r["method"], r["setting"], r["episodes"], r["success_rate"],
+        [r["scene"], r["method"], r["label"] + (" (paper)" if r["paper_weights"] else ""),
+         r["episodes"], r["success_rate"],
          r["path_length_avg_m"], r["path_length_std_m"], r["time_avg_s"], r["spl"], r["status"]]
         for r in rows
     ]  # fmt: skip
@@ -1315,14 +1417,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--out", required=True, help="folder for report.md, CSVs and PNGs")
     ap.add_argument("--timing-skip", type=int, default=TIMING_SKIP,
                     help="decisions left out at the start of each episode in Table 3")  # fmt: skip
+    ap.add_argument("--allow-missing", action="store_true",
+                    help="exit 0 even when runs are missing, partial or unreadable")  # fmt: skip
     args = ap.parse_args(argv)
     rep = build_report(args.paths, args.out, timing_skip=args.timing_skip)
     print(f"report: {rep.files['report']}")
     print(f"{len(rep.runs)} search runs, {len(rep.learning)} learning folders, "
           f"{len(rep.rescore)} rescore folders")  # fmt: skip
-    for p in rep.problems:
+    return exit_status(rep.problems, bool(rep.runs or rep.learning or rep.rescore),
+                       args.allow_missing)  # fmt: skip
+
+
+def exit_status(problems: Sequence[Problem], any_data: bool, allow_missing: bool) -> int:
+    """The command's exit status: 1 without any data, 2 with missing, partial or unreadable
+    inputs (each printed to stderr) unless ``allow_missing``, else 0."""
+    for p in problems:
         print(f"  {p.kind}: {p.path}: {p.message}", file=sys.stderr)
-    return 0 if (rep.runs or rep.learning or rep.rescore) else 1
+    if not any_data:
+        return 1
+    if problems and not allow_missing:
+        print(f"report: {len(problems)} missing, partial or unreadable inputs (listed above); "
+              "--allow-missing to accept them", file=sys.stderr)  # fmt: skip
+        return 2
+    return 0
 
 
 if __name__ == "__main__":

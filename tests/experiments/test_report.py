@@ -78,14 +78,23 @@ def test_tables_match_a_direct_computation_from_the_jsonl(results: Path, tmp_pat
     ]
     row = _row(t3, method="get", variant="")
     assert row["decisions"] == len(decs) == sum(e["decisions"] for e in get_same)
+    compiled = []
     for key in TIMING_KEYS:
-        vals = [d[key] for d in decs if key in d]
-        vals = vals if key == "model_ms" else vals[TIMING_SKIP:]
+        every = [d[key] for d in decs if key in d]
+        vals = every if key == "model_ms" else every[TIMING_SKIP:]
         if vals:
             assert row[key] == pytest.approx(np.mean(vals)), key
+        elif every:  # too few to leave any out: all of them, and the status says so
+            assert row[key] == pytest.approx(np.mean(every)), key
+            compiled.append(TIMING_KEYS[key])
         else:
             assert row[key] is None, key
     assert row["label_points_ms"] is not None and row["model_ms"] is not None
+    assert row["evaluator_ms"] is not None  # timed by every DoUT decision: never "–"
+    if compiled:
+        assert row["status"].startswith("partial: ") and compiled[0] in row["status"]
+    else:
+        assert row["status"] == "ok"
     # The CSV holds the same numbers; the Markdown shows them.
     with (tmp_path / "out" / "table1_first_search.csv").open() as f:
         csv_rows = list(csv.DictReader(f))
@@ -257,3 +266,41 @@ def test_command_line(results: Path, tmp_path: Path) -> None:
     cmd = [sys.executable, "-m", "experiments.report", str(tmp_path / "nowhere"), "--out", str(out)]
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 1 and "nowhere: not a folder" in proc.stderr
+
+
+def test_missing_runs_exit_non_zero_unless_allowed(results: Path, tmp_path: Path, capsys) -> None:
+    from experiments.report import main
+
+    res = _copy(results, tmp_path)
+    shutil.rmtree(res / "ablation" / "0")  # a job the sweep asked for left no folder
+    args = [str(res / "ablation"), "--out", str(tmp_path / "out")]
+    assert main(args) == 2
+    assert "no job folder" in capsys.readouterr().err
+    assert main([*args, "--allow-missing"]) == 0
+    assert main([str(results / "ablation"), "--out", str(tmp_path / "out")]) == 0  # complete
+
+
+def test_weights_in_lambda_order_with_readable_labels(tmp_path: Path) -> None:
+    from experiments.report import RunData, ordered_keys, setting_label, table_ablation
+
+    keys = ["evaluator.w_turn", "evaluator.w_revisit", "scene", "evaluator.w_safety",
+            "evaluator.w_order"]  # fmt: skip
+    assert ordered_keys(keys) == ["evaluator.w_order", "evaluator.w_safety",
+                                  "evaluator.w_revisit", "evaluator.w_turn", "scene"]  # fmt: skip
+    assert setting_label("evaluator.w_turn=0.0,evaluator.w_order=2.5,memory.params.fade_rate=0.3")\
+        == "λ1 order=2.5, λ4 turn=0.0, fade_rate=0.3"
+    ep = {"success": True, "path_length_m": 1.0, "time_s": 1.0, "spl": 1.0, "method": "get",
+          "scene": "small", "episode": 0, "seed": 0}  # fmt: skip
+    runs = []
+    for w in ((2.5, 10.0, 3.0, 1.5), (0.0, 10.0, 3.0, 1.5)):
+        names = ("w_turn", "w_safety", "w_order", "w_revisit")  # not in λ order on purpose
+        vals = dict(zip(("w_order", "w_safety", "w_revisit", "w_turn"), w, strict=True))
+        swept = {f"evaluator.{k}": str(vals[k]) for k in names}
+        runs.append(RunData(path=tmp_path, episodes=[ep], swept=swept))
+    rows = table_ablation(runs)
+    assert [r["label"] for r in rows] == [
+        "λ1 order=0.0, λ2 safety=10.0, λ3 revisit=3.0, λ4 turn=1.5",
+        "λ1 order=2.5, λ2 safety=10.0, λ3 revisit=3.0, λ4 turn=1.5",
+    ]
+    assert [r["paper_weights"] for r in rows] == [False, True]
+    assert rows[0]["setting"].startswith("evaluator.w_order=0.0,evaluator.w_safety=")
