@@ -97,6 +97,8 @@ TIMING_KEYS = {
     "segment_stats_ms": "semantic match",
     "model_ms": "model response",
     "trajectory_ms": "trajectory optimisation",
+    "octomap_ms": "octomap",
+    "roadmap_ms": "roadmap",
     "esdf_ms": "ESDF",
     "astar_ms": "A*",
     "evaluator_ms": "evaluator",
@@ -991,6 +993,140 @@ def table_rescore(rescore: list[RescoreData]) -> list[dict[str, Any]]:
     return rows
 
 
+# ------------------------------------------------------------------------------- comparisons
+
+
+def _pick(rule: str) -> Any:
+    """Episodes a comparison uses: ``first`` (index 0), ``repeated`` (index >= 1), ``all``."""
+    if rule == "first":
+        return lambda e: int(e["episode"]) == 0
+    if rule == "repeated":
+        return lambda e: int(e["episode"]) >= 1
+    return lambda e: True
+
+
+def _cell_episodes(rs: list[RunData], keep: Any) -> dict[tuple[Any, int], dict[str, Any]]:
+    """(seed, episode index) -> episode record of a cell's runs (the first one seen kept)."""
+    out: dict[tuple[Any, int], dict[str, Any]] = {}
+    for r in rs:
+        for e in r.episodes:
+            if keep(e):
+                out.setdefault((e.get("seed"), int(e["episode"])), e)
+    return out
+
+
+def success_text(k: int, n: int) -> str:
+    """``k/n [lo, hi]``: a success count with its 95 % Wilson interval."""
+    from experiments.stats import wilson_interval
+
+    if n == 0:
+        return "–"
+    lo, hi = wilson_interval(k, n)
+    return f"{k}/{n} [{lo:.2f}, {hi:.2f}]"
+
+
+def paired_comparisons(
+    runs: list[RunData], is_reference: Any, episodes: str = "first", n_resamples: int = 10_000
+) -> list[dict[str, Any]]:
+    """Every (scene, method, variant) cell against the reference cell of its scene (the one for
+    which ``is_reference(method, variant)`` holds), over the episodes both have on the same
+    (seed, episode index): the same world, start and target. Per cell: success with its Wilson
+    interval (all its episodes), and the paired mean differences ``cell - reference`` of path
+    length, time and success (0/1) with their bootstrap intervals
+    (:func:`experiments.stats.paired_difference`, 95 %, BCa, fixed seed)."""
+    from experiments.stats import paired_difference
+
+    keep = _pick(episodes)
+    cells = _cells(runs)
+    rows = []
+    for scene in dict.fromkeys(s for s, _, _ in cells):
+        ref = [(m, v) for s, m, v in cells if s == scene and is_reference(m, v)]
+        ref_eps = _cell_episodes(cells[(scene, *ref[0])], keep) if ref else {}
+        for (s, m, v), rs in cells.items():
+            if s != scene or (ref and (m, v) == ref[0]):
+                continue
+            eps = _cell_episodes(rs, keep)
+            k = sum(bool(e["success"]) for e in eps.values())
+            row: dict[str, Any] = {
+                "scene": scene, "method": m, "variant": v, "label": _label(m, v),
+                "reference": _label(*ref[0]) if ref else None,
+                "episodes": len(eps), "successes": k, "success": success_text(k, len(eps)),
+            }  # fmt: skip
+            pairs = sorted(set(eps) & set(ref_eps), key=str)
+            row["pairs"] = len(pairs)
+            for key, name in (("path_length_m", "path"), ("time_s", "time"),
+                              ("success", "success")):  # fmt: skip
+                a = [float(eps[x][key]) for x in pairs]
+                b = [float(ref_eps[x][key]) for x in pairs]
+                d = paired_difference(a, b, n_resamples=n_resamples) if pairs else None
+                ci = d is not None and d.n >= 2  # one pair: a difference, no interval
+                row[f"{name}_diff"] = None if d is None else d.mean
+                row[f"{name}_low"] = d.low if ci else None
+                row[f"{name}_high"] = d.high if ci else None
+                row[f"{name}_excludes_zero"] = d.excludes_zero if ci else None
+            if not ref:
+                row["status"] = "missing: no reference cell in this scene"
+            elif not pairs:
+                row["status"] = "missing: no episodes on the reference's seeds"
+            else:
+                row["status"] = _cell_status(rs + cells[(scene, *ref[0])], len(pairs), "pairs")
+            rows.append(row)
+    return rows
+
+
+def _interval(row: dict[str, Any], name: str, digits: int = 1) -> str:
+    if row.get(f"{name}_diff") is None:
+        return "–"
+    f = f"{{:+.{digits}f}}"
+    if row.get(f"{name}_low") is None:
+        return f"{f.format(row[f'{name}_diff'])} (1 pair: no interval)"
+    star = " *" if row.get(f"{name}_excludes_zero") else ""
+    return (f"{f.format(row[f'{name}_diff'])} [{f.format(row[f'{name}_low'])}, "
+            f"{f.format(row[f'{name}_high'])}]{star}")  # fmt: skip
+
+
+def md_comparisons(rows: list[dict[str, Any]], what: str = "") -> str:
+    """A paired-difference table (``cell - reference``; * = the 95 % interval excludes 0)."""
+    if not rows:
+        return "_No cells to compare._"
+    header = ["Scene", what or "Cell", "vs", "success [Wilson 95 %]", "pairs",
+              "Δ path (m) [95 %]", "Δ time (s) [95 %]", "Δ success [95 %]", "Status"]  # fmt: skip
+    body = [[SCENE_LABELS.get(r["scene"], r["scene"]), r["label"], r["reference"], r["success"],
+             r["pairs"], _interval(r, "path"), _interval(r, "time"), _interval(r, "success", 2),
+             r["status"]] for r in rows]  # fmt: skip
+    return _md_table(header, body)
+
+
+def table_ladder(runs: list[RunData], problems: list[Problem] | None = None) -> list[dict]:
+    """The proposer ladder per (scene, rung): success (Wilson), mean path, and the mean Kendall
+    tau to the oracle's ranking over the DoUT decisions (each decision record's ``oracle``:
+    ``tau_proposer`` for the Proposer's D, ``tau_ranked`` for the Evaluator's D*)."""
+    rows = []
+    for (scene, method, variant), rs in _cells(runs).items():
+        eps = [e for r in rs for e in r.episodes]
+        taus: dict[str, list[float]] = {"tau_proposer": [], "tau_ranked": []}
+        for r in rs:
+            for e in r.episodes:
+                for d in _decision_rows(r, e, problems) or []:
+                    orc = d.get("oracle")
+                    if isinstance(orc, dict):
+                        for k in taus:
+                            if _is_number(orc.get(k)):
+                                taus[k].append(float(orc[k]))
+        k = sum(bool(e["success"]) for e in eps)
+        pm, ps, _ = _stats(e["path_length_m"] for e in eps)
+        rows.append({
+            "scene": scene, "method": method, "variant": variant, "label": _label(method, variant),
+            "episodes": len(eps), "successes": k, "success": success_text(k, len(eps)),
+            "path_length_avg_m": pm, "path_length_std_m": ps,
+            "tau_proposer_to_oracle": _stats(taus["tau_proposer"])[0],
+            "tau_ranked_to_oracle": _stats(taus["tau_ranked"])[0],
+            "dout_decisions": len(taus["tau_ranked"]),
+            "status": _cell_status(rs, len(eps), "episodes"),
+        })  # fmt: skip
+    return rows
+
+
 # ------------------------------------------------------------------------------- plots
 
 
@@ -1410,16 +1546,461 @@ def build_report(
     return Report(out, runs, learning, rescore, tables, problems, files, text)
 
 
+# ------------------------------------------------------------------------------- results page
+
+# The paper's numbers (GET.tex), by (scene, method): (path avg, path std, time avg, time std).
+PAPER_TABLE1 = {
+    ("campus", "frontier_tsp"): (720.32, 48.43, 794.47, 40.89),
+    ("campus", "hierarchical_coverage"): (852.53, 65.82, 999.06, 52.47),
+    ("campus", "frontier_nearest"): (912.50, 49.24, 984.71, 41.63),
+    ("campus", "semantic_frontier"): (521.81, 68.13, 581.34, 46.78),
+    ("campus", "get"): (390.41, 15.39, 412.40, 10.58),
+    ("buildings", "frontier_tsp"): (380.60, 23.15, 422.89, 18.34),
+    ("buildings", "hierarchical_coverage"): (481.09, 26.07, 559.41, 21.92),
+    ("buildings", "frontier_nearest"): (496.74, 34.29, 521.06, 27.65),
+    ("buildings", "semantic_frontier"): (441.10, 29.98, 479.77, 24.33),
+    ("buildings", "get"): (191.97, 8.08, 199.97, 6.78),
+}
+PAPER_TABLE2 = {  # "same" / "changed" task
+    "same": {**PAPER_TABLE1, ("campus", "get"): (353.67, 5.36, 363.36, 4.72),
+             ("buildings", "get"): (179.88, 3.91, 185.19, 3.15)},
+    "changed": {
+        ("campus", "frontier_tsp"): (593.80, 44.23, 650.15, 67.45),
+        ("campus", "hierarchical_coverage"): (604.61, 57.56, 714.11, 52.67),
+        ("campus", "frontier_nearest"): (561.59, 43.89, 610.42, 49.81),
+        ("campus", "semantic_frontier"): (494.92, 55.61, 552.92, 58.28),
+        ("campus", "get"): (378.58, 11.47, 383.70, 8.34),
+        ("buildings", "frontier_tsp"): (451.40, 28.65, 497.86, 12.56),
+        ("buildings", "hierarchical_coverage"): (404.49, 36.34, 470.34, 11.29),
+        ("buildings", "frontier_nearest"): (613.20, 35.78, 647.75, 24.90),
+        ("buildings", "semantic_frontier"): (710.72, 48.32, 757.44, 51.05),
+        ("buildings", "get"): (186.19, 6.92, 193.95, 6.78),
+    },
+}  # fmt: skip
+# Table 3: (paper module, paper ms, our wall_ms key or None, how this project has it).
+PAPER_TABLE3 = (
+    ("panoramic segmentation", 1850.47, None,
+     "modelled: the simulator renders the semantic masks; no segmentation network runs (its "
+     "latency enters the simulated time: `sensor.latency.segmentation_ms`)"),
+    ("semantic match", 6.87, "label_points_ms", "run: LiDAR points labelled from the panorama"),
+    ("network delay", 43.15, None, "modelled: `sensor.latency.network_ms`; no network"),
+    ("GPT-4 response", 527.82, "model_ms",
+     "modelled: the simulated proposer's host time is measured, a model's latency is "
+     "`sensor.latency.model_response_ms` in the simulated time"),
+    ("trajectory optimisation", 8.64, "trajectory_ms", "run: B-spline refinement (optax)"),
+)  # fmt: skip
+REAL_MODULES = ("label_points_ms", "segment_stats_ms", "octomap_ms", "roadmap_ms", "esdf_ms",
+                "astar_ms", "trajectory_ms", "evaluator_ms")  # fmt: skip
+# experiment -> (heading, what the paper has)
+RESULT_SECTIONS = {
+    "first_search": "Table 1",
+    "repeated_search_same": "Table 2 (same task)",
+    "repeated_search_changed": "Table 2 (changed task)",
+    "module_timing": "Table 3",
+    "dout_vs_dot": "Fig. 4 (DoUT vs DoT)",
+    "proposer_learning": "Fig. 6 (learning curves), Fig. 5 (D alignment)",
+    "ablation_weights": "(this project: λ ablation)",
+    "gmm_fading": "(this project: task-map fading)",
+    "proposer_ladder": "(this project: proposer ladder)",
+    "ablation_additions": "(this project: GET's additions)",
+}
+
+
+@dataclass
+class Results:
+    """What :func:`build_results` wrote."""
+
+    path: Path  # results.md
+    markdown: str
+    problems: list[Problem]
+    files: dict[str, Path]
+
+
+def git_commit(root: Path) -> str:
+    """``<short sha>`` of ``root``'s checkout, ``+ uncommitted changes`` where dirty."""
+    import subprocess
+
+    try:
+        sha = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, text=True,
+                             capture_output=True, check=True).stdout.strip()  # fmt: skip
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=root, text=True, capture_output=True).stdout.strip()  # fmt: skip
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown (not a git checkout)"
+    return sha + (" + uncommitted changes" if dirty else "")
+
+
+def machine_info() -> str:
+    """One line: CPU model, cores, memory, OS, Python and JAX versions."""
+    import platform
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    mem = ""
+    try:
+        kb = int(Path("/proc/meminfo").read_text().split("MemTotal:")[1].split()[0])
+        mem = f", {kb / 2**20:.0f} GiB memory"
+    except (OSError, IndexError, ValueError):
+        pass
+    try:
+        from importlib.metadata import version
+
+        jax_v = version("jax")
+    except Exception:  # noqa: BLE001 - any metadata problem: say unknown
+        jax_v = "?"
+    return (f"{cpu}, {os.cpu_count()} cores{mem}, {platform.system()} {platform.release()}, "
+            f"Python {platform.python_version()}, JAX {jax_v}")  # fmt: skip
+
+
+def _seeds_of(runs: list[RunData], learning: list[LearningData]) -> str:
+    seeds: set[Any] = set()
+    for r in runs:
+        seeds.update((r.config or {}).get("run", {}).get("seeds") or [])
+    for ld in learning:
+        cfg = _read_yaml(ld.path / ".hydra" / "config.yaml", []) if (
+            ld.path / ".hydra" / "config.yaml").is_file() else None  # fmt: skip
+        seq = (cfg or {}).get("sequence") or {}
+        if isinstance(seq, dict) and seq.get("seed") is not None:
+            seeds.add(f"sequence {seq['seed']}")
+    nums = sorted(x for x in seeds if isinstance(x, int))
+    words = sorted(str(x) for x in seeds if not isinstance(x, int))
+    text = ""
+    if nums:
+        text = (f"{nums[0]}-{nums[-1]}" if nums == list(range(nums[0], nums[-1] + 1))
+                and len(nums) > 2 else ",".join(map(str, nums)))  # fmt: skip
+        text += f" ({len(nums)})"
+    return ", ".join([x for x in (text, *words) if x]) or "–"
+
+
+def _avg_std(avg: Any, std: Any, digits: int = 1) -> str:
+    if avg is None:
+        return "–"
+    return f"{avg:.{digits}f} ± {std:.{digits}f}" if std is not None else f"{avg:.{digits}f}"
+
+
+def _paper_cell(t: dict[tuple[str, str], tuple[float, ...]], scene: str, method: str, i: int
+                ) -> str:  # fmt: skip
+    v = t.get((scene, method))
+    return "–" if v is None else f"{v[i]:.1f} ± {v[i + 1]:.1f}"
+
+
+def _md_vs_paper(rows: list[dict[str, Any]], paper: dict, prefix: str = "") -> str:
+    if not rows:
+        return "_No runs._"
+    header = ["Scene", "Method", "success [Wilson 95 %]", "path (m) ours", "path (m) paper",
+              "time (s) ours", "time (s) paper", "n", "Status"]  # fmt: skip
+    body = []
+    for r in rows:
+        n = r[f"{prefix}episodes"]
+        rate = r[f"{prefix}success_rate"]
+        k = round(rate * n) if rate is not None else 0
+        body.append([SCENE_LABELS.get(r["scene"], r["scene"]), _label(r["method"], r["variant"]),
+                     success_text(k, n),
+                     _avg_std(r[f"{prefix}path_length_avg_m"], r[f"{prefix}path_length_std_m"]),
+                     _paper_cell(paper, r["scene"], r["method"], 0),
+                     _avg_std(r[f"{prefix}time_avg_s"], r[f"{prefix}time_std_s"]),
+                     _paper_cell(paper, r["scene"], r["method"], 2), n, r["status"]])  # fmt: skip
+    return _md_table(header, body)
+
+
+def _is_paper_variant(variant: str) -> bool:
+    paper = paper_weights()
+    pairs = [x.split("=", 1) for x in _split_variant(variant)]
+    return all(bare_key(k) not in paper or _weight_value(v) == paper[bare_key(k)]
+               for k, v in pairs)  # fmt: skip
+
+
+def _variant_is(key: str, value: str) -> Any:
+    def pick(method: str, variant: str) -> bool:
+        pairs = dict(x.split("=", 1) for x in _split_variant(variant))
+        return any(bare_key(k) == key and v == value for k, v in pairs.items())
+
+    return pick
+
+
+def _md_table3_vs_paper(rows: list[dict[str, Any]], latency: dict[str, Any]) -> list[str]:
+    if not rows:
+        return ["_No runs._"]
+    scenes = [r for r in rows if r["method"] == "get"] or rows
+    header = ["Paper module", "paper (ms)", *[f"ours, {SCENE_LABELS.get(r['scene'], r['scene'])}"
+              " (ms)" for r in scenes], "in this project"]  # fmt: skip
+    body = [[name, ms, *[r.get(key) if key else None for r in scenes], how]
+            for name, ms, key, how in PAPER_TABLE3]  # fmt: skip
+    out = [_md_table(header, body), "",
+           "Modules this project runs for real (mean wall time per decision, ms; each module's "
+           "first timings of a run, JAX compilation, left out):", ""]  # fmt: skip
+    header = ["Module", *[SCENE_LABELS.get(r["scene"], r["scene"]) for r in scenes]]
+    out.append(_md_table(header, [[TIMING_KEYS[k], *[r.get(k) for r in scenes]]
+                                  for k in REAL_MODULES]))  # fmt: skip
+    out += ["", "Status: " + "; ".join(f"{r['scene']}: {r['status']}" for r in scenes)]
+    if latency:
+        out += ["", "The simulated time charges the modelled modules from `configs/sensor/"
+                "latency.yaml`: " + ", ".join(f"{k} = {v}" for k, v in latency.items()) + "."]
+    return out
+
+
+def _copy_png(src: Path, dst: Path, files: dict[str, Path], name: str) -> str | None:
+    if not src.is_file():
+        return None
+    files[name] = atomic_write_bytes(dst, src.read_bytes())
+    return name
+
+
+def build_results(
+    root: str | os.PathLike[str],
+    results_md: str | os.PathLike[str],
+    command: str,
+    experiments: Sequence[str] | None = None,
+    timing_skip: int = TIMING_SKIP,
+    n_resamples: int = 10_000,
+) -> Results:
+    """The results page: every experiment under ``root/<experiment>/`` (the layout
+    ``experiments.paper`` writes) into ``results_md`` (Markdown) and its figures into
+    ``<results_md's folder>/results/``: the commit, the command, the seeds and the machine,
+    Tables 1-3 with the paper's numbers beside ours, DoUT vs DoT, the learning curves, the D
+    alignment probe, trajectories, and this project's own experiments, with paired bootstrap
+    intervals for every comparison on the same seeds and Wilson intervals for success."""
+    root = Path(root)
+    md_path = Path(results_md)
+    fig_dir = md_path.parent / "results"
+    rel = fig_dir.name
+    names = list(experiments) if experiments is not None else list(RESULT_SECTIONS)
+    problems: list[Problem] = []
+    files: dict[str, Path] = {}
+    data: dict[str, tuple[list[RunData], list[LearningData]]] = {}
+    overview = []
+    for name in names:
+        folder = root / name
+        if not folder.is_dir():
+            problems.append(Problem(str(folder), "missing", f"{name}: not run"))
+            data[name] = ([], [])
+            overview.append([f"`{name}`", RESULT_SECTIONS.get(name, ""), "0", "–", "not run"])
+            continue
+        runs, learning, _, probs = load_runs([folder])
+        problems += probs
+        data[name] = (runs, learning)
+        done = sum(r.status == "ok" for r in runs) + len(learning)
+        total = len(runs) + len(learning) + sum("no job folder" in p.message for p in probs
+                                                if not runs)  # fmt: skip
+        overview.append([f"`{name}`", RESULT_SECTIONS.get(name, ""), f"{done}/{total}",
+                         _seeds_of(runs, learning), "ok" if not probs else
+                         f"{len(probs)} problems (below)"])  # fmt: skip
+    md = ["# Results", "",
+          "Generated by `python -m experiments.report --paper` (run by `python -m "
+          "experiments.paper`); do not edit by hand: rerun the command.", "",
+          f"- Commit: `{git_commit(Path(__file__).resolve().parents[1])}`",
+          f"- Command: `{command}`", f"- Runs: `{root}`", f"- Machine: {machine_info()}",
+          "- Statistics: mean ± population std over episodes; success as k/n with its 95 % "
+          "Wilson interval; Δ = row − reference over the episodes both have on the same "
+          "seed (same world, start and target), mean with its 95 % paired bootstrap interval "
+          "(BCa, scipy.stats.bootstrap); * marks an interval that excludes 0.",
+          "- The worlds are this project's procedural simulator, not the paper's scenes, and the "
+          "Proposer is the simulated one unless a section says otherwise: the paper's numbers "
+          "stand beside ours for the layout and the direction of each effect, not as targets.",
+          "", _md_table(["Experiment", "Paper", "jobs done", "seeds", "status"], overview),
+          ""]  # fmt: skip
+
+    def have(name: str) -> bool:
+        return name in names
+
+    if have("first_search"):
+        runs = data["first_search"][0]
+        rows = table_first_search(runs)
+        md += ["## Table 1: first-time search", "", _md_vs_paper(rows, PAPER_TABLE1), "",
+               "Paired differences against GET (negative Δ path: the row's method is shorter):",
+               "", md_comparisons(paired_comparisons(runs, lambda m, v: m == "get", "first",
+                                                     n_resamples), "Method"), ""]  # fmt: skip
+        png = plot_bars(rows)
+        if png is not None:
+            files["bars_first_search"] = atomic_write_bytes(fig_dir / "bars_first_search.png", png)
+            md += [f"![first-time search]({rel}/bars_first_search.png)", ""]
+        pics = []
+        for r in runs:
+            m, sc = _method_of(r), _scene_of(r)
+            if m in ("get", "frontier_tsp"):
+                name = f"trajectory_first_{sc}_{m}"
+                if _copy_png(r.path / "episode_0_0.png", fig_dir / f"{name}.png", files, name):
+                    pics.append(f"![{sc} {m} seed 0]({rel}/{name}.png)")
+        md += ["Search trajectories (paper Fig. 3 a, b; seed 0):", "", *(pics or ["_none_"]), ""]
+    for name, part in (("repeated_search_same", "same"), ("repeated_search_changed", "changed")):
+        if not have(name):
+            continue
+        runs = data[name][0]
+        rows = table_repeated_search(runs)
+        md += [f"## Table 2: repeated search, {part} task (episodes k >= 1)", "",
+               _md_vs_paper(rows, PAPER_TABLE2[part], f"{part}_"), "",
+               "Paired differences against GET over the episodes k >= 1:", "",
+               md_comparisons(paired_comparisons(runs, lambda m, v: m == "get", "repeated",
+                                                 n_resamples), "Method"), ""]  # fmt: skip
+        if part == "changed":
+            pics = []
+            for r in runs:
+                if _method_of(r) == "get":
+                    nm = f"trajectory_changed_{_scene_of(r)}_get"
+                    if _copy_png(r.path / "episode_0_1.png", fig_dir / f"{nm}.png", files, nm):
+                        pics.append(f"![{_scene_of(r)} GET experienced]({rel}/{nm}.png)")
+            md += ["Experienced search, changed task (paper Fig. 3 c, d; seed 0, k = 1):", "",
+                   *(pics or ["_none_"]), ""]  # fmt: skip
+    if have("module_timing"):
+        runs = data["module_timing"][0]
+        rows = table_module_timing(runs, timing_skip, problems)
+        latency = next((dict((r.config or {}).get("sensor", {}).get("latency") or {})
+                        for r in runs if r.config), {})  # fmt: skip
+        md += ["## Table 3: time per module", "",
+               "The simulator does not run the paper's panoramic segmentation network or a "
+               "language model over a network: those rows are modelled (a latency charged to "
+               "the simulated time), and the paper's figure is shown without one of ours. "
+               "Everything else below is measured on the machine above.", "",
+               *_md_table3_vs_paper(rows, latency), ""]  # fmt: skip
+    if have("dout_vs_dot"):
+        learning = data["dout_vs_dot"][1]
+        body = []
+        for ld in learning:
+            calls = _mapping(ld.summary.get("calls_per_decision_last_fifth"))
+            conv = _mapping(ld.summary.get("tasks_to_convergence"))
+            body.append([ld.label, calls.get("dout_learning_on"), calls.get("dot"),
+                         conv.get("dout_learning_on"), conv.get("dot")])  # fmt: skip
+        md += ["## DoUT vs DoT: model calls per reasoning cycle (paper Fig. 4)", "",
+               _md_table(["Setting", "DoUT calls/decision (last fifth)",
+                          "DoT calls/decision (last fifth)", "DoUT tasks to convergence",
+                          "DoT tasks to convergence"], body) if body else "_No runs._", "",
+               "Paper: DoUT stabilises after 3-4 tasks at 1 call per reasoning cycle, DoT after "
+               "10-11 tasks at 4 calls.", "",
+               "**Not a measurement.** Both sides are simulated: DoUT's convergence follows from "
+               "the simulated proposer's `learning_rate` and format-error model, DoT's from "
+               "`dot_config` (`critique_learning_rate`, `format_learning`, the critic's "
+               "acceptance threshold `accept_tau`, `max_critic_rounds`); the calls at "
+               "convergence are 1 and 1 + critic + summarizer by construction. The comparison "
+               "shows that the loops behave as specified, not how a language model learns.",
+               ""]  # fmt: skip
+        _, calls_png = plot_learning(learning)
+        if calls_png is not None:
+            files["calls_per_task"] = atomic_write_bytes(fig_dir / "calls_per_task.png", calls_png)
+            md += [f"![calls per task]({rel}/calls_per_task.png)", ""]
+    if have("proposer_learning"):
+        learning = data["proposer_learning"][1]
+        md += ["## Proposer learning curves (paper Fig. 6)", "",
+               _md_learning(table_learning(learning)), "",
+               "Paper (real models): cosine similarity 0.61-0.67 at iteration 4, rising to "
+               "0.75-0.91 (gains 0.17-0.26). Here the profiles are simulated proposers "
+               "(`proposer.score_noise` x `proposer.learning_rate`): how fast a curve rises is "
+               "set by its learning rate, so the curves show the feedback loop working, not a "
+               "model's ability.", ""]  # fmt: skip
+        curves_png, _ = plot_learning(learning)
+        if curves_png is not None:
+            files["learning_curves"] = atomic_write_bytes(fig_dir / "learning_curves.png",
+                                                          curves_png)  # fmt: skip
+            md += [f"![learning curves]({rel}/learning_curves.png)", ""]
+        probe = next((ld for ld in learning if ld.summary.get("probe_first")), None)
+        md += ["### D alignment on one panorama (paper Fig. 5)", ""]
+        if probe is None:
+            md += ["_No probe in the runs._", ""]
+        else:
+            first = probe.summary["probe_first"]
+            body = [["before DoUT (decision 0)", first.get("D"), first.get("cosine_similarity")]]
+            for v, pr in sorted(_mapping(probe.summary.get("probe")).items()):
+                body.append([f"{v}, after {pr.get('decision')} decisions", pr.get("D"),
+                             pr.get("cosine_similarity")])  # fmt: skip
+            body.append(["Evaluator's D*", first.get("D_star"), None])
+            md += [f"Profile `{probe.label}`:", "",
+                   _md_table(["", "D", "cosine(D, D*)"], body), "",
+                   "Paper: D = {4, 5, 6, 7, 3, 8, 9, 10, 2, 1, 0} before, {4, 5, 6, 3, 7, 8, 9, "
+                   "2, 1, 0, 10} after 15 iterations, D* = {4, 5, 6, 3, 7, 8, 2, 9, 1, 0, 10}. "
+                   "The simulated proposer moves towards D* at its learning rate (not a "
+                   "measurement).", ""]  # fmt: skip
+    if have("ablation_weights"):
+        runs = data["ablation_weights"][0]
+        rows = table_ablation(runs)
+        md += ["## Ablation of the Evaluator weights (this project)", "",
+               "λ1 order (Order(i)), λ2 safety (C_s), λ3 revisit (C_r), λ4 turn (C_d), each at "
+               "the paper's value or 0; first-time search.", "", _md_ablation(rows), "",
+               "Paired differences against the paper's weights:", "",
+               md_comparisons(paired_comparisons(runs, lambda m, v: _is_paper_variant(v),
+                                                 "first", n_resamples), "Weights"), ""]  # fmt: skip
+        png = plot_ablation(rows)
+        if png is not None:
+            files["ablation_heatmap"] = atomic_write_bytes(fig_dir / "ablation_heatmap.png", png)
+            md += [f"![ablation heat map]({rel}/ablation_heatmap.png)", ""]
+    if have("gmm_fading"):
+        runs = data["gmm_fading"][0]
+        md += ["## Task-map fading (this project)", "",
+               "Repeated search with a changed task, episodes k >= 1; fading 0.3 against none "
+               "(`memory.params.fade_rate`):", "",
+               md_comparisons(paired_comparisons(runs, _variant_is("fade_rate", "0.0"),
+                                                 "repeated", n_resamples), "Fade rate"),
+               ""]  # fmt: skip
+    if have("proposer_ladder"):
+        runs = data["proposer_ladder"][0]
+        ladder = table_ladder(runs, problems)
+        body = [[SCENE_LABELS.get(r["scene"], r["scene"]), r["label"], r["success"],
+                 _avg_std(r["path_length_avg_m"], r["path_length_std_m"]),
+                 r["tau_proposer_to_oracle"], r["tau_ranked_to_oracle"], r["dout_decisions"],
+                 r["status"]] for r in ladder]  # fmt: skip
+        md += ["## Proposer ladder (this project)", "",
+               "GET with each rung as its Proposer (random, heading-only, simulated, oracle = "
+               "upper bound from the simulator's ground truth). Kendall τ to the oracle's "
+               "ranking at the same pose, mean over DoUT decisions (each record's `oracle`).",
+               "", _md_table(["Scene", "Rung", "success [Wilson 95 %]", "path (m)",
+                              "τ(D, oracle)", "τ(D*, oracle)", "DoUT decisions", "Status"],
+                             body) if body else "_No runs._", "",
+               "Paired differences against the simulated proposer:", "",
+               md_comparisons(paired_comparisons(runs, _variant_is("proposer", "simulated"),
+                                                 "first", n_resamples), "Rung"), ""]  # fmt: skip
+    if have("ablation_additions"):
+        runs = data["ablation_additions"][0]
+        md += ["## GET's additions (this project)", "",
+               "Each addition beyond the paper switched off in turn (`+ablate=<name>`) against "
+               "GET as configured (`none`). An addition stays if switching it off lengthens the "
+               "mean path with an interval that excludes 0 on at least one scene.", "",
+               md_comparisons(paired_comparisons(runs, _variant_is("ablate", "none"), "first",
+                                                 n_resamples), "Switched off"), ""]  # fmt: skip
+    md += ["## Missing / partial", ""]
+    md.append(_md_table(["Path", "Kind", "Message"], [[p.path, p.kind, p.message]
+                                                      for p in problems])
+              if problems else "Nothing missing: every run is complete.")  # fmt: skip
+    text = "\n".join(md) + "\n"
+    atomic_write_text(md_path, text)
+    return Results(md_path, text, problems, files)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line: ``python -m experiments.report <dirs...> --out <dir>``."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("paths", nargs="+", help="run, multirun or dout_learning folders")
-    ap.add_argument("--out", required=True, help="folder for report.md, CSVs and PNGs")
+    ap.add_argument("paths", nargs="*", help="run, multirun or dout_learning folders")
+    ap.add_argument("--out", help="folder for report.md, CSVs and PNGs (with --paper: "
+                    "default <paper>/report)")  # fmt: skip
+    ap.add_argument("--paper", metavar="ROOT",
+                    help="the results page over ROOT/<experiment>/ (experiments.paper's layout)")
+    ap.add_argument("--results", default="docs/results.md",
+                    help="with --paper: the results page (its figures go to <folder>/results/)")
+    ap.add_argument("--experiments", help="with --paper: comma-separated experiments (default "
+                    "all)")  # fmt: skip
+    ap.add_argument("--command", help="with --paper: the command stated on the page")
     ap.add_argument("--timing-skip", type=int, default=TIMING_SKIP,
                     help="decisions left out at the start of each episode in Table 3")  # fmt: skip
     ap.add_argument("--allow-missing", action="store_true",
                     help="exit 0 even when runs are missing, partial or unreadable")  # fmt: skip
     args = ap.parse_args(argv)
+    if args.paper:
+        names = args.experiments.split(",") if args.experiments else None
+        cmd = args.command or "python -m experiments.report " + " ".join(
+            sys.argv[1:] if argv is None else argv)  # fmt: skip
+        res = build_results(args.paper, args.results, cmd, names, args.timing_skip)
+        folders = [Path(args.paper) / n for n in (names or RESULT_SECTIONS)]
+        rep = build_report([f for f in folders if f.is_dir()] or [args.paper],
+                           args.out or Path(args.paper) / "report", args.timing_skip)
+        print(f"results: {res.path}")
+        print(f"report: {rep.files['report']}")
+        probs = list({(p.path, p.message): p for p in res.problems + rep.problems}.values())
+        return exit_status(probs, bool(rep.runs or rep.learning), args.allow_missing)
+    if not args.paths or not args.out:
+        ap.error("give run folders and --out, or --paper ROOT")
     rep = build_report(args.paths, args.out, timing_skip=args.timing_skip)
     print(f"report: {rep.files['report']}")
     print(f"{len(rep.runs)} search runs, {len(rep.learning)} learning folders, "

@@ -15,8 +15,8 @@ per-decision records of each episode (see ``get_jax.sim.runner``).
 
 from __future__ import annotations
 
+import logging
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -30,12 +30,16 @@ from get_jax.jax_setup import enable_compilation_cache
 CONFIGS = str(Path(__file__).resolve().parents[1] / "configs")
 
 
-def _progress_printer() -> Any:
-    t0 = time.perf_counter()
+def _progress_logger(total_episodes: int) -> Any:
+    """The runner's progress callback: lines through ``logging`` (Hydra writes them into the
+    job's log) with the job's swept values, "job k of N", the episode count, elapsed and
+    remaining time (``experiments.progress``)."""
+    from experiments.progress import Progress
+
+    prog = Progress(total_episodes, "episode", logging.getLogger("experiments.search"))
 
     def progress(info: dict[str, Any]) -> None:
-        wall = time.perf_counter() - t0
-        fields = [f"[{info.get('label', 'episode')}]"]
+        fields = [str(info.get("label", "episode"))]
         for key, fmt in (
             ("time_s", "sim {:.0f} s"),
             ("path_length_m", "path {:.0f} m"),
@@ -47,8 +51,7 @@ def _progress_printer() -> Any:
                 fields.append(fmt.format(info[key]))
         if info.get("event"):
             fields.append(str(info["event"]))
-        fields.append(f"wall {wall:.0f} s")
-        print("  ".join(fields), flush=True)
+        prog.update("  ".join(fields), finished=bool(info.get("done")))
 
     return progress
 
@@ -61,7 +64,9 @@ def run(cfg: DictConfig, output_dir: Path) -> dict[str, Any]:
     resolved = OmegaConf.to_container(cfg, resolve=True)
     logger = make_logger(cfg.logger, output_dir, resolved)
     try:
-        summary = run_from_config(cfg, output_dir, progress=_progress_printer())
+        runc = cfg.get("run") or {}
+        total = len(list(runc.get("seeds") or [0])) * int(runc.get("episodes", 1))
+        summary = run_from_config(cfg, output_dir, progress=_progress_logger(total))
         for i, rec in enumerate(summary.get("records", [])):
             logger.log({k: v for k, v in rec.items() if isinstance(v, int | float)}, step=i)
         logger.summary({k: v for k, v in summary.items() if isinstance(v, int | float)})

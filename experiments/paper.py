@@ -1,0 +1,288 @@
+"""Every configured experiment at its documented size, resumable, then the results page.
+
+    python -m experiments.paper                  # everything (hours to days), then the report
+    python -m experiments.paper --dry-run               # what is done, missing or stale
+    python -m experiments.paper --only first_search,module_timing
+    python -m experiments.paper --jobs 2                # two jobs at a time
+    python -m experiments.paper --no-report             # runs only
+    python -m experiments.paper --report-only           # the results page from what is there
+    python -m experiments.paper --root outputs/small --results outputs/small/results.md \\
+        -- run.seeds=[0] scene=campus                   # a small version: extra overrides
+
+The experiments are the files of ``configs/experiment/``; each file's header names its entry
+point (``python -m experiments.<module> -m +experiment=<name>``). Its sweep
+(``hydra.sweeper.params``) is expanded here the way Hydra's basic sweeper expands it (an extra
+override of a swept key replaces that sweep, as on Hydra's command line) and every sweep point
+runs as one Hydra job (``python -m experiments.<module> +experiment=<name> <point>``) in a
+folder that depends only on the experiment and the point's swept values, not on the date:
+
+    <root>/<experiment>/multirun.yaml                    the sweep (read by experiments.report)
+    <root>/<experiment>/<k=v,k=v>/                       one job: its Hydra files and results
+    <root>/<experiment>/<k=v,k=v>/.paper_done.json       written when the job finished cleanly
+    <root>/<experiment>/<k=v,k=v>/paper_job.out          the job's stdout and stderr
+
+A job is *done* when its ``.paper_done.json`` names the same overrides; done jobs are kept and
+never rerun, so the command can be stopped and started again across sittings. A job folder
+without the marker (a job that was stopped or failed) is cleared and run again. A done job with
+other overrides (a small version run into the same root) is *stale*: it is left alone and
+reported, and ``--redo-stale`` runs it again. Each job's log (``<job>/<module>.log``) holds its
+progress lines, "job k of N" and the time remaining; this command logs the same per job.
+
+Then ``python -m experiments.report --paper <root> --results <results>`` writes the results page
+(default ``docs/results.md``); the exit status is non-zero when a job failed or the report found
+missing or partial runs (``--allow-missing`` accepts them).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import re
+import shlex
+import shutil
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from experiments.progress import format_duration
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = ROOT / "configs"
+DEFAULT_ROOT = Path("outputs/paper")
+DONE = ".paper_done.json"
+PRIMARY = {"search": "config", "dout_learning": "dout_learning"}
+# the paper's tables and figures first, then this project's experiments (alphabetically)
+ORDER = ("first_search", "repeated_search_same", "repeated_search_changed", "module_timing",
+         "dout_vs_dot", "proposer_learning")  # fmt: skip
+log = logging.getLogger("experiments.paper")
+
+
+@dataclass(frozen=True)
+class Job:
+    """One sweep point of one experiment."""
+
+    experiment: str
+    module: str  # experiments.<module>
+    overrides: tuple[str, ...]  # the job's task overrides (+experiment=..., the point, extras)
+    swept: tuple[tuple[str, str], ...]  # the point's swept (key, value) pairs
+    folder: Path  # <root>/<experiment>/<label>
+
+    @property
+    def label(self) -> str:
+        return ",".join(f"{_bare(k)}={v}" for k, v in self.swept) or "single"
+
+    def state(self) -> str:
+        """``done``, ``stale`` (done with other overrides), ``partial`` or ``missing``."""
+        marker = self.folder / DONE
+        if marker.is_file():
+            try:
+                got = json.loads(marker.read_text()).get("overrides")
+            except (OSError, json.JSONDecodeError):
+                return "partial"
+            return "done" if list(got or []) == list(self.overrides) else "stale"
+        return "partial" if self.folder.exists() else "missing"
+
+
+def _bare(key: str) -> str:
+    return key.lstrip("+~").rsplit(".", 1)[-1]
+
+
+def experiments() -> dict[str, str]:
+    """``name -> module`` of every ``configs/experiment/*.yaml`` (from its header's command)."""
+    out = {}
+    for path in sorted((CONFIGS / "experiment").glob("*.yaml")):
+        m = re.search(rf"python -m experiments\.(\w+) -m \+experiment={path.stem}\b",
+                      path.read_text())  # fmt: skip
+        if m is None:
+            raise ValueError(f"{path}: its header does not name `python -m experiments.<module> "
+                             f"-m +experiment={path.stem}`")  # fmt: skip
+        out[path.stem] = m.group(1)
+    rank = {n: i for i, n in enumerate(ORDER)}
+    return dict(sorted(out.items(), key=lambda kv: (rank.get(kv[0], len(rank)), kv[0])))
+
+
+def _sweep_params(name: str, module: str) -> tuple[dict[str, str], int | None]:
+    """The experiment's ``hydra.sweeper.params`` (key -> "a,b") and its launcher's n_jobs."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    with initialize_config_dir(str(CONFIGS), version_base="1.3"):
+        cfg = compose(PRIMARY[module], overrides=[f"+experiment={name}"], return_hydra_config=True)
+    params = OmegaConf.to_container(cfg.hydra.sweeper.params, resolve=False) or {}
+    n_jobs = OmegaConf.select(cfg, "hydra.launcher.n_jobs", default=None)
+    return {str(k): str(v) for k, v in params.items()}, n_jobs
+
+
+def plan(name: str, module: str, root: Path, extra: Sequence[str] = ()) -> tuple[list[Job], dict]:
+    """The jobs of experiment ``name`` under ``root`` with the ``extra`` overrides, and the
+    ``multirun.yaml`` content that describes them to the report."""
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    params, _ = _sweep_params(name, module)
+    parser = OverridesParser.create()
+    fixed: list[str] = []
+    for text in extra:
+        (ov,) = parser.parse_overrides([text])
+        key = ov.key_or_group
+        if key.startswith("hydra."):
+            continue  # a single job has no launcher; its run dir is the job folder
+        match = next((k for k in params if k.lstrip("+") == key.lstrip("+")), None)
+        if match is not None:
+            params[match] = text.split("=", 1)[1]  # the command line replaces the sweep
+        else:
+            fixed.append(text)
+    task = [f"+experiment={name}", *fixed]
+    args = [f"{k}={v}" for k, v in params.items()]
+    (batch,) = BasicSweeper.split_arguments(parser.parse_overrides(args), None)
+    jobs = []
+    for point in batch:
+        swept = []
+        for text in point:
+            (ov,) = parser.parse_overrides([text])
+            swept.append((ov.key_or_group if not text.startswith("+") else "+" + ov.key_or_group,
+                          ov.get_value_element_as_str()))  # fmt: skip
+        swept = [(k, v) for k, v in swept if len(params.get(k, "").split(",")) > 1] or swept
+        label = ",".join(f"{_bare(k)}={v}" for k, v in swept) or "single"
+        folder = root / name / re.sub(r"[^\w.=,+-]", "_", label)
+        jobs.append(Job(name, module, (*task[:1], *point, *task[1:]), tuple(swept), folder))
+    multirun = {"hydra": {
+        "mode": "MULTIRUN",
+        "sweeper": {"_target_": "hydra._internal.core_plugins.basic_sweeper.BasicSweeper",
+                    "max_batch_size": None, "params": params},
+        "sweep": {"dir": str(root / name), "subdir": "<k=v,k=v> (experiments.paper)"},
+        "overrides": {"hydra": ["hydra.mode=MULTIRUN"], "task": task},
+    }}  # fmt: skip
+    return jobs, multirun
+
+
+def _run_job(job: Job, k: int, n: int) -> tuple[int, float]:
+    """Run one job in a subprocess (its folder cleared first); ``(exit status, wall s)``."""
+    if job.folder.exists():
+        shutil.rmtree(job.folder)
+    job.folder.mkdir(parents=True)
+    cmd = [sys.executable, "-m", f"experiments.{job.module}", *job.overrides,
+           f"hydra.run.dir='{job.folder}'"]  # fmt: skip
+    env = dict(os.environ, GET_JOB=f"{k}/{n}", GET_JOB_LABEL=f"{job.experiment}[{job.label}]")
+    env["PYTHONPATH"] = os.pathsep.join(x for x in (str(ROOT), env.get("PYTHONPATH")) if x)
+    t0 = time.monotonic()
+    with (job.folder / "paper_job.out").open("w") as out:
+        out.write("$ " + shlex.join(cmd) + "\n")
+        out.flush()
+        rc = subprocess.run(cmd, cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT,
+                            check=False).returncode  # fmt: skip
+    wall = time.monotonic() - t0
+    if rc == 0:
+        done = {"overrides": list(job.overrides), "wall_s": round(wall, 1),
+                "finished": time.strftime("%Y-%m-%d %H:%M:%S")}  # fmt: skip
+        (job.folder / DONE).write_text(json.dumps(done, indent=2))
+    return rc, wall
+
+
+def run_jobs(jobs: list[Job], parallel: int) -> list[Job]:
+    """Run ``jobs`` (``parallel`` at a time); logs "job k of N", elapsed and remaining time.
+    Returns the jobs that failed."""
+    n = len(jobs)
+    t0 = time.monotonic()
+    finished: list[float] = []
+    failed: list[Job] = []
+
+    def one(item: tuple[int, Job]) -> None:
+        k, job = item
+        log.info("job %d of %d: %s [%s] started", k, n, job.experiment, job.label)
+        rc, wall = _run_job(job, k, n)
+        finished.append(wall)
+        left = n - len(finished)
+        remaining = sum(finished) / len(finished) * left / max(1, parallel)
+        status = "done" if rc == 0 else f"FAILED (exit {rc}; see {job.folder / 'paper_job.out'})"
+        log.info("job %d of %d: %s [%s] %s in %s; elapsed %s, %d left, about %s remaining",
+                 k, n, job.experiment, job.label, status, format_duration(wall),
+                 format_duration(time.monotonic() - t0), left, format_duration(remaining))
+        if rc != 0:
+            failed.append(job)
+
+    with ThreadPoolExecutor(max_workers=max(1, parallel)) as pool:
+        list(pool.map(one, enumerate(jobs, 1)))
+    return failed
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command line (module docstring)."""
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("overrides", nargs="*", help="extra Hydra overrides for every job (after --)")
+    ap.add_argument("--root", type=Path, default=DEFAULT_ROOT,
+                    help=f"where the runs go (default {DEFAULT_ROOT})")  # fmt: skip
+    ap.add_argument("--only", help="comma-separated experiments (default: all)")
+    ap.add_argument("--dry-run", action="store_true", help="list done / missing jobs; run nothing")
+    ap.add_argument("--jobs", type=int, default=1, help="jobs at a time (default 1)")
+    ap.add_argument("--redo-stale", action="store_true",
+                    help="rerun done jobs whose overrides differ from this plan")  # fmt: skip
+    ap.add_argument("--no-report", action="store_true", help="runs only")
+    ap.add_argument("--report-only", action="store_true", help="the results page only")
+    ap.add_argument("--results", default="docs/results.md", help="the results page")
+    ap.add_argument("--allow-missing", action="store_true",
+                    help="the report exits 0 with missing or partial runs")  # fmt: skip
+    args = ap.parse_args(argv)
+    if not logging.getLogger().handlers:
+        logging.basicConfig(level=logging.INFO, format="[%(asctime)s] %(message)s",
+                            datefmt="%H:%M:%S")  # fmt: skip
+    known = experiments()
+    names = args.only.split(",") if args.only else list(known)
+    unknown = [x for x in names if x not in known]
+    if unknown:
+        ap.error(f"unknown experiments {unknown}; configs/experiment/ has {sorted(known)}")
+    todo: list[Job] = []
+    stale = 0
+    for name in names:
+        jobs, multirun = plan(name, known[name], args.root, args.overrides)
+        states = [j.state() for j in jobs]
+        counts = {s: states.count(s) for s in ("done", "partial", "missing", "stale")}
+        print(f"{name}: {len(jobs)} jobs: " + ", ".join(f"{v} {k}" for k, v in counts.items()
+                                                       if v))  # fmt: skip
+        for j, s in zip(jobs, states, strict=True):
+            if args.dry_run and s != "done":
+                print(f"  {s:8s} {j.folder}")
+            if s in ("missing", "partial") or (s == "stale" and args.redo_stale):
+                todo.append(j)
+            stale += s == "stale" and not args.redo_stale
+        if not args.dry_run and not args.report_only:
+            (args.root / name).mkdir(parents=True, exist_ok=True)
+            (args.root / name / "multirun.yaml").write_text(yaml.safe_dump(multirun,
+                                                                           sort_keys=False))
+    if stale:
+        print(f"{stale} stale jobs (done with other overrides) kept; --redo-stale reruns them")
+    if args.dry_run:
+        print(f"{len(todo)} jobs to run")
+        return 0
+    failed: list[Job] = []
+    if todo and not args.report_only:
+        by_exp: dict[str, list[Job]] = {}
+        for j in todo:
+            by_exp.setdefault(j.experiment, []).append(j)
+        order = [j for js in by_exp.values() for j in js]
+        # experiments that ask for one job at a time (module_timing) run alone
+        serial = {e for e in by_exp if _sweep_params(e, known[e])[1] == 1}
+        failed += run_jobs([j for j in order if j.experiment in serial], 1)
+        failed += run_jobs([j for j in order if j.experiment not in serial], args.jobs)
+    rc = 1 if failed else 0
+    if not args.no_report:
+        from experiments import report
+
+        cmd = "python -m experiments.paper " + shlex.join(sys.argv[1:] if argv is None else argv)
+        rargs = ["--paper", str(args.root), "--results", args.results, "--command", cmd.strip(),
+                 "--experiments", ",".join(names)]  # fmt: skip
+        rc = max(rc, report.main(rargs + (["--allow-missing"] if args.allow_missing else [])))
+    return rc
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
