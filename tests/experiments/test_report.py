@@ -304,3 +304,63 @@ def test_weights_in_lambda_order_with_readable_labels(tmp_path: Path) -> None:
     ]
     assert [r["paper_weights"] for r in rows] == [False, True]
     assert rows[0]["setting"].startswith("evaluator.w_order=0.0,evaluator.w_safety=")
+
+
+def _ep(seed: int, path: float, success: bool, method: str = "get", scene: str = "campus",
+        k: int = 0) -> dict:
+    return {"success": success, "path_length_m": path, "time_s": path * 2, "spl": 0.5,
+            "method": method, "scene": scene, "episode": k, "seed": seed}  # fmt: skip
+
+
+def test_paired_comparisons_against_a_hand_computed_case(tmp_path: Path) -> None:
+    """GET on seeds 0-2, frontier_tsp on seeds 0-3: the pairs are seeds 0-2, differences
+    fn - GET = 2, 6, 4 (mean 4); seed 3 has no partner and is left out of the differences but
+    counted in frontier_tsp's success (3 of 4, Wilson by hand [0.30, 0.95])."""
+    from experiments.report import RunData, md_comparisons, paired_comparisons
+    from experiments.stats import paired_difference
+
+    get = RunData(path=tmp_path / "g", episodes=[_ep(s, p, True) for s, p in
+                                                 ((0, 100.0), (1, 200.0), (2, 300.0))])
+    fn = RunData(path=tmp_path / "f", episodes=[
+        _ep(0, 102.0, True, "frontier_tsp"), _ep(1, 206.0, False, "frontier_tsp"),
+        _ep(2, 304.0, True, "frontier_tsp"), _ep(3, 50.0, True, "frontier_tsp")])  # fmt: skip
+    (row,) = paired_comparisons([get, fn], lambda m, v: m == "get", "first", n_resamples=2000)
+    assert row["method"] == "frontier_tsp" and row["reference"] == "GET"
+    assert row["pairs"] == 3 and row["path_diff"] == pytest.approx(4.0)
+    ref = paired_difference([102.0, 206.0, 304.0], [100.0, 200.0, 300.0], n_resamples=2000)
+    assert (row["path_low"], row["path_high"]) == pytest.approx((ref.low, ref.high))
+    assert 2.0 <= row["path_low"] <= 4.0 <= row["path_high"] <= 6.0
+    assert row["time_diff"] == pytest.approx(8.0)
+    assert row["success_diff"] == pytest.approx(-1 / 3)
+    assert row["success"] == "3/4 [0.30, 0.95]" and row["status"] == "ok"
+    text = md_comparisons([row])
+    assert "+4.0 [" in text and "frontier_tsp (FAEL)" in text
+    # one pair: a difference without an interval
+    (row,) = paired_comparisons([RunData(path=tmp_path, episodes=get.episodes[:1]),
+                                 RunData(path=tmp_path, episodes=fn.episodes[:1])],
+                                lambda m, v: m == "get")  # fmt: skip
+    assert row["pairs"] == 1 and row["path_low"] is None and "no interval" in md_comparisons([row])
+
+
+def test_results_page_puts_the_papers_numbers_beside_ours(results: Path, tmp_path: Path) -> None:
+    from experiments.report import build_results
+
+    root = tmp_path / "paper"
+    shutil.copytree(results / "single", root / "first_search")
+    shutil.copytree(results / "ablation", root / "ablation_weights")
+    shutil.copytree(results / "learning", root / "dout_vs_dot")
+    shutil.copytree(results / "learning", root / "proposer_learning")
+    for f in (root / "first_search").rglob("*.json*"):  # pretend Scene 1
+        f.write_text(f.read_text().replace('"small"', '"campus"'))
+    res = build_results(root, tmp_path / "docs" / "results.md", "python -m experiments.paper")
+    md = res.markdown
+    assert "| Scene 1 (campus) | GET |" in md and "390.4 ± 15.4" in md  # paper Table 1, GET
+    assert "912.5 ± 49.2" in md  # frontier_nearest (EFP)
+    assert "## Table 2: repeated search, same task" in md
+    assert "**Not a measurement.**" in md  # DoUT vs DoT follows from the parameters
+    assert "### D alignment on one panorama (paper Fig. 5)" in md
+    assert "(paper)" in md and "λ4 turn=1.5" in md  # ablation: λ labels, paper row marked
+    missing = {p.path for p in res.problems if p.kind == "missing"}
+    assert str(root / "module_timing") in missing and str(root / "proposer_ladder") in missing
+    for name in ("bars_first_search", "ablation_heatmap", "learning_curves", "calls_per_task"):
+        assert res.files[name].read_bytes()[:4] == b"\x89PNG", name

@@ -1,0 +1,105 @@
+"""experiments/paper.py: every experiment's sweep expanded at its documented size into stable
+job folders, a tiny run that resumes (finished jobs kept, a partial job rerun), the dry run,
+and the results page it ends with."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from experiments import paper
+from get_jax.testing import FAST_SEARCH_OVERRIDES
+
+ROOT = Path(__file__).resolve().parents[2]
+pytestmark = pytest.mark.filterwarnings("ignore:(?s).*validated against ConfigStore schema")
+
+SIZES = {  # experiment -> jobs at the documented size (the product of its sweep)
+    "first_search": 10, "repeated_search_same": 10, "repeated_search_changed": 10,
+    "module_timing": 2, "dout_vs_dot": 2, "proposer_learning": 6, "ablation_weights": 32,
+    "gmm_fading": 4, "proposer_ladder": 8, "ablation_additions": 16,
+}  # fmt: skip
+
+
+def test_every_experiment_is_planned_at_its_documented_size(tmp_path: Path) -> None:
+    known = paper.experiments()
+    assert set(known) == set(SIZES)
+    assert list(known)[:4] == ["first_search", "repeated_search_same", "repeated_search_changed",
+                               "module_timing"]  # the paper's tables first  # fmt: skip
+    assert known["dout_vs_dot"] == "dout_learning" and known["first_search"] == "search"
+    for name, module in known.items():
+        jobs, multirun = paper.plan(name, module, tmp_path)
+        assert len(jobs) == SIZES[name], name
+        assert len({j.folder for j in jobs}) == len(jobs)  # one stable folder per point
+        assert all(j.folder.parent == tmp_path / name for j in jobs)
+        assert all(j.overrides[0] == f"+experiment={name}" for j in jobs)
+        assert all(j.state() == "missing" for j in jobs)
+        assert multirun["hydra"]["overrides"]["task"] == [f"+experiment={name}"]
+    jobs, _ = paper.plan("ablation_weights", "search", tmp_path)
+    assert jobs[0].folder.name == "w_order=2.5,w_safety=10.0,w_revisit=3.0,w_turn=1.5,scene=campus"
+    jobs, _ = paper.plan("ablation_additions", "search", tmp_path)
+    assert jobs[0].overrides[1] == "+ablate=none" and jobs[0].label == "ablate=none,scene=campus"
+
+
+def test_extra_overrides_replace_a_sweep_and_fix_the_rest(tmp_path: Path) -> None:
+    jobs, multirun = paper.plan("first_search", "search", tmp_path,
+                                ["run.seeds=[0]", "method=get,frontier_tsp", "scene=small",
+                                 "hydra.launcher.n_jobs=2"])  # fmt: skip
+    assert [j.label for j in jobs] == ["method=get", "method=frontier_tsp"]
+    assert jobs[0].overrides == ("+experiment=first_search", "method=get", "scene=small",
+                                 "run.seeds=[0]")  # fmt: skip
+    assert multirun["hydra"]["sweeper"]["params"]["method"] == "get,frontier_tsp"
+
+
+def _paper(tmp_path: Path, *args: str) -> subprocess.CompletedProcess:
+    env = dict(os.environ, GET_JAX_CACHE_DIR=str(ROOT / ".jax_cache" / "tests"))
+    env.pop("OPENAI_API_KEY", None)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    tiny = [*FAST_SEARCH_OVERRIDES, "run.seeds=[0]", "run.time_budget_s=8",
+            "method=get,frontier_nearest"]  # fmt: skip
+    cmd = [sys.executable, "-m", "experiments.paper", "--root", str(tmp_path / "paper"),
+           "--results", str(tmp_path / "docs" / "results.md"), "--only", "first_search", *args,
+           "--", *tiny]  # fmt: skip
+    return subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True,
+                          timeout=400, check=False)  # fmt: skip
+
+
+def test_tiny_run_resumes_and_ends_with_the_results_page(tmp_path: Path) -> None:
+    proc = _paper(tmp_path, "--dry-run")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "first_search: 2 jobs: 2 missing" in proc.stdout and "2 jobs to run" in proc.stdout
+    assert not (tmp_path / "paper").exists()  # a dry run writes nothing
+    proc = _paper(tmp_path)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    sweep = tmp_path / "paper" / "first_search"
+    get, fn = sweep / "method=get", sweep / "method=frontier_nearest"
+    for job in (get, fn):
+        assert json.loads((job / paper.DONE).read_text())["overrides"][0] == (
+            "+experiment=first_search")
+        assert (job / "summary.json").is_file()
+    assert "job 1 of 2" in proc.stderr and "remaining" in proc.stderr
+    log = (get / "search.log").read_text()  # progress lines are in the job's own log
+    assert "[first_search[method=get]] job 1 of 2: episode 1 of 1" in log and "remaining" in log
+    results = (tmp_path / "docs" / "results.md").read_text()
+    assert "- Commit: `" in results and "- Machine: " in results
+    assert "python -m experiments.paper" in results and "| `first_search` | Table 1 | 2/2 |" in results
+    assert "path (m) paper" in results and "Paired differences against GET" in results
+    assert (tmp_path / "docs" / "results" / "bars_first_search.png").read_bytes()[:4] == b"\x89PNG"
+    assert "Nothing missing" in results
+
+    out_get = (get / "paper_job.out").stat().st_mtime_ns
+    (fn / paper.DONE).unlink()  # as if the job had been stopped
+    proc = _paper(tmp_path, "--dry-run")
+    assert "2 jobs: 1 done, 1 partial" in proc.stdout and "1 jobs to run" in proc.stdout
+    proc = _paper(tmp_path, "--no-report")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "job 1 of 1: first_search [method=frontier_nearest]" in proc.stderr
+    assert (get / "paper_job.out").stat().st_mtime_ns == out_get  # the finished job was kept
+    assert (fn / paper.DONE).is_file()
+    multirun = yaml.safe_load((sweep / "multirun.yaml").read_text())
+    assert multirun["hydra"]["sweeper"]["params"]["method"] == "get,frontier_nearest"
