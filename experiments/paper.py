@@ -203,9 +203,18 @@ def run_jobs(jobs: list[Job], parallel: int) -> list[Job]:
         left = n - len(finished)
         remaining = sum(finished) / len(finished) * left / max(1, parallel)
         status = "done" if rc == 0 else f"FAILED (exit {rc}; see {job.folder / 'paper_job.out'})"
-        log.info("job %d of %d: %s [%s] %s in %s; elapsed %s, %d left, about %s remaining",
-                 k, n, job.experiment, job.label, status, format_duration(wall),
-                 format_duration(time.monotonic() - t0), left, format_duration(remaining))
+        log.info(
+            "job %d of %d: %s [%s] %s in %s; elapsed %s, %d left, about %s remaining",
+            k,
+            n,
+            job.experiment,
+            job.label,
+            status,
+            format_duration(wall),
+            format_duration(time.monotonic() - t0),
+            left,
+            format_duration(remaining),
+        )
         if rc != 0:
             failed.append(job)
 
@@ -216,8 +225,9 @@ def run_jobs(jobs: list[Job], parallel: int) -> list[Job]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line (module docstring)."""
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("overrides", nargs="*", help="extra Hydra overrides for every job (after --)")
     ap.add_argument("--root", type=Path, default=DEFAULT_ROOT,
                     help=f"where the runs go (default {DEFAULT_ROOT})")  # fmt: skip
@@ -256,8 +266,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             stale += s == "stale" and not args.redo_stale
         if not args.dry_run and not args.report_only:
             (args.root / name).mkdir(parents=True, exist_ok=True)
-            (args.root / name / "multirun.yaml").write_text(yaml.safe_dump(multirun,
-                                                                           sort_keys=False))
+            (args.root / name / "multirun.yaml").write_text(
+                yaml.safe_dump(multirun, sort_keys=False)
+            )
     if stale:
         print(f"{stale} stale jobs (done with other overrides) kept; --redo-stale reruns them")
     if args.dry_run:

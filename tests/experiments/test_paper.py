@@ -87,9 +87,11 @@ def test_tiny_run_resumes_and_ends_with_the_results_page(tmp_path: Path) -> None
     assert "[first_search[method=get]] job 1 of 2: episode 1 of 1" in log and "remaining" in log
     results = (tmp_path / "docs" / "results.md").read_text()
     assert "- Commit: `" in results and "- Machine: " in results
-    assert "python -m experiments.paper" in results and "| `first_search` | Table 1 | 2/2 |" in results
+    assert "python -m experiments.paper" in results
+    assert "| `first_search` | Table 1 | 2/2 |" in results
     assert "path (m) paper" in results and "Paired differences against GET" in results
-    assert (tmp_path / "docs" / "results" / "bars_first_search.png").read_bytes()[:4] == b"\x89PNG"
+    bars = tmp_path / "docs" / "results" / "bars_first_search.png"
+    assert bars.read_bytes()[:4] == b"\x89PNG"
     assert "Nothing missing" in results
 
     out_get = (get / "paper_job.out").stat().st_mtime_ns
