@@ -83,6 +83,7 @@ import csv
 import dataclasses
 import io
 import json
+import logging
 import math
 import sys
 import time
@@ -109,6 +110,8 @@ from get_jax.dout.evaluator import (
 )
 from get_jax.dout.sequence import DecisionSequence
 from get_jax.io import atomic_write_text
+
+log = logging.getLogger("experiments.rescore")
 
 FORMAT_VERSION = 1
 DEFAULT_MAX_ELEMENTS = 1 << 27
@@ -311,6 +314,54 @@ def load_decisions(run_dirs: Sequence[str | Path]) -> RecordedDecisions:
         executed=cat("executed"),
         sources=tuple(sources),
     )
+
+
+def recorded_weight_groups(decisions: RecordedDecisions) -> list[dict[str, Any]]:
+    """The pooled decisions grouped by the weights they were recorded under (each source's
+    ``recorded_weights``; None where its run has no Hydra config), in order of first
+    appearance: ``{"recorded_weights", "decisions", "index" (row indices), "sources"}``."""
+    groups: dict[str, dict[str, Any]] = {}
+    start = 0
+    for src in decisions.sources:
+        n = int(src["decisions"])
+        key = json.dumps(src.get("recorded_weights"), sort_keys=True)
+        g = groups.setdefault(key, {"recorded_weights": src.get("recorded_weights"),
+                                    "index": [], "sources": []})  # fmt: skip
+        g["index"].extend(range(start, start + n))
+        g["sources"].append(src["run_dir"])
+        start += n
+    for g in groups.values():
+        g["decisions"] = len(g["index"])
+        g["sources"] = sorted(set(g["sources"]))
+    return list(groups.values())
+
+
+def subset(decisions: RecordedDecisions, index: Sequence[int]) -> RecordedDecisions:
+    """The decisions at ``index`` (rows of the pool), sources not carried."""
+    i = np.asarray(index, np.int64)
+    vals = {k: np.asarray(decisions.inputs[k])[i] for k in decisions.inputs.values}
+    return RecordedDecisions(decisions.order[i], AdvisoryInputs(vals), decisions.recorded_top[i],
+                             decisions.executed[i], ())  # fmt: skip
+
+
+def per_recorded_weights(
+    decisions: RecordedDecisions,
+    result: RescoreResult,
+    groups: list[dict[str, Any]],
+    max_elements: int = DEFAULT_MAX_ELEMENTS,
+) -> list[dict[str, Any]]:
+    """The paper and term-off rows' metrics re-computed over each group of decisions recorded
+    under one weight vector (``agree_recorded`` is only a consistency check within a group)."""
+    named = [i for i, k in enumerate(result.kinds) if k not in ("dirichlet", "grid")]
+    out = []
+    for g in groups:
+        sub = rescore(subset(decisions, g["index"]), result.weights[named],
+                      [result.kinds[i] for i in named], result.reference, result.params,
+                      max_elements, result.criteria)  # fmt: skip
+        rows = [_row(sub, j) for j in range(len(named))]
+        out.append({"recorded_weights": g["recorded_weights"], "decisions": g["decisions"],
+                    "sources": g["sources"], "named": rows})  # fmt: skip
+    return out
 
 
 # ------------------------------------------------------------------------------ weights
@@ -606,6 +657,7 @@ def write_outputs(
     result: RescoreResult,
     sampler: str = "dirichlet",
     seed: int = 0,
+    by_recorded_weights: list[dict[str, Any]] | None = None,
 ) -> dict[str, Path]:
     """Write ``rescore.csv`` and ``rescore.json`` (module docstring); returns their paths."""
     out = Path(out_dir)
@@ -643,6 +695,7 @@ def write_outputs(
         "summary": summary,
         "metrics": metric_doc(result.criteria),
         "sources": list(decisions.sources),
+        "by_recorded_weights": by_recorded_weights,
         "timing": {
             "batched_call_ms": result.batched_call_ms,
             "chunks": result.chunks,
@@ -720,7 +773,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     result = rescore(
         decisions, weights, kinds, args.reference, args.params, args.max_elements, args.criteria
     )
-    paths = write_outputs(args.out, decisions, result, args.sampler, args.seed)
+    groups = recorded_weight_groups(decisions)
+    by_weights = None
+    if len(groups) > 1:
+        desc = "; ".join(f"{g['decisions']} decisions under {g['recorded_weights']} "
+                         f"({len(g['sources'])} runs)" for g in groups)  # fmt: skip
+        log.warning("rescore: pooling decisions recorded under %d different weight vectors (%s):"
+                    " agree_recorded of the pool mixes them; rescore.json's by_recorded_weights "
+                    "reports each group", len(groups), desc)  # fmt: skip
+        by_weights = per_recorded_weights(decisions, result, groups, args.max_elements)
+    paths = write_outputs(args.out, decisions, result, args.sampler, args.seed, by_weights)
     print(
         f"re-scored {decisions.num_decisions} decisions from {len(decisions.sources)} "
         f"sequences under {len(kinds)} weight vectors in {result.batched_call_ms:.0f} ms "
@@ -730,6 +792,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         m = dict(zip(result.metric_names, result.metrics[i], strict=True))
         print(f"  {k:12s} changed {m['changed_vs_reference']:.3f}  agree_recorded "
               f"{m['agree_recorded']:.3f}")  # fmt: skip
+    for g in by_weights or []:
+        paper = g["named"][0]
+        print(f"  recorded under {g['recorded_weights']}: {g['decisions']} decisions, paper row "
+              f"agree_recorded {paper['agree_recorded']:.3f}")  # fmt: skip
     print(f"wrote {paths['csv']} and {paths['json']}")
     return 0
 

@@ -217,3 +217,36 @@ def test_one_call_composition_equals_prepare_then_weights(tmp_path: Path) -> Non
     two = np.asarray(rs.rescore_weights(spec, p, x, rs.rescore_prepare(spec, ref, x, rec, exe)))
     np.testing.assert_array_equal(one, two)
     assert one.shape == (17, len(rs.METRICS)) and one[0, 0] == 0  # the paper row: unchanged
+
+
+def test_pooling_runs_recorded_under_different_weights_warns_and_reports_each(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    paper_w, no_safety = (2.5, 10.0, 3.0, 1.5), (2.5, 0.0, 3.0, 1.5)
+    for name, seed, w in (("a", 0, paper_w), ("b", 1, no_safety)):
+        _write_run(tmp_path / name, seed=seed, weights=w)
+        (tmp_path / name / ".hydra").mkdir()
+        (tmp_path / name / ".hydra" / "config.yaml").write_text(
+            "evaluator:\n" + "".join(f"  {k}: {v}\n" for k, v in zip(rs.WEIGHT_NAMES, w))
+        )
+    out = tmp_path / "out"
+    with caplog.at_level("WARNING", logger="experiments.rescore"):
+        assert rs.main([str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(out),
+                        "--weights", "20"]) == 0  # fmt: skip
+    assert "2 different weight vectors" in caplog.text and "w_safety': 0.0" in caplog.text
+    doc = json.loads((out / "rescore.json").read_text())
+    groups = doc["by_recorded_weights"]
+    assert [g["recorded_weights"]["w_safety"] for g in groups] == [10.0, 0.0]
+    assert [g["decisions"] for g in groups] == [T_PER_RUN, T_PER_RUN]
+    named = [{r["kind"]: r for r in g["named"]} for g in groups]
+    # within each group the row of its own recorded weights reproduces every record
+    assert named[0]["paper"]["agree_recorded"] == 1.0
+    assert named[1]["off_safety"]["agree_recorded"] == 1.0
+    # the pool's figure is their mean over decisions
+    pooled = doc["named"][0]["agree_recorded"]
+    assert pooled == pytest.approx((1.0 + named[1]["paper"]["agree_recorded"]) / 2)
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="experiments.rescore"):
+        assert rs.main([str(tmp_path / "a"), "--out", str(out), "--weights", "20"]) == 0
+    assert "different weight vectors" not in caplog.text
+    assert json.loads((out / "rescore.json").read_text())["by_recorded_weights"] is None
