@@ -6,6 +6,7 @@
 defaults:
   - proposer: simulated
   - evaluator: paper
+  - logger: none  # wandb_offline / wandb: experiments/logger.py (curves, plots, files)
   - _self_
 
 out_dir: outputs/dout_learning   # PNG, CSV, JSONL records and summary.json land here

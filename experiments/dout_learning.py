@@ -342,7 +342,15 @@ def main() -> None:
 
     @hydra.main(config_path=CONFIGS, config_name="dout_learning", version_base=None)
     def _main(cfg: DictConfig) -> None:
-        summary = run_learning(OmegaConf.to_container(cfg, resolve=True))
+        from experiments.logger import log_learning_run, make_logger
+
+        resolved = OmegaConf.to_container(cfg, resolve=True)
+        logger = make_logger(cfg.get("logger"), Path(cfg.out_dir), resolved)
+        try:
+            summary = run_learning(resolved)
+            log_learning_run(logger, summary, Path(cfg.out_dir))
+        finally:
+            logger.close()
         print(json.dumps(summary, indent=2))
         print(f"wrote {Path(cfg.out_dir).resolve()}")
 

@@ -23,6 +23,7 @@ Usage in a ``@hydra.main`` script::
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Protocol
@@ -46,6 +47,13 @@ class Logger(Protocol):
     def summary(self, metrics: Mapping[str, Any]) -> None:
         """Final values of the run (shown once per run, not per step)."""
 
+    def log_image(self, key: str, path: str | os.PathLike[str], step: int | None = None,
+                  caption: str | None = None) -> None:  # fmt: skip
+        """A picture file (e.g. an episode's top-down PNG) under ``key``."""
+
+    def log_files(self, name: str, kind: str, paths: Sequence[str | os.PathLike[str]]) -> None:
+        """The run's result files as one artifact ``name`` of type ``kind``."""
+
     def close(self) -> None:
         """Finish the run; safe to call twice."""
 
@@ -60,6 +68,13 @@ class NullLogger:
         pass
 
     def summary(self, metrics: Mapping[str, Any]) -> None:
+        pass
+
+    def log_image(self, key: str, path: str | os.PathLike[str], step: int | None = None,
+                  caption: str | None = None) -> None:  # fmt: skip
+        pass
+
+    def log_files(self, name: str, kind: str, paths: Sequence[str | os.PathLike[str]]) -> None:
         pass
 
     def close(self) -> None:
@@ -95,6 +110,21 @@ class WandbLogger:
     def summary(self, metrics: Mapping[str, Any]) -> None:
         self.run.summary.update(dict(metrics))
 
+    def log_image(self, key: str, path: str | os.PathLike[str], step: int | None = None,
+                  caption: str | None = None) -> None:  # fmt: skip
+        import wandb
+
+        self.run.log({key: wandb.Image(str(path), caption=caption)}, step=step)
+
+    def log_files(self, name: str, kind: str, paths: Sequence[str | os.PathLike[str]]) -> None:
+        import wandb
+
+        art = wandb.Artifact(re.sub(r"[^\w.-]", "_", name)[:120], type=kind)
+        for p in paths:
+            if Path(p).is_file():
+                art.add_file(str(p))
+        self.run.log_artifact(art)
+
     def close(self, exit_code: int = 0) -> None:
         if self._closed:
             return
@@ -122,17 +152,22 @@ def _get(cfg: Any, key: str, default: Any = None) -> Any:
 
 
 def _hydra_names() -> tuple[str | None, str | None]:
-    """(group, name) from the running Hydra job: the sweep folder and the job number."""
+    """(group, name) from the running Hydra job: the sweep (its folder's name, or
+    ``GET_JOB_GROUP`` that experiments.paper sets to the experiment) and the job's swept values
+    (``method=get,scene=campus``; the job number where nothing is swept)."""
+    from experiments.progress import job_label
+
     try:
         from hydra.core.hydra_config import HydraConfig
         from hydra.types import RunMode
 
         hc = HydraConfig.get()
     except (ImportError, ValueError):  # ValueError: no Hydra job running
-        return None, None
+        return os.environ.get("GET_JOB_GROUP"), None
+    label = job_label()
     if hc.mode == RunMode.MULTIRUN:
-        return Path(hc.sweep.dir).name, f"{hc.job.name}-{hc.job.num}"
-    return None, Path(hc.runtime.output_dir).name
+        return Path(hc.sweep.dir).name, label or f"{hc.job.name}-{hc.job.num}"
+    return os.environ.get("GET_JOB_GROUP"), label or Path(hc.runtime.output_dir).name
 
 
 def make_logger(
@@ -189,3 +224,77 @@ def make_logger(
         yaml.safe_dump(dict(resolved_config), sort_keys=False),
     )
     return WandbLogger(run)
+
+
+DECISION_COLUMNS = ("episode", "decision", "time_s", "mode", "goal_x_m", "goal_y_m",
+                    "cosine_similarity", "kendall_tau", "tau_ranked_to_oracle", "model_calls",
+                    "cycle_ms")  # fmt: skip
+
+
+def decision_rows(path: Path, episode: str) -> list[list[Any]]:
+    """One table row per decision record of a ``decisions_<seed>_<k>.jsonl`` file."""
+    import json
+
+    rows = []
+    for line in path.read_text().splitlines():
+        if not line.strip():
+            continue
+        d = json.loads(line)
+        dout = d.get("dout") or (d.get("reasoning") or {}).get("dout") or {}
+        goal = d.get("goal_xy_m") or [None, None]
+        rows.append([episode, d.get("decision"), d.get("time_s"), d.get("mode"), goal[0],
+                     goal[1], dout.get("cosine_similarity"), dout.get("kendall_tau"),
+                     (d.get("oracle") or {}).get("tau_ranked"), dout.get("calls"),
+                     (d.get("wall_ms") or {}).get("cycle_ms")])  # fmt: skip
+    return rows
+
+
+def log_search_run(logger: Logger, summary: Mapping[str, Any], output_dir: Path) -> None:
+    """Mirror a search job's results: per episode its scalars and its top-down picture, one
+    table of every decision, the summary's scalars, and the result files as an artifact."""
+    records = list(summary.get("records", []))
+    out = Path(output_dir)
+    rows: list[list[Any]] = []
+    for i, rec in enumerate(records):
+        logger.log({k: v for k, v in rec.items() if isinstance(v, int | float)}, step=i)
+        seed, k = rec.get("seed", 0), rec.get("episode", 0)
+        png = out / f"episode_{seed}_{k}.png"
+        if png.is_file():
+            logger.log_image("episode", png, step=i, caption=str(rec.get("label", png.stem)))
+        dec = out / f"decisions_{seed}_{k}.jsonl"
+        if dec.is_file():
+            rows += decision_rows(dec, str(rec.get("label", f"seed{seed}/ep{k}")))
+    if rows:
+        logger.log_table("decisions", DECISION_COLUMNS, rows)
+    logger.summary({k: v for k, v in summary.items() if isinstance(v, int | float)})
+    files = [out / "episodes.jsonl", out / "summary.json", *sorted(out.glob("decisions_*.jsonl")),
+             *sorted(out.glob("task_maps_seed*.json"))]  # fmt: skip
+    logger.log_files(f"results-{out.name}", "search-results", files)
+
+
+def log_learning_run(logger: Logger, summary: Mapping[str, Any], out_dir: Path) -> None:
+    """Mirror an ``experiments.dout_learning`` job: its curves per decision, the plots, the
+    summary's numbers and its files as an artifact."""
+    import csv
+
+    out = Path(out_dir)
+    curve = out / "learning_curve.csv"
+    if curve.is_file():
+        with curve.open(newline="") as f:
+            rows = list(csv.DictReader(f))
+        if rows:
+            cols = list(rows[0])
+            logger.log_table("learning_curve", cols, [[r[c] for c in cols] for r in rows])
+    for name in ("learning_curve", "calls_per_task"):
+        if (out / f"{name}.png").is_file():
+            logger.log_image(name, out / f"{name}.png")
+    flat: dict[str, Any] = {}
+    for key in ("calls_per_decision_last_fifth", "tasks_to_convergence"):
+        for k, v in (summary.get(key) or {}).items():
+            if isinstance(v, int | float):
+                flat[f"{key}/{k}"] = v
+    for v, c in (summary.get("curves") or {}).items():
+        flat.update({f"curves/{v}/{k}": x for k, x in c.items() if isinstance(x, int | float)})
+    logger.summary(flat)
+    files = [p for p in sorted(out.iterdir()) if p.suffix in (".csv", ".json", ".jsonl")]
+    logger.log_files(f"learning-{out.name}", "dout-learning", files)

@@ -171,7 +171,8 @@ def _run_job(job: Job, k: int, n: int) -> tuple[int, float]:
     job.folder.mkdir(parents=True)
     cmd = [sys.executable, "-m", f"experiments.{job.module}", *job.overrides,
            f"hydra.run.dir='{job.folder}'"]  # fmt: skip
-    env = dict(os.environ, GET_JOB=f"{k}/{n}", GET_JOB_LABEL=f"{job.experiment}[{job.label}]")
+    env = dict(os.environ, GET_JOB=f"{k}/{n}", GET_JOB_LABEL=f"{job.experiment}[{job.label}]",
+               GET_JOB_GROUP=job.experiment)  # fmt: skip
     env["PYTHONPATH"] = os.pathsep.join(x for x in (str(ROOT), env.get("PYTHONPATH")) if x)
     t0 = time.monotonic()
     with (job.folder / "paper_job.out").open("w") as out:

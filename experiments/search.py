@@ -58,7 +58,7 @@ def _progress_logger(total_episodes: int) -> Any:
 
 def run(cfg: DictConfig, output_dir: Path) -> dict[str, Any]:
     """Run the composed config's episodes into ``output_dir``; returns the summary."""
-    from experiments.logger import make_logger
+    from experiments.logger import log_search_run, make_logger
     from get_jax.sim.runner import run_from_config
 
     resolved = OmegaConf.to_container(cfg, resolve=True)
@@ -67,9 +67,7 @@ def run(cfg: DictConfig, output_dir: Path) -> dict[str, Any]:
         runc = cfg.get("run") or {}
         total = len(list(runc.get("seeds") or [0])) * int(runc.get("episodes", 1))
         summary = run_from_config(cfg, output_dir, progress=_progress_logger(total))
-        for i, rec in enumerate(summary.get("records", [])):
-            logger.log({k: v for k, v in rec.items() if isinstance(v, int | float)}, step=i)
-        logger.summary({k: v for k, v in summary.items() if isinstance(v, int | float)})
+        log_search_run(logger, summary, Path(output_dir))
     finally:
         logger.close()
     return summary

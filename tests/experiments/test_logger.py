@@ -75,3 +75,47 @@ def test_offline_writes_a_run_folder_with_the_config(offline_env: Path) -> None:
     raw = log_file.read_bytes()
     assert b'{"w_order":0.5}' in raw and b"success_rate" in raw  # config and summary recorded
     assert (run_dir / "files" / "media" / "table").is_dir()
+
+
+def _offline_run(root: Path) -> Path:
+    (run,) = sorted((root / "wandb").glob("offline-run-*"))
+    return run
+
+
+def test_search_job_logs_pictures_a_decision_table_and_its_files(offline_env: Path) -> None:
+    from experiments.search import run
+    from get_jax.testing import FAST_SEARCH_OVERRIDES
+
+    overrides = [*FAST_SEARCH_OVERRIDES, "run.png=true", "run.time_budget_s=8",
+                 "logger=wandb_offline", "logger.name='method=get,scene=small'"]  # fmt: skip
+    with initialize_config_dir(str(CONFIGS), version_base="1.3"):
+        cfg = compose("config", overrides=overrides)
+    out = offline_env / "job"
+    summary = run(cfg, out)
+    assert summary["records"] and (out / "episode_0_0.png").is_file()
+    wb = _offline_run(out)
+    media = wb / "files" / "media"
+    assert list((media / "images").glob("episode_*.png"))  # the episode's picture
+    assert list((media / "table").glob("decisions_*.table.json"))  # one row per decision
+    raw = next(wb.glob("run-*.wandb")).read_bytes()
+    assert b"results-job" in raw and b"search-results" in raw  # the files as an artifact
+    assert b"method=get,scene=small" in raw  # the run is named by its swept values
+
+
+def test_dout_learning_has_the_logger_option(offline_env: Path) -> None:
+    import os
+    import subprocess
+    import sys
+
+    root = CONFIGS.parent
+    out = offline_env / "learn"
+    env = dict(os.environ, PYTHONPATH=str(root))
+    cmd = [sys.executable, "-m", "experiments.dout_learning", f"out_dir={out}",
+           "logger=wandb_offline", "sequence.num_tasks=2", "sequence.decisions_per_task=2"]
+    proc = subprocess.run(cmd, cwd=offline_env, env=env, capture_output=True, text=True,
+                          timeout=300, check=False)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    wb = _offline_run(out)
+    assert list((wb / "files" / "media" / "images").glob("learning_curve_*.png"))
+    assert list((wb / "files" / "media" / "table").glob("learning_curve_*.table.json"))
+    assert b"dout-learning" in next(wb.glob("run-*.wandb")).read_bytes()
