@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 PYTEST_ARGS ?=
 
-.PHONY: demo test bench lint format clean
+.PHONY: demo test bench paper notebooks lint format clean
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -21,6 +21,15 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) -m benchmarks.run $(BENCH)
+
+# Every configured experiment at its documented size into outputs/paper/ (resumable: finished
+# jobs are kept), then docs/results.md. PAPER_ARGS: e.g. --only first_search --jobs 2 --dry-run
+paper: $(STAMP)
+	$(PY) -m experiments.paper $(PAPER_ARGS)
+
+# Execute notebooks/*.ipynb on GET_RESULTS (default outputs/experiments); copies to outputs/notebooks/
+notebooks: $(STAMP)
+	$(PY) -m experiments.notebooks
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

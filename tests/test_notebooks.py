@@ -96,3 +96,27 @@ def test_ablation_notebook_executes(nb_results: Path, tmp_path, monkeypatch) -> 
     assert "| small | get | evaluator.w_turn |" in text  # the on / off table
     assert "200 weight vectors" in text and "corr(w_turn / sum, changed)" in text
     assert images >= 3  # the one-weight bar chart, the report's heat map, the rescore hexbins
+
+
+def test_make_notebooks_reads_a_relative_GET_RESULTS_and_writes_under_outputs(
+    nb_results: Path, tmp_path, monkeypatch
+) -> None:
+    """``python -m experiments.notebooks`` (``make notebooks``) from another directory: a
+    GET_RESULTS relative to the repository root is found, and nothing is written into
+    notebooks/."""
+    import os
+
+    from experiments.notebooks import main
+
+    before = sorted(p.name for p in (ROOT / "notebooks").iterdir())
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("GET_RESULTS", os.path.relpath(nb_results, ROOT))
+    monkeypatch.setenv("GET_SMOKE", "1")
+    monkeypatch.setenv("MPLBACKEND", "module://matplotlib_inline.backend_inline")
+    monkeypatch.delenv("GET_REPORT_OUT", raising=False)
+    assert main(["analysis", "--out", "nb_out"]) == 0
+    nb = nbformat.read(tmp_path / "nb_out" / "analysis.ipynb", as_version=4)
+    text = "".join(o.get("text", "") for c in nb.cells for o in c.get("outputs", []))
+    assert "4 search runs" in text  # found through the relative path
+    assert (tmp_path / "nb_out" / "analysis_report" / "report.md").is_file()
+    assert sorted(p.name for p in (ROOT / "notebooks").iterdir()) == before
