@@ -227,7 +227,8 @@ def test_pooling_runs_recorded_under_different_weights_warns_and_reports_each(
         _write_run(tmp_path / name, seed=seed, weights=w)
         (tmp_path / name / ".hydra").mkdir()
         (tmp_path / name / ".hydra" / "config.yaml").write_text(
-            "evaluator:\n" + "".join(f"  {k}: {v}\n" for k, v in zip(rs.WEIGHT_NAMES, w, strict=True))
+            "evaluator:\n"
+            + "".join(f"  {k}: {v}\n" for k, v in zip(rs.WEIGHT_NAMES, w, strict=True))
         )
     out = tmp_path / "out"
     with caplog.at_level("WARNING", logger="experiments.rescore"):
