@@ -78,14 +78,23 @@ def test_tables_match_a_direct_computation_from_the_jsonl(results: Path, tmp_pat
     ]
     row = _row(t3, method="get", variant="")
     assert row["decisions"] == len(decs) == sum(e["decisions"] for e in get_same)
+    compiled = []
     for key in TIMING_KEYS:
-        vals = [d[key] for d in decs if key in d]
-        vals = vals if key == "model_ms" else vals[TIMING_SKIP:]
+        every = [d[key] for d in decs if key in d]
+        vals = every if key == "model_ms" else every[TIMING_SKIP:]
         if vals:
             assert row[key] == pytest.approx(np.mean(vals)), key
+        elif every:  # too few to leave any out: all of them, and the status says so
+            assert row[key] == pytest.approx(np.mean(every)), key
+            compiled.append(TIMING_KEYS[key])
         else:
             assert row[key] is None, key
     assert row["label_points_ms"] is not None and row["model_ms"] is not None
+    assert row["evaluator_ms"] is not None  # timed by every DoUT decision: never "–"
+    if compiled:
+        assert row["status"].startswith("partial: ") and compiled[0] in row["status"]
+    else:
+        assert row["status"] == "ok"
     # The CSV holds the same numbers; the Markdown shows them.
     with (tmp_path / "out" / "table1_first_search.csv").open() as f:
         csv_rows = list(csv.DictReader(f))
@@ -257,3 +266,101 @@ def test_command_line(results: Path, tmp_path: Path) -> None:
     cmd = [sys.executable, "-m", "experiments.report", str(tmp_path / "nowhere"), "--out", str(out)]
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 1 and "nowhere: not a folder" in proc.stderr
+
+
+def test_missing_runs_exit_non_zero_unless_allowed(results: Path, tmp_path: Path, capsys) -> None:
+    from experiments.report import main
+
+    res = _copy(results, tmp_path)
+    shutil.rmtree(res / "ablation" / "0")  # a job the sweep asked for left no folder
+    args = [str(res / "ablation"), "--out", str(tmp_path / "out")]
+    assert main(args) == 2
+    assert "no job folder" in capsys.readouterr().err
+    assert main([*args, "--allow-missing"]) == 0
+    assert main([str(results / "ablation"), "--out", str(tmp_path / "out")]) == 0  # complete
+
+
+def test_weights_in_lambda_order_with_readable_labels(tmp_path: Path) -> None:
+    from experiments.report import RunData, ordered_keys, setting_label, table_ablation
+
+    keys = ["evaluator.w_turn", "evaluator.w_revisit", "scene", "evaluator.w_safety",
+            "evaluator.w_order"]  # fmt: skip
+    assert ordered_keys(keys) == ["evaluator.w_order", "evaluator.w_safety",
+                                  "evaluator.w_revisit", "evaluator.w_turn", "scene"]  # fmt: skip
+    assert setting_label("evaluator.w_turn=0.0,evaluator.w_order=2.5,memory.params.fade_rate=0.3")\
+        == "λ1 order=2.5, λ4 turn=0.0, fade_rate=0.3"
+    ep = {"success": True, "path_length_m": 1.0, "time_s": 1.0, "spl": 1.0, "method": "get",
+          "scene": "small", "episode": 0, "seed": 0}  # fmt: skip
+    runs = []
+    for w in ((2.5, 10.0, 3.0, 1.5), (0.0, 10.0, 3.0, 1.5)):
+        names = ("w_turn", "w_safety", "w_order", "w_revisit")  # not in λ order on purpose
+        vals = dict(zip(("w_order", "w_safety", "w_revisit", "w_turn"), w, strict=True))
+        swept = {f"evaluator.{k}": str(vals[k]) for k in names}
+        runs.append(RunData(path=tmp_path, episodes=[ep], swept=swept))
+    rows = table_ablation(runs)
+    assert [r["label"] for r in rows] == [
+        "λ1 order=0.0, λ2 safety=10.0, λ3 revisit=3.0, λ4 turn=1.5",
+        "λ1 order=2.5, λ2 safety=10.0, λ3 revisit=3.0, λ4 turn=1.5",
+    ]
+    assert [r["paper_weights"] for r in rows] == [False, True]
+    assert rows[0]["setting"].startswith("evaluator.w_order=0.0,evaluator.w_safety=")
+
+
+def _ep(seed: int, path: float, success: bool, method: str = "get", scene: str = "campus",
+        k: int = 0) -> dict:
+    return {"success": success, "path_length_m": path, "time_s": path * 2, "spl": 0.5,
+            "method": method, "scene": scene, "episode": k, "seed": seed}  # fmt: skip
+
+
+def test_paired_comparisons_against_a_hand_computed_case(tmp_path: Path) -> None:
+    """GET on seeds 0-2, frontier_tsp on seeds 0-3: the pairs are seeds 0-2, differences
+    fn - GET = 2, 6, 4 (mean 4); seed 3 has no partner and is left out of the differences but
+    counted in frontier_tsp's success (3 of 4, Wilson by hand [0.30, 0.95])."""
+    from experiments.report import RunData, md_comparisons, paired_comparisons
+    from experiments.stats import paired_difference
+
+    get = RunData(path=tmp_path / "g", episodes=[_ep(s, p, True) for s, p in
+                                                 ((0, 100.0), (1, 200.0), (2, 300.0))])
+    fn = RunData(path=tmp_path / "f", episodes=[
+        _ep(0, 102.0, True, "frontier_tsp"), _ep(1, 206.0, False, "frontier_tsp"),
+        _ep(2, 304.0, True, "frontier_tsp"), _ep(3, 50.0, True, "frontier_tsp")])  # fmt: skip
+    (row,) = paired_comparisons([get, fn], lambda m, v: m == "get", "first", n_resamples=2000)
+    assert row["method"] == "frontier_tsp" and row["reference"] == "GET"
+    assert row["pairs"] == 3 and row["path_diff"] == pytest.approx(4.0)
+    ref = paired_difference([102.0, 206.0, 304.0], [100.0, 200.0, 300.0], n_resamples=2000)
+    assert (row["path_low"], row["path_high"]) == pytest.approx((ref.low, ref.high))
+    assert 2.0 <= row["path_low"] <= 4.0 <= row["path_high"] <= 6.0
+    assert row["time_diff"] == pytest.approx(8.0)
+    assert row["success_diff"] == pytest.approx(-1 / 3)
+    assert row["success"] == "3/4 [0.30, 0.95]" and row["status"] == "ok"
+    text = md_comparisons([row])
+    assert "+4.0 [" in text and "frontier_tsp (FAEL)" in text
+    # one pair: a difference without an interval
+    (row,) = paired_comparisons([RunData(path=tmp_path, episodes=get.episodes[:1]),
+                                 RunData(path=tmp_path, episodes=fn.episodes[:1])],
+                                lambda m, v: m == "get")  # fmt: skip
+    assert row["pairs"] == 1 and row["path_low"] is None and "no interval" in md_comparisons([row])
+
+
+def test_results_page_puts_the_papers_numbers_beside_ours(results: Path, tmp_path: Path) -> None:
+    from experiments.report import build_results
+
+    root = tmp_path / "paper"
+    shutil.copytree(results / "single", root / "first_search")
+    shutil.copytree(results / "ablation", root / "ablation_weights")
+    shutil.copytree(results / "learning", root / "dout_vs_dot")
+    shutil.copytree(results / "learning", root / "proposer_learning")
+    for f in (root / "first_search").rglob("*.json*"):  # pretend Scene 1
+        f.write_text(f.read_text().replace('"small"', '"campus"'))
+    res = build_results(root, tmp_path / "docs" / "results.md", "python -m experiments.paper")
+    md = res.markdown
+    assert "| Scene 1 (campus) | GET |" in md and "390.4 ± 15.4" in md  # paper Table 1, GET
+    assert "912.5 ± 49.2" in md  # frontier_nearest (EFP)
+    assert "## Table 2: repeated search, same task" in md
+    assert "**Not a measurement.**" in md  # DoUT vs DoT follows from the parameters
+    assert "### D alignment on one panorama (paper Fig. 5)" in md
+    assert "(paper)" in md and "λ4 turn=1.5" in md  # ablation: λ labels, paper row marked
+    missing = {p.path for p in res.problems if p.kind == "missing"}
+    assert str(root / "module_timing") in missing and str(root / "proposer_ladder") in missing
+    for name in ("bars_first_search", "ablation_heatmap", "learning_curves", "calls_per_task"):
+        assert res.files[name].read_bytes()[:4] == b"\x89PNG", name
