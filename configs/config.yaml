@@ -3,6 +3,7 @@
 # paper's weights.
 # Examples: scene=small, method=get, proposer=gpt-4o, run.seeds=[0,1,2], run.episodes=3.
 defaults:
+  - main_schema  # get_jax.schemas: the typed, checked schema of every group
   - scene: campus
   - sensor@sensor.lidar: lidar
   - sensor@sensor.camera: camera

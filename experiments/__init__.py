@@ -9,3 +9,7 @@ warnings.filterwarnings(
     message=r"(?s).*'hydra/launcher/.*' is validated against ConfigStore schema",
     category=UserWarning,
 )
+
+# The config groups' schemas (get_jax.schemas) must be in Hydra's ConfigStore before any config
+# of configs/ is composed: configs/config.yaml and the group options name them.
+import get_jax.schemas  # noqa: E402, F401

@@ -110,8 +110,10 @@ def _omegaconf_type(t: Any) -> Any:
     inner, optional = _strip_optional(t)
     origin = typing.get_origin(inner)
     args = typing.get_args(inner)
-    if dataclasses.is_dataclass(inner):
-        out: Any = schema_of(inner)
+    if origin is typing.Literal:  # OmegaConf has no Literal: the values' type (build checks)
+        out: Any = type(args[0]) if len({type(a) for a in args}) == 1 else Any
+    elif dataclasses.is_dataclass(inner):
+        out = schema_of(inner)
     elif origin in (tuple, list, Sequence, typing.Sequence) or inner in (tuple, list):
         elem = args[0] if args else Any
         out = list[_omegaconf_type(elem)] if elem is not Ellipsis else list[Any]
@@ -152,8 +154,20 @@ def schema_of(cls: type) -> type:
 def _factory(t: Any, value: Any):
     inner, _ = _strip_optional(t)
     if dataclasses.is_dataclass(inner) and isinstance(value, dict):
-        return lambda: inner(**value)
+        return lambda: _twin_instance(inner, value)
     return lambda: _copy(value)
+
+
+def _twin_instance(twin: type, value: dict) -> Any:
+    """An instance of the twin ``twin`` from a nested dict (nested twins built too)."""
+    hints = typing.get_type_hints(twin)
+    kw = {}
+    for k, v in value.items():
+        inner, _ = _strip_optional(hints.get(k, Any))
+        kw[k] = _twin_instance(inner, v) if dataclasses.is_dataclass(inner) and isinstance(
+            v, dict
+        ) else _copy(v)
+    return twin(**kw)
 
 
 def _copy(x: Any) -> Any:

@@ -8,6 +8,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+import get_jax.schemas  # noqa: F401  (the configs' schemas, before any compose)
+
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
 

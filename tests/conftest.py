@@ -7,6 +7,7 @@ from pathlib import Path
 import jax
 import pytest
 
+import get_jax.schemas  # noqa: F401  (registers the config groups' schemas with Hydra)
 from get_jax.jax_setup import enable_compilation_cache
 
 ROOT = Path(__file__).resolve().parents[1]

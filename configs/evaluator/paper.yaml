@@ -4,11 +4,6 @@
 # those of the criteria table (get_jax/dout/advisory.py: one w_<name> per criterion, then the
 # criteria's parameters); an unknown key is refused. An optional `criteria: [order, safety,
 # revisit, turn, ...]` names another table of registered criteria.
-num_segments: 11
-w_order: 2.5
-w_safety: 10.0
-w_revisit: 3.0
-w_turn: 1.5
-d_safe_m: 1.0
-# "raise": a NaN input is an error; "last": segments with NaN inputs are ranked last (recorded).
-nan_policy: raise
+defaults:
+  - schema  # get_jax.schemas: keys, types, ranges and the defaults
+  - _self_

@@ -1,2 +1,4 @@
 # No experiment logging (the default): make_logger returns a logger whose methods do nothing.
-kind: none
+defaults:
+  - schema  # get_jax.schemas: keys, types, ranges and the defaults
+  - _self_

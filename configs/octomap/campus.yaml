@@ -1,27 +1,15 @@
 # Semantic octomap at campus scale: 320 m x 210 m x 8 m at 0.1 m (configs/scene/campus.yaml).
 # Dense index 400 x 263 x 12 blocks (5 MB); pool 256k blocks x 512 x (4 + 10) B = 1.84 GB
 # (a 1 km drive at max range 20 m used 225k: benchmarks/bench_octomap_memory_campus_drive).
+defaults:
+  - schema  # get_jax.schemas: keys, types, ranges and the defaults
+  - _self_
 spec:
-  resolution_m: 0.1
   origin_m: [0.0, 0.0, -1.6]  # the sim campus world spans [0, 320] x [0, 210] m
   extent_m: [320.0, 210.0, 9.6]  # z -1.6..8 m; rays leaving it are clipped at its border
   n_classes: 10  # configs/scene/campus.yaml class_names
   capacity_blocks: 256000
   window_blocks: [56, 56, 12]  # covers a scan cut at max_range_m = 20 m around the sensor
-  max_blocks_per_scan: 32768
   buckets: [4096, 16384, 32768, 65536]
-  chunk_rays: 512
-  group_blocks: 512  # keeps the kernel's temporaries under 32 MB (see OctoMapSpec)
-  prune: true
 params:
-  prob_hit: 0.7
-  prob_miss: 0.4
-  clamp_min: 0.1192
-  clamp_max: 0.971
   max_range_m: 20.0  # longer rays mark free space only (memory: see the campus-drive bench)
-  class_hit_step: 3
-  class_other_step: 1
-  class_miss_step: 2
-  class_min: -10
-  class_max: 10
-  class_unit_logodds: 0.25

@@ -1,19 +1,10 @@
 # OpenAI GPT-4o-mini (the paper's Proposer). Needs OPENAI_API_KEY.
+defaults:
+  - schema_openai  # get_jax.schemas (keys, types, ranges, defaults)
+  - _self_
 kind: openai
 name: gpt-4o-mini
-base_url: https://api.openai.com/v1
-model: gpt-4o-mini
-api_key_env: OPENAI_API_KEY
-timeout_s: 20.0
-max_retries: 2
-decision_budget_s: 30.0
-max_tokens: 400
-max_tokens_param: max_tokens
-temperature: 0.2
 seed: 0
-max_reply_chars: 8000
-backoff_s: 0.5
-max_backoff_s: 8.0
 image: {width: 1024, height: 512, format: jpeg, quality: 85, detail: auto}
 price_input_per_mtok_usd: 0.15
 price_output_per_mtok_usd: 0.6

@@ -3,22 +3,11 @@
 scene: buildings
 size_x_m: 200.0
 size_y_m: 100.0
-resolution_m: 0.2
-block_cells: 8
 class_names: [ground, lawn, corridor, walkway, floor, wall, roof, pillar, door, door_sign, tree,
   pedestrian, sign_building_A, sign_building_B, sign_building_C, sign_building_D]
-n_buildings: 4
-building_depth_m: 28.0
-corridor_width_m: 3.0
-room_width_range_m: [7.0, 9.5]
-wall_height_m: 3.2
-walkway_width_m: 4.0
-door_width_m: 1.2
 n_pedestrians: 8
 n_moving_vehicles: 0
 pedestrian_speed_range_mps: [0.6, 1.3]
-pedestrian_radius_m: 0.3
-pedestrian_height_m: 1.7
 # the classroom is identified by its door sign, readable only near the door
 target_class: door
 target_noun: classroom  # the task: "Find the target classroom A-105."
@@ -28,5 +17,4 @@ n_trees: 40
 identify_class: door_sign
 time_budget_s: 900.0
 success_radius_m: 2.5
-min_start_distance_m: 40.0
 identify_range_m: 4.0  # door signs are read only near the door

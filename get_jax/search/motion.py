@@ -60,7 +60,7 @@ _REJECT = COLLISION | START_IN_OBSTACLE | NON_FINITE | DYNAMICS
 class MotionConfig:
     """``configs/search/*.yaml`` node ``motion``."""
 
-    inflate_radius_m: float = 0.4  # A* obstacle inflation
+    inflate_radius_m: float = 0.6  # A* obstacle inflation: robot radius 0.35 + cell size + margin
     sample_dt_s: float = 0.1  # reference sampling, s
     refine: bool = True  # B-spline refinement (False: the A* path at v_nominal)
     global_replan_s: float = 10.0  # inflated global grid recomputed at most this often, s
