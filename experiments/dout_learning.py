@@ -340,8 +340,14 @@ def main() -> None:
     import hydra
     from omegaconf import DictConfig, OmegaConf
 
+    from experiments.startup import check_or_exit, precheck
+
+    groups = ("proposer", "evaluator", "loop")
+    precheck("dout_learning", CONFIGS, "dout_learning", groups=groups)
+
     @hydra.main(config_path=CONFIGS, config_name="dout_learning", version_base=None)
     def _main(cfg: DictConfig) -> None:
+        check_or_exit("dout_learning", cfg, groups)
         summary = run_learning(OmegaConf.to_container(cfg, resolve=True))
         print(json.dumps(summary, indent=2))
         print(f"wrote {Path(cfg.out_dir).resolve()}")

@@ -24,6 +24,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
+from experiments.startup import check_or_exit, precheck
 from get_jax.jax_setup import enable_compilation_cache
 
 # absolute, so the installed console script finds the configs from any directory
@@ -85,6 +86,7 @@ def _print_summary(summary: dict[str, Any]) -> None:
 
 @hydra.main(config_path=CONFIGS, config_name="config", version_base="1.3")
 def _hydra_main(cfg: DictConfig) -> None:
+    check_or_exit("get-search", cfg)  # every job of a multirun too
     enable_compilation_cache()
     out = Path(HydraConfig.get().runtime.output_dir)
     try:
@@ -97,7 +99,9 @@ def _hydra_main(cfg: DictConfig) -> None:
 
 
 def main() -> None:
-    """Console-script entry point (``get-search``)."""
+    """Console-script entry point (``get-search``): the config is checked before Hydra makes the
+    run folder (``experiments.startup``: exit 2 and one line on stderr for a bad value)."""
+    precheck("get-search", CONFIGS, "config")
     _hydra_main()
 
 
