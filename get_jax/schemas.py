@@ -115,7 +115,7 @@ def _mirror(cls: type, pos: frozenset, free: frozenset, extra: tuple, drop: froz
 # per-class range exceptions: fields > 0 ("pos") and fields of any sign ("free")
 POS: dict[str, str] = {
     "SceneSpec": "size_x_m size_y_m resolution_m block_cells road_width_m time_budget_s"
-    " success_radius_m identify_range_m",
+    " success_radius_m",  # identify_range_m 0: the detector's
     "LidarSpec": "points_per_scan n_elevation_lines max_range_m rate_hz",
     "CameraSpec": "width_px height_px n_segments max_range_m noise_tile_m haze_range_m",
     "DetectorSpec": "identify_range_m detect_range_m min_pixels",
@@ -160,7 +160,12 @@ POS: dict[str, str] = {
     "LoopConfig": "max_reply_chars decision_budget_s",
 }
 # config types where the library class converts another form (a YAML mapping -> pairs)
-TYPES: dict[str, dict[str, Any]] = {"SceneSpec": {"target_prior": dict[str, float]}}
+TYPES: dict[str, dict[str, Any]] = {
+    "SceneSpec": {"target_prior": dict[str, float]},
+    "ImageConfig": {"format": typing.Literal["jpeg", "png"],
+                    "detail": typing.Literal["low", "high", "auto"]},
+    "RenderConfig": {"fmt": typing.Literal["jpeg", "png"]},
+}  # fmt: skip
 FREE: dict[str, str] = {
     "SceneSpec": "",
     "LidarSpec": "min_elevation_deg max_elevation_deg lidar_xyz_m lidar_yaw_rad",

@@ -5,7 +5,6 @@ defaults:
 kind: openai
 name: gpt-4o-mini
 seed: 0
-image: {width: 1024, height: 512, format: jpeg, quality: 85, detail: auto}
 price_input_per_mtok_usd: 0.15
 price_output_per_mtok_usd: 0.6
 prompt: dout_v3  # v1 + the grey checked objects and the darkened searched ground

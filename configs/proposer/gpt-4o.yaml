@@ -6,7 +6,6 @@ kind: openai
 name: gpt-4o
 model: gpt-4o
 seed: 0
-image: {width: 1024, height: 512, format: jpeg, quality: 85, detail: auto}
 price_input_per_mtok_usd: 2.5
 price_output_per_mtok_usd: 10.0
 prompt: dout_v3  # v1 + the grey checked objects and the darkened searched ground

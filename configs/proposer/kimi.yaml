@@ -11,5 +11,4 @@ api_key_env: MOONSHOT_API_KEY
 timeout_s: 30.0
 decision_budget_s: 40.0
 temperature: 0.3
-image: {width: 1024, height: 512, format: jpeg, quality: 85, detail: auto}
 prompt: dout_v3  # v1 + the grey checked objects and the darkened searched ground
