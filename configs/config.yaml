@@ -25,12 +25,33 @@ defaults:
   - override hydra/launcher: joblib
   - _self_
 
+# Shared physical constants, each defined once and referenced here (the simulator's robot and
+# sensors, configs/sensor/, are the robot the planner and perception plan for):
+# - v_max: sensor.robot.max_speed_mps; the number of segments N: evaluator.num_segments;
+# - the LiDAR mount: sensor.lidar.lidar_xyz_m (the camera sits perception.camera
+#   .lidar_camera_xyz_m above it: sensor.camera.camera_xyz_m 0.6 = 0.45 + 0.15);
+# - the planning radius: planner.trajectory.params.collision_distance_m (0.4 m: the body,
+#   sensor.robot.radius_m 0.35, plus a tracking margin); the A* inflation
+#   search.motion.inflate_radius_m 0.6 adds a grid cell on top.
+sensor:
+  camera:
+    n_segments: ${evaluator.num_segments}
+perception:
+  spec:
+    n_segments: ${evaluator.num_segments}
+  camera:
+    lidar_xyz_m: ${sensor.lidar.lidar_xyz_m}
 planner:
   local_target:
     params:
+      robot_radius_m: ${planner.trajectory.params.collision_distance_m}
+      v_max_mps: ${sensor.robot.max_speed_mps}
       # d* = v_max * latency: with the commitment rule (method.additions.commit_distance_m) the robot
       # decides again only near its local target, so the target sits at the planner's 8 m cap
       decision_latency_s: 8.0
+  trajectory:
+    params:
+      v_max_mps: ${sensor.robot.max_speed_mps}
 
 run:
   seeds: [0]  # one world + task per seed
