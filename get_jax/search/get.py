@@ -342,6 +342,19 @@ def _sourced(d: Decision | None, source: str) -> Decision | None:
     return d
 
 
+def vlm_render_config(proposer: Any, default: Any) -> Any:
+    """The image a real-model proposer is sent: its profile's ``image:`` settings (size, format,
+    quality; ``configs/proposer/<name>.yaml``) as a ``perception.panorama.RenderConfig``; other
+    proposers (no ``config.image``) keep ``default`` (``perception.render``)."""
+    from get_jax.perception.panorama import RenderConfig
+
+    image = getattr(getattr(proposer, "config", None), "image", None)
+    if image is None:
+        return default
+    return RenderConfig(out_width_px=int(image.width), out_height_px=int(image.height),
+                        fmt=str(image.format), quality=int(image.quality))  # fmt: skip
+
+
 def build_get(
     cfg: Mapping[str, Any],
     store: TaskMapStore | None,
@@ -372,13 +385,14 @@ def build_get(
         pcfg = dict(cfg["proposer"])
         proposer = proposer if proposer is not None else make_proposer(pcfg)
         perception = config_from_dict(cfg["perception"])
+        render = vlm_render_config(proposer, perception.render)
         reasoning = ReasoningSearch(
             proposer,
             Evaluator.from_config(dict(cfg["evaluator"])),
             LocalTargetPlanner.from_config(cfg["planner"]["local_target"]),
             LoopConfig.from_config(pcfg),
-            send_image=pcfg.get("kind") == "openai",
-            render_cfg=perception.render,
+            send_image=pcfg.get("kind") == "openai" or render is not perception.render,
+            render_cfg=render,
             mark_checked=add.mark_checked,
             checked_match_m=CHECKED_MATCH_M,
             mark_searched_m=searched_m,

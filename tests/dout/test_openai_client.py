@@ -260,3 +260,56 @@ def segment_inputs() -> AdvisoryInputs:
         segment_yaw_rad=np.zeros(N),
         prev_heading_rad=0.0,
     )
+
+
+@pytest.mark.parametrize(
+    ("overrides", "size", "mime"),
+    [
+        (["proposer.image.width=320", "proposer.image.height=160", "proposer.image.format=png"],
+         (320, 160), "image/png"),
+        ([], (768, 384), "image/jpeg"),  # the ollama profile's own image
+    ],
+)  # fmt: skip
+def test_profile_image_settings_reach_the_request(overrides, size, mime):
+    """The proposer profile's ``image:`` (size, format) is what the search renders and the
+    request carries (get_jax.search.get.vlm_render_config), not perception.render's."""
+    import base64
+
+    import cv2
+    from hydra import compose, initialize_config_dir
+
+    from get_jax.perception.panorama import PanoramaSpec, config_from_dict
+    from get_jax.perception.render import render_for_vlm
+    from get_jax.search.get import vlm_render_config
+
+    with initialize_config_dir(str(CONFIGS), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=["proposer=ollama", *overrides])
+    cfg = OmegaConf.to_container(cfg, resolve=True)
+    perception = config_from_dict(cfg["perception"])
+    with ChatServer([Scripted(body=completion(GOOD))]) as srv:
+        p = make_proposer({**cfg["proposer"], "base_url": srv.base_url})
+        rc = vlm_render_config(p, perception.render)
+        assert rc is not perception.render
+        spec = PanoramaSpec(width_px=720, height_px=360, n_segments=N)
+        rgb = np.random.default_rng(0).integers(0, 255, (360, 720, 3), dtype=np.uint8)
+        data = render_for_vlm(rgb, spec, rc.out_width_px, rc.out_height_px, rc.fmt, rc.quality)
+        obs = ProposerObservation(N, image=data, image_mime=p.config.image.mime)
+        assert p.propose(TASK, obs, FeedbackMemory()).error is None
+        (part,) = [q for q in srv.requests[0]["json"]["messages"][1]["content"]
+                   if q["type"] == "image_url"]  # fmt: skip
+    url = part["image_url"]["url"]
+    assert url.startswith(f"data:{mime};base64,")
+    raw = base64.b64decode(url.split(",", 1)[1])
+    assert raw[:4] == (b"\x89PNG" if mime == "image/png" else raw[:4]) and (
+        mime == "image/png" or raw[:2] == b"\xff\xd8"
+    )
+    img = cv2.imdecode(np.frombuffer(raw, np.uint8), cv2.IMREAD_COLOR)
+    assert (img.shape[1], img.shape[0]) == size
+
+
+def test_proposers_without_an_image_profile_keep_perception_render():
+    from get_jax.perception.panorama import RenderConfig
+    from get_jax.search.get import vlm_render_config
+
+    default = RenderConfig()
+    assert vlm_render_config(object(), default) is default
