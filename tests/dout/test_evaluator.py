@@ -83,7 +83,7 @@ def test_paper_config_loads_with_readable_names():
     assert float(p.d_safe_m) == 1.0
     assert ev.spec.names == ("order", "safety", "revisit", "turn")
     # the config's keys are the table's, no more, no fewer
-    keys = set(cfg.evaluator) - {"num_segments", "nan_policy"}
+    keys = set(cfg.evaluator) - {"num_segments", "nan_policy", "criteria"}  # shell keys
     assert keys == set(adv.config_keys(adv.CRITERIA))
     assert p.config() == dict(zip(adv.config_keys(adv.CRITERIA), (*PAPER, 1.0), strict=True))
     assert adv.default_weights(adv.CRITERIA) == PAPER and adv.D_SAFE.default == 1.0

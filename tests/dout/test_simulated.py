@@ -92,7 +92,11 @@ def test_every_relevance_key_names_a_class_of_its_scene(scene):
     import yaml
 
     root = Path(__file__).resolve().parents[2] / "configs"
-    spec = yaml.safe_load((root / "scene" / f"{scene}.yaml").read_text())
+    from get_jax.sim.scene_spec import SceneSpec
+
+    # the YAML holds only what differs from SceneSpec's defaults: read it through the schema
+    spec = SceneSpec.from_config(yaml.safe_load((root / "scene" / f"{scene}.yaml").read_text()))
+    spec = {"class_names": spec.class_names, "target_class": spec.target_class}
     classes = [c.lower() for c in spec["class_names"]]
     prop = yaml.safe_load((root / "proposer" / "simulated.yaml").read_text())
     target = {"vehicle": "vehicle", "door": "classroom"}[spec["target_class"]]
