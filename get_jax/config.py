@@ -147,8 +147,26 @@ def schema_of(cls: type) -> type:
         else:
             fields.append((f.name, t, dataclasses.field(default=value)))
     twin = dataclasses.make_dataclass(cls.__name__, fields)
-    twin.__module__ = cls.__module__
+    publish(twin, cls.__module__, f"{cls.__qualname__.replace('.', '_')}__hydra")
     return twin
+
+
+def publish(cls: type, module: str, name: str) -> type:
+    """Make a generated class importable as ``module.name`` so pickling (Hydra's joblib and
+    submitit launchers ship the ConfigStore to their workers) refers to it instead of copying
+    it by value (a copy breaks the dataclass ``MISSING`` sentinel)."""
+    import sys
+
+    mod = sys.modules.get(module)
+    cls.__module__ = module
+    if mod is not None:
+        base, k = name, 1
+        while getattr(mod, name, cls) is not cls:
+            k += 1
+            name = f"{base}{k}"
+        setattr(mod, name, cls)
+        cls.__qualname__ = name
+    return cls
 
 
 def _factory(t: Any, value: Any):

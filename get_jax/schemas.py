@@ -31,7 +31,7 @@ import typing
 from collections.abc import Mapping
 from typing import Any
 
-from get_jax.config import ConfigError, Range, build, schema_of, unknown_keys
+from get_jax.config import ConfigError, Range, build, publish, schema_of, unknown_keys
 
 __all__ = ["GROUPS", "MAIN_GROUPS", "check", "check_group", "mirror", "register", "schema"]
 
@@ -105,8 +105,7 @@ def _mirror(cls: type, pos: frozenset, free: frozenset, extra: tuple, drop: froz
     for name, t, fld in extra:
         fields.append((name, t, fld))
     out = dataclasses.make_dataclass(cls.__name__, fields, frozen=True, kw_only=True)
-    out.__module__ = __name__
-    out.__qualname__ = cls.__name__
+    publish(out, __name__, f"{cls.__name__}__schema")
     out.__doc__ = f"Checked schema of {cls.__module__}.{cls.__qualname__} (get_jax.schemas)."
     out.library_class = cls
     return out
@@ -215,7 +214,7 @@ def _node(name: str, doc: str, **fields: Any) -> type:
         else:
             spec.append((k, v[0], v[1]))
     out = dataclasses.make_dataclass(name, spec, frozen=True, kw_only=True)
-    out.__module__ = __name__
+    publish(out, __name__, name)
     out.__doc__ = doc
     return out
 
@@ -395,7 +394,7 @@ def _evaluator_schema(names: tuple[str, ...] | None) -> type:
     for q in adv.parameters(table):
         fields.append((q.name, float, _f(q.default, ge=0)))
     out = dataclasses.make_dataclass("EvaluatorConfig", fields, frozen=True, kw_only=True)
-    out.__module__ = __name__
+    publish(out, __name__, "EvaluatorConfig" + ("_" + "_".join(names) if names else ""))
     out.__doc__ = "``evaluator``: one weight w_<name> per criterion of the table, its parameters."
     return out
 
@@ -486,8 +485,7 @@ def _root(name: str, groups: Mapping[str, Any]) -> type:
         else:
             fields.append((g, t, _sub(t)))
     out = dataclasses.make_dataclass(name, fields, frozen=True, kw_only=True)
-    out.__module__ = __name__
-    return out
+    return publish(out, __name__, name)
 
 
 def register() -> bool:
