@@ -340,10 +340,16 @@ def main() -> None:
     import hydra
     from omegaconf import DictConfig, OmegaConf
 
+    from experiments.startup import check_or_exit, precheck
+
+    groups = ("proposer", "evaluator", "loop")
+    precheck("dout_learning", CONFIGS, "dout_learning", groups=groups)
+
     @hydra.main(config_path=CONFIGS, config_name="dout_learning", version_base=None)
     def _main(cfg: DictConfig) -> None:
         from experiments.logger import log_learning_run, make_logger
 
+        check_or_exit("dout_learning", cfg, groups)
         resolved = OmegaConf.to_container(cfg, resolve=True)
         logger = make_logger(cfg.get("logger"), Path(cfg.out_dir), resolved)
         try:

@@ -110,8 +110,10 @@ def _omegaconf_type(t: Any) -> Any:
     inner, optional = _strip_optional(t)
     origin = typing.get_origin(inner)
     args = typing.get_args(inner)
-    if dataclasses.is_dataclass(inner):
-        out: Any = schema_of(inner)
+    if origin is typing.Literal:  # OmegaConf has no Literal: the values' type (build checks)
+        out: Any = type(args[0]) if len({type(a) for a in args}) == 1 else Any
+    elif dataclasses.is_dataclass(inner):
+        out = schema_of(inner)
     elif origin in (tuple, list, Sequence, typing.Sequence) or inner in (tuple, list):
         elem = args[0] if args else Any
         out = list[_omegaconf_type(elem)] if elem is not Ellipsis else list[Any]
@@ -145,15 +147,45 @@ def schema_of(cls: type) -> type:
         else:
             fields.append((f.name, t, dataclasses.field(default=value)))
     twin = dataclasses.make_dataclass(cls.__name__, fields)
-    twin.__module__ = cls.__module__
+    publish(twin, cls.__module__, f"{cls.__qualname__.replace('.', '_')}__hydra")
     return twin
+
+
+def publish(cls: type, module: str, name: str) -> type:
+    """Make a generated class importable as ``module.name`` so pickling (Hydra's joblib and
+    submitit launchers ship the ConfigStore to their workers) refers to it instead of copying
+    it by value (a copy breaks the dataclass ``MISSING`` sentinel)."""
+    import sys
+
+    mod = sys.modules.get(module)
+    cls.__module__ = module
+    if mod is not None:
+        base, k = name, 1
+        while getattr(mod, name, cls) is not cls:
+            k += 1
+            name = f"{base}{k}"
+        setattr(mod, name, cls)
+        cls.__qualname__ = name
+    return cls
 
 
 def _factory(t: Any, value: Any):
     inner, _ = _strip_optional(t)
     if dataclasses.is_dataclass(inner) and isinstance(value, dict):
-        return lambda: inner(**value)
+        return lambda: _twin_instance(inner, value)
     return lambda: _copy(value)
+
+
+def _twin_instance(twin: type, value: dict) -> Any:
+    """An instance of the twin ``twin`` from a nested dict (nested twins built too)."""
+    hints = typing.get_type_hints(twin)
+    kw = {}
+    for k, v in value.items():
+        inner, _ = _strip_optional(hints.get(k, Any))
+        kw[k] = _twin_instance(inner, v) if dataclasses.is_dataclass(inner) and isinstance(
+            v, dict
+        ) else _copy(v)
+    return twin(**kw)
 
 
 def _copy(x: Any) -> Any:

@@ -88,7 +88,8 @@ def test_joblib_two_jobs_each_with_its_own_wandb_run(tmp_path: Path) -> None:
         config = yaml.safe_load((run / "files" / "resolved_config.yaml").read_text())
         assert config["x"] == (3 if job == "0" else 4)
         assert config["logger"]["kind"] == "wandb_offline"
-        assert f"tiny_job-{job}".encode() in next(run.glob("run-*.wandb")).read_bytes()
+        # the run is named by the job's swept values (experiments.progress.job_label)
+        assert f"x={config['x']}".encode() in next(run.glob("run-*.wandb")).read_bytes()
 
 
 def test_submitit_local_executor_runs_two_jobs(tmp_path: Path) -> None:
