@@ -1,23 +1,22 @@
 """``get-export``: write the robot runtime's export bundle (``get_jax.runtime.bundle``).
 
-Composes the main job's config (``configs/config.yaml``, every override as for ``get-search``),
-takes the world rectangle from the scene config (or a given world JSON), serialises the
-per-cycle kernels with ``jax.export`` and prints the bundle's path and manifest summary.
+Composes ``configs/get_export.yaml``: the main job's config (``configs/config.yaml``, every
+override as for ``get-search``) plus the typed ``export`` group
+(:class:`get_jax.runtime.bundle.ExportConfig`, listed by ``get-export --help``), checks it at
+start-up like the main job (exit 2 and one line), takes the world rectangle from the scene
+config (or a given world JSON), serialises the per-cycle kernels with ``jax.export`` and prints
+the bundle's path and manifest summary.
 
-    get-export out=bundles/small scene=small
-    get-export out=bundles/campus platforms=[cpu]                     # CPU only
-    get-export out=bundles/campus task_maps=outputs/.../task_maps_seed0.json overwrite=true
-    get-export out=bundles/robot world=my_site.json search.map.point_buckets=[32768,65536]
+    get-export export.out=bundles/small scene=small
+    get-export export.out=bundles/campus export.platforms=[cpu]                 # CPU only
+    get-export export.out=bundles/campus export.task_maps=outputs/.../task_maps_seed0.json \
+        export.overwrite=true
+    get-export export.out=bundles/robot export.world=my_site.json \
+        search.map.point_buckets=[32768,65536]
 
-Export options (not config keys; ``key=value`` like the overrides):
-
-- ``out``: the bundle folder (required; written atomically);
-- ``platforms``: lowering platforms, default ``[cpu,cuda]``;
-- ``world``: a JSON file ``{origin_xy_m, size_m, class_names, identify_range_m,
-  success_radius_m}``; default: the scene's rectangle (``scene.size_x_m``/``size_y_m`` at the
-  origin, its class names, the detector's identification range, the scene's success radius);
-- ``task_maps``: a task-map store (``task_maps.json``) to copy into the bundle;
-- ``overwrite``: replace an existing bundle folder (default false).
+``export.world`` is a JSON file ``{origin_xy_m, size_m, class_names, identify_range_m,
+success_radius_m}``; without it the scene's rectangle (``scene.size_x_m``/``size_y_m`` at the
+origin, its class names, the detector's identification range, the scene's success radius).
 """
 
 from __future__ import annotations
@@ -25,49 +24,27 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Any
 
 import hydra
 from hydra.utils import to_absolute_path
 from omegaconf import DictConfig, OmegaConf
 
-OPTIONS = ("out", "platforms", "world", "task_maps", "overwrite")
-
-
-def _as_bool(x: Any) -> bool:
-    if isinstance(x, bool):
-        return x
-    if str(x).lower() in ("true", "1", "yes"):
-        return True
-    if str(x).lower() in ("false", "0", "no", "none", "null"):
-        return False
-    raise ValueError(f"overwrite must be true or false, got {x!r}")
-
 
 def run(cfg: DictConfig) -> Path:
-    """Export the bundle that ``cfg`` (with its ``export`` node of :data:`OPTIONS`) describes."""
+    """Export the bundle that ``cfg`` (``configs/get_export.yaml`` composed) describes."""
     from get_jax.runtime import bundle as B
 
     resolved = OmegaConf.to_container(cfg, resolve=True)
-    opts = dict(resolved.pop("export", None) or {})
-    unknown = sorted(set(opts) - set(OPTIONS))
-    if unknown:
-        raise ValueError(f"unknown export options {unknown}; expected {list(OPTIONS)}")
-    if not opts.get("out"):
-        raise ValueError("say where the bundle goes: get-export out=<dir> ...")
-    out = Path(to_absolute_path(str(opts["out"])))
-    platforms = opts.get("platforms") or list(B.DEFAULT_PLATFORMS)
-    if isinstance(platforms, str):
-        platforms = [p.strip() for p in platforms.strip("[]").split(",") if p.strip()]
-    if opts.get("world"):
-        world_path = Path(to_absolute_path(str(opts["world"])))
-        world = json.loads(world_path.read_text())
+    opts = B.ExportConfig(**resolved.pop("export"))
+    out = Path(to_absolute_path(opts.out))
+    if opts.world:
+        world = json.loads(Path(to_absolute_path(opts.world)).read_text())
     else:
         world = B.world_from_config(resolved)
-    tm = Path(to_absolute_path(str(opts["task_maps"]))) if opts.get("task_maps") else None
+    tm = Path(to_absolute_path(opts.task_maps)) if opts.task_maps else None
     path = B.export_bundle(
-        resolved, out, world, task_maps_path=tm, platforms=tuple(platforms),
-        overwrite=_as_bool(opts.get("overwrite", False)),
+        resolved, out, world, task_maps_path=tm, platforms=opts.platforms,
+        overwrite=opts.overwrite,
     )  # fmt: skip
     manifest = B.verify_bundle(path)
     print(f"bundle: {path}")
@@ -80,10 +57,15 @@ def run(cfg: DictConfig) -> Path:
 CONFIGS = str(Path(__file__).resolve().parents[1] / "configs")
 
 
-@hydra.main(config_path=CONFIGS, config_name="config", version_base="1.3")
+CONFIG_NAME = "get_export"
+
+
+@hydra.main(config_path=CONFIGS, config_name=CONFIG_NAME, version_base="1.3")
 def _hydra_main(cfg: DictConfig) -> None:
+    from experiments.startup import check_or_exit
     from get_jax.runtime.bundle import BundleError
 
+    check_or_exit("get-export", cfg)
     try:
         run(cfg)
     except (ValueError, KeyError, FileNotFoundError, BundleError) as e:
@@ -91,14 +73,11 @@ def _hydra_main(cfg: DictConfig) -> None:
         raise SystemExit(2) from e
 
 
-def _export_overrides(argv: list[str]) -> list[str]:
-    """``out=...`` etc. become ``+export.out=...`` (they are not keys of the main config)."""
-    return [f"+export.{a}" if a.split("=", 1)[0] in OPTIONS and "=" in a else a for a in argv]
-
-
 def main() -> None:
     """Console-script entry point (``get-export``)."""
-    sys.argv = [sys.argv[0], *_export_overrides(sys.argv[1:])]
+    from experiments.startup import precheck
+
+    precheck("get-export", CONFIGS, CONFIG_NAME)
     _hydra_main()
 
 

@@ -1182,8 +1182,14 @@ def plot_bars(rows: list[dict[str, Any]], title: str = "first-time search") -> b
         for j, col in enumerate(cols):
             mean, std = [], []
             for s in scenes:
-                r = next((r for r in rows
-                          if r["scene"] == s and _label(r["method"], r["variant"]) == col), None)
+                r = next(
+                    (
+                        r
+                        for r in rows
+                        if r["scene"] == s and _label(r["method"], r["variant"]) == col
+                    ),
+                    None,
+                )
                 avg = None if r is None else r[f"{key}_avg_{unit}"]
                 sd = None if r is None else r[f"{key}_std_{unit}"]
                 mean.append(np.nan if avg is None else avg)
@@ -1740,8 +1746,11 @@ def _md_table3_vs_paper(rows: list[dict[str, Any]], latency: dict[str, Any]) -> 
                                   for k in REAL_MODULES]))  # fmt: skip
     out += ["", "Status: " + "; ".join(f"{r['scene']}: {r['status']}" for r in scenes)]
     if latency:
-        out += ["", "The simulated time charges the modelled modules from `configs/sensor/"
-                "latency.yaml`: " + ", ".join(f"{k} = {v}" for k, v in latency.items()) + "."]
+        out += [
+            "",
+            "The simulated time charges the modelled modules from `configs/sensor/"
+            "latency.yaml`: " + ", ".join(f"{k} = {v}" for k, v in latency.items()) + ".",
+        ]
     return out
 
 
@@ -1975,10 +1984,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("paths", nargs="*", help="run, multirun or dout_learning folders")
     ap.add_argument("--out", help="folder for report.md, CSVs and PNGs (with --paper: "
                     "default <paper>/report)")  # fmt: skip
-    ap.add_argument("--paper", metavar="ROOT",
-                    help="the results page over ROOT/<experiment>/ (experiments.paper's layout)")
-    ap.add_argument("--results", default="docs/results.md",
-                    help="with --paper: the results page (its figures go to <folder>/results/)")
+    ap.add_argument(
+        "--paper",
+        metavar="ROOT",
+        help="the results page over ROOT/<experiment>/ (experiments.paper's layout)",
+    )
+    ap.add_argument(
+        "--results",
+        default="docs/results.md",
+        help="with --paper: the results page (its figures go to <folder>/results/)",
+    )
     ap.add_argument("--experiments", help="with --paper: comma-separated experiments (default "
                     "all)")  # fmt: skip
     ap.add_argument("--command", help="with --paper: the command stated on the page")
@@ -1993,8 +2008,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             sys.argv[1:] if argv is None else argv)  # fmt: skip
         res = build_results(args.paper, args.results, cmd, names, args.timing_skip)
         folders = [Path(args.paper) / n for n in (names or RESULT_SECTIONS)]
-        rep = build_report([f for f in folders if f.is_dir()] or [args.paper],
-                           args.out or Path(args.paper) / "report", args.timing_skip)
+        rep = build_report(
+            [f for f in folders if f.is_dir()] or [args.paper],
+            args.out or Path(args.paper) / "report",
+            args.timing_skip,
+        )
         print(f"results: {res.path}")
         print(f"report: {rep.files['report']}")
         probs = list({(p.path, p.message): p for p in res.problems + rep.problems}.values())

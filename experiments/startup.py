@@ -56,6 +56,23 @@ def check_or_exit(prog: str, cfg: Any, groups: tuple[str, ...] | None = None) ->
         fail(prog, e)
 
 
+def _not_this_jobs_group(prog: str, args: list[str], composed: Any) -> None:
+    """Exit 2 naming an override of a group this entry point holds as null (``export`` of
+    get-export given to get-search); return if there is none."""
+    roots = {a.lstrip("+").split("=", 1)[0].split(".", 1)[0]: a for a in args if "=" in a}
+    hits = [r for r in schemas.OPTIONAL_GROUPS if r in roots]
+    if not hits:
+        return
+    try:
+        base = composed([])
+    except Exception:  # noqa: BLE001 - the base config itself is broken: Hydra's message
+        return
+    for r in hits:
+        if base.get(r) is None:
+            print(f"{prog}: {roots[r]}: {r} is not an option of {prog}", file=sys.stderr)
+            raise SystemExit(EXIT_BAD_CONFIG)
+
+
 def precheck(
     prog: str, config_dir: str, config_name: str, argv: Sequence[str] | None = None,
     groups: tuple[str, ...] | None = None,
@@ -75,6 +92,7 @@ def precheck(
         fail(prog, e)
     if any(o.is_sweep_override() for o in parsed):
         return
+
     def composed(overrides: list[str]) -> Any:
         GlobalHydra.instance().clear()
         try:
@@ -86,6 +104,7 @@ def precheck(
     try:
         cfg = composed(args)
     except Exception as e:  # noqa: BLE001 - Hydra's composition errors name the override
+        _not_this_jobs_group(prog, args, composed)
         # a key the schema lacks, given without "+": add it as "+" would, so the message
         # names the valid keys too (get_jax.schemas.check)
         key = getattr(e.__cause__, "full_key", None)

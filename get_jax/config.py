@@ -182,9 +182,11 @@ def _twin_instance(twin: type, value: dict) -> Any:
     kw = {}
     for k, v in value.items():
         inner, _ = _strip_optional(hints.get(k, Any))
-        kw[k] = _twin_instance(inner, v) if dataclasses.is_dataclass(inner) and isinstance(
-            v, dict
-        ) else _copy(v)
+        kw[k] = (
+            _twin_instance(inner, v)
+            if dataclasses.is_dataclass(inner) and isinstance(v, dict)
+            else _copy(v)
+        )
     return twin(**kw)
 
 

@@ -90,8 +90,8 @@ def _mirror(cls: type, pos: frozenset, free: frozenset, extra: tuple, drop: froz
         meta = {}
         if _is_number_hint(_elem(t)) and f.name not in free:
             inf = isinstance(default, float) and math.isinf(default)
-            meta["range"] = Range(gt=0, finite=not inf) if f.name in pos else Range(
-                ge=0, finite=not inf
+            meta["range"] = (
+                Range(gt=0, finite=not inf) if f.name in pos else Range(ge=0, finite=not inf)
             )
         if isinstance(default, list | dict | tuple) or (
             dataclasses.is_dataclass(default) and not isinstance(default, type)
@@ -140,8 +140,7 @@ POS: dict[str, str] = {
     "TSPConfig": "restarts",
     "MapStackConfig": "octomap_resolution_m octomap_capacity_blocks local_window_m"
     " global_resolution_m scan_stride point_buckets",
-    "MotionConfig": "sample_dt_s global_replan_s waypoint_distance_m goal_tolerance_m"
-    " stuck_window",
+    "MotionConfig": "sample_dt_s global_replan_s waypoint_distance_m goal_tolerance_m stuck_window",
     "CandidateConfig": "max_range_m visit_radius_m static_m max_decisions",
     "AgentConfig": "checked_range_m checked_merge_m success_radius_m goal_snap_final_m"
     " stuck_repeat_radius_m max_decisions",
@@ -242,6 +241,7 @@ def _groups() -> dict[str, Any]:
     from get_jax.planning.local_target import LocalTargetParams, LocalTargetSpec
     from get_jax.planning.trajectory import TrajectoryParams, TrajectorySpec
     from get_jax.planning.tsp import TSPConfig
+    from get_jax.runtime.bundle import ExportConfig
     from get_jax.search.agent import AgentConfig
     from get_jax.search.baselines.frontier_nearest import FrontierNearestConfig
     from get_jax.search.baselines.frontier_tsp import FrontierTspConfig
@@ -294,25 +294,42 @@ def _groups() -> dict[str, Any]:
         "scene": mirror(SceneSpec),
         "sensor": sensor,
         "evaluator": evaluator_schema(),
-        "octomap": _node("OctoMapConfig", "``octomap``", spec=mirror(OctoMapSpec),
-                         params=mirror(OctoMapParams)),
+        "octomap": _node(
+            "OctoMapConfig", "``octomap``", spec=mirror(OctoMapSpec), params=mirror(OctoMapParams)
+        ),
         "esdf": _node("EsdfConfig", "``esdf``", spec=mirror(EsdfSpec), params=mirror(EsdfParams)),
-        "roadmap": _node("RoadmapConfig", "``roadmap``", spec=mirror(RoadmapSpec),
-                         params=mirror(RoadmapParams)),
-        "perception": _node("PerceptionConfig", "``perception``", spec=mirror(PanoramaSpec),
-                            params=mirror(PanoramaParams), camera=camera,
-                            render=mirror(RenderConfig)),
+        "roadmap": _node(
+            "RoadmapConfig", "``roadmap``", spec=mirror(RoadmapSpec), params=mirror(RoadmapParams)
+        ),
+        "perception": _node(
+            "PerceptionConfig",
+            "``perception``",
+            spec=mirror(PanoramaSpec),
+            params=mirror(PanoramaParams),
+            camera=camera,
+            render=mirror(RenderConfig),
+        ),
         "planner": planner,
-        "memory": _node("MemoryConfig", "``memory``: the task probability map and its file.",
-                        spec=mirror(GMMSpec), params=mirror(GMMParams),
-                        path=(str | None, _f(None))),
+        "memory": _node(
+            "MemoryConfig",
+            "``memory``: the task probability map and its file.",
+            spec=mirror(GMMSpec),
+            params=mirror(GMMParams),
+            path=(str | None, _f(None)),
+        ),
         "tsp": mirror(TSPConfig),
-        "search": _node("SearchConfig", "``search``: map stack, motion, candidates, agent.",
-                        map=mirror(MapStackConfig), motion=mirror(MotionConfig),
-                        candidates=mirror(CandidateConfig), agent=mirror(AgentConfig)),
+        "search": _node(
+            "SearchConfig",
+            "``search``: map stack, motion, candidates, agent.",
+            map=mirror(MapStackConfig),
+            motion=mirror(MotionConfig),
+            candidates=mirror(CandidateConfig),
+            agent=mirror(AgentConfig),
+        ),
         "logger": LoggerConfig,
         "run": RunConfig,
         "loop": mirror(LoopConfig),
+        "export": mirror(ExportConfig),
     }
     kind = ("kind", str, _f(dataclasses.MISSING))
     groups["method"] = {
@@ -410,6 +427,9 @@ GROUPS = (
     "perception", "planner", "memory", "tsp", "search", "logger", "run",
 )  # fmt: skip
 MAIN_GROUPS = GROUPS  # the main job's root (configs/config.yaml)
+# groups the main root holds as null, set only by another entry point's root config:
+# ``export`` by get-export (configs/get_export.yaml)
+OPTIONAL_GROUPS = ("export",)
 # groups whose options start with ``defaults: [schema, _self_]`` (complete when composed alone,
 # ``+planner=default``); scene and sensor files are also read without Hydra
 # (get_jax.sim.scene_spec.load_yaml_config, benchmarks): the root schema types them
@@ -469,6 +489,7 @@ def check(cfg: Any, groups: tuple[str, ...] | None = None) -> dict[str, Any]:
     except ImportError:  # pragma: no cover
         pass
     names = groups if groups is not None else tuple(g for g in GROUPS if g in cfg)
+    names += tuple(g for g in OPTIONAL_GROUPS if cfg.get(g) is not None and g not in names)
     return {g: check_group(g, cfg[g]) for g in names}
 
 
@@ -477,8 +498,8 @@ def _one_line(e: BaseException) -> str:
 
 
 # ------------------------------------------------------------------------------ ConfigStore
-def _root(name: str, groups: Mapping[str, Any]) -> type:
-    fields = []
+def _root(name: str, groups: Mapping[str, Any], optional: Mapping[str, Any] = {}) -> type:
+    fields = [(g, t | None, dataclasses.field(default=None)) for g, t in optional.items()]
     for g, t in groups.items():
         if t is Any:
             fields.append((g, Any, dataclasses.field(default=None)))
@@ -497,7 +518,8 @@ def register() -> bool:
     cs = ConfigStore.instance()
     g = _groups()
     typed = {k: g[k] for k in MAIN_GROUPS if k not in ("method", "proposer")}
-    root = _root("MainConfig", {**typed, "method": Any, "proposer": Any})
+    optional = {k: g[k] for k in OPTIONAL_GROUPS}
+    root = _root("MainConfig", {**typed, "method": Any, "proposer": Any}, optional)
     cs.store(name="main_schema", node=schema_of(root))
     for group in ("method", "proposer"):
         for option, cls in g[group].items():

@@ -49,11 +49,6 @@ def _build_objects(cfg, group: str) -> list:
     from get_jax.search.get import GetConfig
     from get_jax.search.mapstack import MapStackConfig
     from get_jax.search.motion import MotionConfig
-    from get_jax.sim.camera import CameraSpec
-    from get_jax.sim.detector import DetectorSpec
-    from get_jax.sim.episode import LatencySpec
-    from get_jax.sim.lidar import LidarSpec
-    from get_jax.sim.robot import RobotSpec
     from get_jax.sim.scene_spec import SceneSpec
 
     node = OmegaConf.to_container(cfg[group], resolve=True)
@@ -244,8 +239,11 @@ def test_bad_values_end_the_main_job_at_start_up(override, message, capsys, tmp_
     assert not (tmp_path / "x").exists()  # nothing written
 
 
-@pytest.mark.parametrize("override", ["proposer.max_retries=-1", "proposer.timeout_s=0",
-                                      "proposer.image.width=0", "proposer.image.format=gif"])  # fmt: skip
+@pytest.mark.parametrize(
+    "override",
+    ["proposer.max_retries=-1", "proposer.timeout_s=0", "proposer.image.width=0",
+     "proposer.image.format=gif"],
+)  # fmt: skip
 def test_bad_real_model_profile_values(override):
     cfg = _compose(["proposer=ollama", override])
     key = override.split("=")[0]

@@ -62,6 +62,7 @@ import os
 import re
 import shutil
 import time
+import typing
 import uuid
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -110,7 +111,24 @@ EXPORTS = (  # the exported functions behind them (files kernels/<export>[__<buc
 )
 OCTOMAP_AUX = ("n_touched_blocks", "n_new_blocks", "n_pruned_blocks")
 DEFAULT_PLATFORMS = ("cpu", "cuda")
+Platform = typing.Literal["cpu", "cuda", "rocm", "tpu"]  # jax.export's lowering platforms
 _F32 = jnp.float32
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ExportConfig:
+    """``export``: the options of ``get-export`` (``configs/get_export.yaml``); paths are
+    relative to the directory ``get-export`` was started in."""
+
+    out: str  # the bundle folder (required; written atomically)
+    platforms: tuple[Platform, ...] = DEFAULT_PLATFORMS  # lowering platforms (distinct)
+    world: str | None = None  # world JSON (check_world); null: the scene's rectangle
+    task_maps: str | None = None  # a task-map store (task_maps.json) to copy into the bundle
+    overwrite: bool = False  # replace an existing bundle folder
+
+    def __post_init__(self) -> None:
+        if not self.platforms or len(set(self.platforms)) != len(self.platforms):
+            raise ValueError(f"platforms={list(self.platforms)}: must be distinct and non-empty")
 
 
 class BundleError(RuntimeError):
@@ -1026,6 +1044,7 @@ __all__ = [
     "Bundle",
     "BundleError",
     "EXPORTS",
+    "ExportConfig",
     "KERNELS",
     "check_world",
     "export_bundle",

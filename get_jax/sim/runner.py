@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-import get_jax.schemas as schemas  # registers the configs' schemas with Hydra (if installed)
+import get_jax.schemas  # noqa: F401 - registers the configs' schemas with Hydra (if installed)
 from get_jax.dout.metrics import kendall_tau
 from get_jax.io import atomic_write_bytes, atomic_write_text
 from get_jax.memory.store import TaskMapStore

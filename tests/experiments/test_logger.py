@@ -110,8 +110,15 @@ def test_dout_learning_has_the_logger_option(offline_env: Path) -> None:
     root = CONFIGS.parent
     out = offline_env / "learn"
     env = dict(os.environ, PYTHONPATH=str(root))
-    cmd = [sys.executable, "-m", "experiments.dout_learning", f"out_dir={out}",
-           "logger=wandb_offline", "sequence.num_tasks=2", "sequence.decisions_per_task=2"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "experiments.dout_learning",
+        f"out_dir={out}",
+        "logger=wandb_offline",
+        "sequence.num_tasks=2",
+        "sequence.decisions_per_task=2",
+    ]
     proc = subprocess.run(cmd, cwd=offline_env, env=env, capture_output=True, text=True,
                           timeout=300, check=False)  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]

@@ -80,7 +80,8 @@ def test_tiny_run_resumes_and_ends_with_the_results_page(tmp_path: Path) -> None
     get, fn = sweep / "method=get", sweep / "method=frontier_nearest"
     for job in (get, fn):
         assert json.loads((job / paper.DONE).read_text())["overrides"][0] == (
-            "+experiment=first_search")
+            "+experiment=first_search"
+        )
         assert (job / "summary.json").is_file()
     assert "job 1 of 2" in proc.stderr and "remaining" in proc.stderr
     log = (get / "search.log").read_text()  # progress lines are in the job's own log

@@ -287,8 +287,10 @@ def test_weights_in_lambda_order_with_readable_labels(tmp_path: Path) -> None:
             "evaluator.w_order"]  # fmt: skip
     assert ordered_keys(keys) == ["evaluator.w_order", "evaluator.w_safety",
                                   "evaluator.w_revisit", "evaluator.w_turn", "scene"]  # fmt: skip
-    assert setting_label("evaluator.w_turn=0.0,evaluator.w_order=2.5,memory.params.fade_rate=0.3")\
+    assert (
+        setting_label("evaluator.w_turn=0.0,evaluator.w_order=2.5,memory.params.fade_rate=0.3")
         == "λ1 order=2.5, λ4 turn=0.0, fade_rate=0.3"
+    )
     ep = {"success": True, "path_length_m": 1.0, "time_s": 1.0, "spl": 1.0, "method": "get",
           "scene": "small", "episode": 0, "seed": 0}  # fmt: skip
     runs = []
@@ -306,8 +308,9 @@ def test_weights_in_lambda_order_with_readable_labels(tmp_path: Path) -> None:
     assert rows[0]["setting"].startswith("evaluator.w_order=0.0,evaluator.w_safety=")
 
 
-def _ep(seed: int, path: float, success: bool, method: str = "get", scene: str = "campus",
-        k: int = 0) -> dict:
+def _ep(
+    seed: int, path: float, success: bool, method: str = "get", scene: str = "campus", k: int = 0
+) -> dict:
     return {"success": success, "path_length_m": path, "time_s": path * 2, "spl": 0.5,
             "method": method, "scene": scene, "episode": k, "seed": seed}  # fmt: skip
 
@@ -319,8 +322,10 @@ def test_paired_comparisons_against_a_hand_computed_case(tmp_path: Path) -> None
     from experiments.report import RunData, md_comparisons, paired_comparisons
     from experiments.stats import paired_difference
 
-    get = RunData(path=tmp_path / "g", episodes=[_ep(s, p, True) for s, p in
-                                                 ((0, 100.0), (1, 200.0), (2, 300.0))])
+    get = RunData(
+        path=tmp_path / "g",
+        episodes=[_ep(s, p, True) for s, p in ((0, 100.0), (1, 200.0), (2, 300.0))],
+    )
     fn = RunData(path=tmp_path / "f", episodes=[
         _ep(0, 102.0, True, "frontier_tsp"), _ep(1, 206.0, False, "frontier_tsp"),
         _ep(2, 304.0, True, "frontier_tsp"), _ep(3, 50.0, True, "frontier_tsp")])  # fmt: skip

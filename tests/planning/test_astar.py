@@ -294,8 +294,9 @@ def test_config_node_drives_astar_world():
     values = np.zeros((40, 40), np.int8)
     values[20, 5:35] = OCCUPIED
     grid = Grid2D(values=values, origin_xy_m=np.zeros(2, np.float32), resolution_m=0.1)
-    p = A.astar_world(grid, np.array([0.55, 2.05]), np.array([3.55, 2.05]), inflate_radius_m=0.4,
-                      **node.astar)  # the main job's inflation: search.motion.inflate_radius_m
+    p = A.astar_world(
+        grid, np.array([0.55, 2.05]), np.array([3.55, 2.05]), inflate_radius_m=0.4, **node.astar
+    )  # the main job's inflation: search.motion.inflate_radius_m
     assert p.found and not p.shortcut
     inflated = A.grid_obstacles(grid, inflate_radius_m=0.4)
     assert not inflated[p.path_cells[:, 0], p.path_cells[:, 1]].any()

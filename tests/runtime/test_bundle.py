@@ -389,8 +389,9 @@ def test_get_export_main_writes_a_bundle(tmp_path):
     tm = tmp_path / "task_maps.json"
     tm.write_text('{"classes": {}}\n')
     out = tmp_path / "bundle"
-    args = [f"out={out}", *SMALL, "sensor.camera.width_px=360", "sensor.camera.height_px=180",
-            "scene=small", "platforms=[cpu]", f"task_maps={tm}",
+    args = [f"export.out={out}", *SMALL, "sensor.camera.width_px=360",
+            "sensor.camera.height_px=180", "scene=small", "export.platforms=[cpu]",
+            f"export.task_maps={tm}",
             f"hydra.run.dir={tmp_path / 'hydra'}", "hydra.output_subdir=null"]  # fmt: skip
     # as the console script does: the module imported (not __main__), then main()
     code = "import sys; sys.argv[0] = 'get-export'; from experiments.export import main; main()"
@@ -406,6 +407,39 @@ def test_get_export_main_writes_a_bundle(tmp_path):
     assert b.world["size_m"] == [80.0, 50.0]
     with pytest.raises(B.BundleError, match="not in the bundle"):
         B.load_bundle(out, platform="cuda")
-    r = subprocess.run([sys.executable, "-c", code, f"out={out}", "scene=small"], cwd=tmp_path,
-                       capture_output=True, text=True, timeout=300, env=env)  # fmt: skip
+    again = [sys.executable, "-c", code, f"export.out={out}", "scene=small"]
+    r = subprocess.run(again, cwd=tmp_path, capture_output=True, text=True, timeout=300, env=env)
     assert r.returncode == 2 and "exists" in r.stderr  # no silent overwrite
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        ([], "get-export: export.out: must be given (it has no default)"),
+        (["export.out=b", "export.platforms=[gpu]"],
+         "get-export: export.platforms[0]='gpu': must be one of ['cpu', 'cuda', 'rocm', 'tpu']"),
+        (["export.out=b", "export.oot=c"], "get-export: unknown key export.oot (valid: ['out', "),
+        (["export.out=b", "export.overwrite=maybe"], "get-export: export.overwrite=maybe: "),
+    ],
+)  # fmt: skip
+def test_get_export_checks_its_typed_group_at_start_up(tmp_path, args, message):
+    """The ``export`` group is typed (ExportConfig): a missing ``out``, an unknown platform or
+    key, a non-boolean ``overwrite`` end get-export with exit 2 and one line, writing nothing."""
+    code = "import sys; sys.argv[0] = 'get-export'; from experiments.export import main; main()"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    r = subprocess.run([sys.executable, "-c", code, *args], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=120, env=env)  # fmt: skip
+    assert r.returncode == 2, r.stderr[-2000:]
+    lines = [ln for ln in r.stderr.splitlines() if ln.startswith("get-export:")]
+    assert len(lines) == 1 and lines[0].startswith(message), r.stderr[-2000:]
+    assert list(tmp_path.iterdir()) == []  # nothing written (no run folder, no bundle)
+
+
+def test_get_export_help_lists_the_export_group():
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    r = subprocess.run([sys.executable, "-m", "experiments.export", "--help"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=120, env=env)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    block = r.stdout[r.stdout.index("\nexport:\n") :]
+    for key in ("out: ???", "platforms:", "world: null", "task_maps: null", "overwrite: false"):
+        assert key in block.split("\n\n")[0], block[:400]
