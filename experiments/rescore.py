@@ -14,7 +14,9 @@ coverage in the same cycle) (the list the Evaluator scored: the Proposer's accep
 default order after a fallback); the recorded choice is ``dout.evaluation.ranking[0]`` (D*_0 at
 recording time) and the executed one ``local_target.segment`` (the segment the robot's local
 target lies in; blocked directions may push it down D*; none when coverage took over). A
-sequence whose number of decisions differs from its records' is refused, naming both files.
+sequence whose number of decisions differs from its records' is refused, naming both files;
+runs recorded under different Evaluator weights are refused (exit 2, naming each group's
+weights and runs) unless ``--pool-weights`` is given.
 
 All T decisions of all runs are pooled and re-scored under W weight vectors (one weight per
 criterion of the Evaluator's table, ``get_jax.dout.advisory``: ``--criteria``, default the
@@ -751,6 +753,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                         default=q.default, help=q.doc)  # fmt: skip
     ap.add_argument("--max-elements", type=int, default=DEFAULT_MAX_ELEMENTS,
                     help="chunk over weights when W*T*N exceeds this")  # fmt: skip
+    ap.add_argument("--pool-weights", action="store_true",
+                    help="pool sequences recorded under different weights (refused without: "
+                    "agree_recorded would mix them; rescore.json reports each group)")  # fmt: skip
     args = ap.parse_args(argv)
     if len(args.reference) != len(args.criteria):
         ap.error(f"--reference needs {len(args.criteria)} values, got {len(args.reference)}")
@@ -770,14 +775,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, FileNotFoundError) as e:
         print(f"rescore: {e}", file=sys.stderr)
         return 2
+    groups = recorded_weight_groups(decisions)
+    desc = "; ".join(f"{g['decisions']} decisions under {g['recorded_weights']} "
+                     f"({len(g['sources'])} runs: {', '.join(g['sources'][:3])}"
+                     f"{', ...' if len(g['sources']) > 3 else ''})" for g in groups)  # fmt: skip
+    known = [g for g in groups if g["recorded_weights"] is not None]  # None: no run config
+    if len(known) > 1 and not args.pool_weights:
+        print(f"rescore: the runs were recorded under {len(known)} different weight vectors "
+              f"({desc}); rescore each group on its own, or pass --pool-weights to pool them "
+              "(rescore.json then reports each group)", file=sys.stderr)  # fmt: skip
+        return 2
     result = rescore(
         decisions, weights, kinds, args.reference, args.params, args.max_elements, args.criteria
     )
-    groups = recorded_weight_groups(decisions)
     by_weights = None
     if len(groups) > 1:
-        desc = "; ".join(f"{g['decisions']} decisions under {g['recorded_weights']} "
-                         f"({len(g['sources'])} runs)" for g in groups)  # fmt: skip
         log.warning("rescore: pooling decisions recorded under %d different weight vectors (%s):"
                     " agree_recorded of the pool mixes them; rescore.json's by_recorded_weights "
                     "reports each group", len(groups), desc)  # fmt: skip

@@ -219,8 +219,8 @@ def test_one_call_composition_equals_prepare_then_weights(tmp_path: Path) -> Non
     assert one.shape == (17, len(rs.METRICS)) and one[0, 0] == 0  # the paper row: unchanged
 
 
-def test_pooling_runs_recorded_under_different_weights_warns_and_reports_each(
-    tmp_path: Path, caplog: pytest.LogCaptureFixture
+def test_pooling_runs_recorded_under_different_weights_is_refused_unless_told(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture, capsys: pytest.CaptureFixture
 ) -> None:
     paper_w, no_safety = (2.5, 10.0, 3.0, 1.5), (2.5, 0.0, 3.0, 1.5)
     for name, seed, w in (("a", 0, paper_w), ("b", 1, no_safety)):
@@ -231,9 +231,14 @@ def test_pooling_runs_recorded_under_different_weights_warns_and_reports_each(
             + "".join(f"  {k}: {v}\n" for k, v in zip(rs.WEIGHT_NAMES, w, strict=True))
         )
     out = tmp_path / "out"
+    both = [str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(out), "--weights", "20"]
+    assert rs.main(both) == 2  # refused: it says which runs were recorded under which weights
+    err = capsys.readouterr().err
+    assert "2 different weight vectors" in err and "--pool-weights" in err
+    assert str(tmp_path / "b") in err and "w_safety': 0.0" in err
+    assert not out.exists()  # nothing written
     with caplog.at_level("WARNING", logger="experiments.rescore"):
-        assert rs.main([str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(out),
-                        "--weights", "20"]) == 0  # fmt: skip
+        assert rs.main([*both, "--pool-weights"]) == 0
     assert "2 different weight vectors" in caplog.text and "w_safety': 0.0" in caplog.text
     doc = json.loads((out / "rescore.json").read_text())
     groups = doc["by_recorded_weights"]
