@@ -309,7 +309,8 @@ def prepare_scan(
     origin_world: Any,
     labels: Any = None,
     valid: Any = None,
-) -> tuple[PreparedRays, ScanInfo]:
+    return_order: bool = False,
+) -> tuple[PreparedRays, ScanInfo] | tuple[PreparedRays, ScanInfo, np.ndarray]:
     """Validate a scan and set up OctoMap's rays (NumPy, IEEE float32/float64 as OctoMap).
 
     Args: points_world (P, 3) metres (taken as float32, as OctoMap's point3d), origin_world (3,),
@@ -320,10 +321,23 @@ def prepare_scan(
     exactly as OctoMap's unbounded tree would integrate them, and its end is no hit. Counts are
     in the returned ScanInfo. Raises ValueError for a bad origin, bad shapes, labels out of
     range, a scan larger than the largest bucket, or one wider than the window.
+
+    With ``return_order`` it also returns ``order`` (bucket,) int32: the input point of each
+    padded ray (-1 for padding), so that labels computed later (inside a jitted step,
+    :func:`with_labels`) can be put on the rays without a host round trip.
     """
     # Huge and non-finite coordinates are masked explicitly; silence NumPy's warnings about them.
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        return _prepare_scan(spec, params, points_world, origin_world, labels, valid)
+        rays, info, order = _prepare_scan(spec, params, points_world, origin_world, labels, valid)
+    return (rays, info, order) if return_order else (rays, info)
+
+
+def with_labels(rays: PreparedRays, order: jax.Array, labels: jax.Array) -> PreparedRays:
+    """``rays`` with the hit label of each ray taken from ``labels`` (P,) int32 of the input
+    points (``order`` from ``prepare_scan(..., return_order=True)``; -1 for padding rays).
+    Traceable; labels must lie in -1..K-1 (``perception.panorama.label_points`` output)."""
+    lab = jnp.where(order >= 0, labels[jnp.maximum(order, 0)], -1).astype(jnp.int32)
+    return dataclasses.replace(rays, ints=rays.ints.at[6].set(lab))
 
 
 def _prepare_scan(spec, params, points_world, origin_world, labels, valid):
@@ -443,6 +457,8 @@ def _prepare_scan(spec, params, points_world, origin_world, labels, valid):
     ints[3:6, pad:] = step
     ints[6, pad:] = lab[sel]
     ints[7, pad:] = trace | (hit << 1) | (inside << 2)
+    order = np.full(bucket, -1, np.int32)
+    order[pad:] = sel
     rays = PreparedRays(
         key_origin=key_o,
         window_block0=b_lo.astype(np.int32),
@@ -460,7 +476,7 @@ def _prepare_scan(spec, params, points_world, origin_world, labels, valid):
         bucket=bucket,
         n_unaddressable=n_unaddressable,
     )
-    return rays, info
+    return rays, info, order
 
 
 # --------------------------------------------------------------------------- kernel
@@ -763,22 +779,25 @@ def insert_scan(
         new_state, aux = _insert_jit(spec, params64, state, rays)
     err = int(new_state.error)
     if err:
-        reasons = []
-        if err & ERR_CAPACITY:
-            reasons.append(
-                f"block pool exhausted ({spec.capacity_blocks} blocks): raise capacity_blocks"
-            )
-        if err & ERR_BLOCKS_PER_SCAN:
-            reasons.append(
-                f"scan touched {int(aux['n_touched_blocks'])} blocks, more than "
-                f"max_blocks_per_scan={spec.max_blocks_per_scan}"
-            )
-        if err & ERR_TRAVERSAL:
-            reasons.append("internal error: a ray outran its traversal step bound")
-        exc = OctoMapError("scan not integrated: " + "; ".join(reasons))
+        exc = OctoMapError(error_message(spec, err, int(aux["n_touched_blocks"])))
         exc.state = new_state
         raise exc
     return new_state, info, {k: int(v) for k, v in aux.items()}
+
+
+def error_message(spec: OctoMapSpec, err: int, n_touched_blocks: int) -> str:
+    """Why a scan was refused, from the kernel's ``state.error`` flags."""
+    reasons = []
+    if err & ERR_CAPACITY:
+        reasons.append(f"block pool exhausted ({spec.capacity_blocks} blocks): raise capacity_blocks")
+    if err & ERR_BLOCKS_PER_SCAN:
+        reasons.append(
+            f"scan touched {n_touched_blocks} blocks, more than "
+            f"max_blocks_per_scan={spec.max_blocks_per_scan}"
+        )
+    if err & ERR_TRAVERSAL:
+        reasons.append("internal error: a ray outran its traversal step bound")
+    return "scan not integrated: " + "; ".join(reasons)
 
 
 def _params_f64(params: OctoMapParams) -> OctoMapParams:

@@ -116,6 +116,14 @@ class SearchAgent:
         self.task: SearchTask | None = None
 
     # ------------------------------------------------------------------ episode
+    def use_maps(self, maps: Any) -> None:
+        """Decide on ``maps`` from now on (the robot runtime hands each decision a snapshot of
+        its live maps): the motion planner and a strategy that keeps its maps follow."""
+        self.maps = maps
+        self.motion.maps = maps
+        if getattr(self.strategy, "maps", None) is not None:
+            self.strategy.maps = maps
+
     def reset(self, task: SearchTask) -> None:
         self.task = task
         self.motion.reset()
@@ -213,13 +221,14 @@ class SearchAgent:
         return self.maps.n_segments // 2
 
     # ------------------------------------------------------------------ the cycle
-    def act(self, obs: Observation) -> Command:
+    def act(self, obs: Observation, integrate: bool = True) -> Command:
         """One decision cycle (module docstring). Sets ``last_llm``, ``last_model_calls`` and
-        ``last_mode``."""
+        ``last_mode``. ``integrate=False``: ``obs`` is already in the maps (the robot runtime's
+        mapping thread integrated it), the cycle decides on them as they are."""
         assert self.task is not None, "reset(task) first"
         t_start = time.perf_counter()
         self.motion.timings_ms = {}
-        ctx, decision, flags = self.choose(obs)
+        ctx, decision, flags = self.choose(obs, integrate=integrate)
         t_decide = time.perf_counter()
         cmd, plan_info = self.execute(ctx, decision)
         self.record(ctx, decision, cmd, plan_info, flags,
@@ -227,7 +236,9 @@ class SearchAgent:
                      "cycle_ms": (time.perf_counter() - t_start) * 1e3})  # fmt: skip
         return cmd
 
-    def choose(self, obs: Observation) -> tuple[StepContext, Decision, dict[str, bool]]:
+    def choose(
+        self, obs: Observation, integrate: bool = True
+    ) -> tuple[StepContext, Decision, dict[str, bool]]:
         """Steps 1-4: integrate the observation, then this cycle's decision (recovery, the
         identified target, or the strategy's). Returns ``(ctx, decision, {blocked, stuck})``."""
         cycle_s = 2.4 if self.last_time_s is None else max(obs.time_s - self.last_time_s, 0.05)
@@ -237,7 +248,8 @@ class SearchAgent:
             b = reference_at(self.prev_command, obs.time_s)
             if a is not None and b is not None:
                 expected = float(np.hypot(*(b - a)))
-        self.maps.integrate(obs)
+        if integrate:
+            self.maps.integrate(obs)
         pose = obs.pose.as_se2().astype(np.float64)
         xy = pose[:2]
         blocked, stuck = self.monitor.update(xy, expected, self.last_mode not in ("", RECOVERY))

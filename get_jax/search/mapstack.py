@@ -1,6 +1,15 @@
 """The map stack shared by GET and every baseline: perception -> octomap -> roadmap -> ESDF.
 
-Per observation (:meth:`MapStack.integrate`, DESIGN §3):
+Per observation (:meth:`MapStack.integrate`, DESIGN §3) the host validates and pads the scan
+and sets up the octomap's rays in float64 (``octomap.prepare_scan``), then steps 1-7 run as
+**one jitted map step** (``search.mapstep.map_step`` over a ``MapState`` pytree: the octomap, the
+roadmap with its PRNG key, the ESDF window, the global 2-D grid and the local window, all on the
+device). The simulator's episodes, the robot runtime's mapping thread and the bundle's runtime
+all come through here. ``search.map.time_stages`` (or replaced kernels, below) runs the same
+stages as a chain of separately jitted kernels instead, each timed (the paper's Table 3:
+``label_points_ms``, ``segment_stats_ms``, ``octomap_ms``, ``projection_ms``, ``roadmap_ms``,
+``esdf_ms``); the maps are the same bit for bit (``tests/search/test_mapstep.py``). The one
+step's records hold ``map_prepare_ms`` (host) and ``map_step_ms`` (the step, to its results).
 
 1. **Perception.** The LiDAR points (world frame) are padded to a bucket size (``point_buckets``)
    with a valid mask so nothing recompiles per scan, and labelled through the panorama's semantic
@@ -22,10 +31,24 @@ Per observation (:meth:`MapStack.integrate`, DESIGN §3):
 7. **ESDF** window (``EsdfMap.update``, rebuilt once the robot moved ``rebuild_distance_m`` or on
    request, e.g. after a blocked motion).
 
-Sizing from the world. The octomap's ``origin_m``/``extent_m`` and the roadmap's explored raster
-are fitted to the world rectangle the runner hands in (a robot knows the area it may search);
-the octomap's ``window_blocks`` is sized to the ray cut ``max_range_m``; the ESDF window takes
-the octomap resolution and ``local_window_m``. Everything else comes from the config groups.
+Sizing from the world (derived values, explicit). The map stack sets these fields of other
+config groups, and only these; :attr:`MapStack.derived` lists each one whose effective value
+differs from its group's config (logged once at INFO), with the config value and why:
+
+- ``octomap.spec.resolution_m`` <- ``search.map.octomap_resolution_m`` when set (an explicit
+  override of the octomap group);
+- ``octomap.spec.origin_m`` / ``extent_m`` <- the world rectangle the runner hands in (a robot
+  knows the area it may search) plus ``margin_m``, ``z_range_m``, snapped to the global grid;
+- ``octomap.spec.window_blocks`` <- the ray cut ``octomap.params.max_range_m`` (40 m if none);
+- ``octomap.spec.capacity_blocks`` <- ``search.map.octomap_capacity_blocks`` (else the
+  group's), capped at the blocks of the extent;
+- ``octomap.spec.n_classes`` <- the scene's classes;
+- ``esdf.spec.resolution_m`` / ``size_cells`` <- the octomap resolution and ``local_window_m``
+  (the ESDF window is cut from the local grid);
+- ``roadmap.spec.explored_size_cells`` / ``explored_resolution_m`` <- the extent at
+  ``global_resolution_m`` (the explored raster is the global grid's lattice).
+
+Everything else (perception, the params of every group) comes from the config groups as is.
 
 Replaceable kernels. ``MapStack(..., kernels={...})`` swaps the per-cycle kernels for
 callables with the same signatures (the robot runtime passes ``get_jax.runtime.bundle``'s
@@ -44,6 +67,8 @@ Grids are indexed ``[ix, iy]`` (axis 0 = world x); a cell's centre is
 
 from __future__ import annotations
 
+import contextlib
+import copy
 import dataclasses
 import logging
 import math
@@ -63,8 +88,10 @@ from get_jax.mapping import octomap as om
 from get_jax.mapping import octomap_query as oq
 from get_jax.mapping import roadmap as rm
 from get_jax.mapping.grid2d import FREE, OCCUPIED, UNKNOWN, Grid2D
+from get_jax.geometry import finite_xy
 from get_jax.perception import panorama as pano
-from get_jax.types import Observation
+from get_jax.search import mapstep
+from get_jax.types import Observation, Pose
 
 log = logging.getLogger(__name__)
 
@@ -82,6 +109,9 @@ class MapStackConfig:
     point_buckets: tuple[int, ...] = (4096, 8192, 16384, 32768, 65536)  # perception padding
     margin_m: float = 2.0  # octomap margin around the world rectangle
     z_range_m: tuple[float, float] = (-1.6, 8.0)  # octomap height range (world z)
+    # True: run the map step's stages as separately jitted kernels, each timed (the paper's
+    # Table 3 module times); same maps bit for bit, slower. False: one jitted map step.
+    time_stages: bool = False
 
     @staticmethod
     def from_config(cfg: Mapping[str, Any] | None) -> MapStackConfig:
@@ -126,6 +156,32 @@ def _bucket(n: int, buckets: Sequence[int]) -> int:
         if n <= b:
             return int(b)
     raise ValueError(f"scan of {n} points is larger than the largest bucket {buckets[-1]}")
+
+
+_WHY = {
+    "octomap.spec.resolution_m": "search.map.octomap_resolution_m",
+    "octomap.spec.origin_m": "the world rectangle + search.map.margin_m / z_range_m",
+    "octomap.spec.extent_m": "the world rectangle + search.map.margin_m / z_range_m",
+    "octomap.spec.window_blocks": "the ray cut octomap.params.max_range_m",
+    "octomap.spec.capacity_blocks": "search.map.octomap_capacity_blocks, capped at the extent",
+    "octomap.spec.n_classes": "the scene's classes",
+    "esdf.spec.resolution_m": "the octomap resolution (cut from the local grid)",
+    "esdf.spec.size_cells": "search.map.local_window_m at the octomap resolution",
+    "roadmap.spec.explored_size_cells": "the octomap extent at search.map.global_resolution_m",
+    "roadmap.spec.explored_resolution_m": "search.map.global_resolution_m",
+}
+
+
+def _derived_fields(groups: Mapping[str, tuple[Any, Any]]) -> dict[str, dict[str, Any]]:
+    """``{"group.spec.field": {config, effective, why}}`` for every field that differs."""
+    out = {}
+    for prefix, (cfg_spec, eff) in groups.items():
+        for f in dataclasses.fields(eff):
+            a, b = getattr(cfg_spec, f.name), getattr(eff, f.name)
+            if a != b:
+                key = f"{prefix}.{f.name}"
+                out[key] = {"config": a, "effective": b, "why": _WHY.get(key, "derived")}
+    return out
 
 
 def _snap_down(x: float, step: float) -> float:
@@ -221,6 +277,7 @@ class MapStack:
         self.esdf = esdf_mod.EsdfMap(
             dataclasses.replace(espec, resolution_m=res, size_cells=self.local_shape), eparams
         )
+        ospec_cfg = ospec
         # roadmap + explored raster on the global lattice
         rspec, rparams = rm.config_to_spec_params(cfg["roadmap"])
         self.global_origin_xy_m = np.array(origin[:2], np.float64)
@@ -228,9 +285,18 @@ class MapStack:
             int(math.ceil(extent[0] / g - 1e-9)),
             int(math.ceil(extent[1] / g - 1e-9)),
         )
+        rspec_cfg = rspec
         rspec = dataclasses.replace(rspec, explored_size_cells=gshape, explored_resolution_m=g)
         self.roadmap = rm.Roadmap(rspec, rparams, self.global_origin_xy_m, seed=seed)
-        self.global_values = np.full(gshape, UNKNOWN, np.int8)
+        self.derived = _derived_fields(
+            {"octomap.spec": (ospec_cfg, self.octomap_spec), "esdf.spec": (espec, self.esdf.spec),
+             "roadmap.spec": (rspec_cfg, self.roadmap.spec)},
+        )  # fmt: skip
+        if self.derived:
+            log.info("map stack: derived config values %s",
+                     {k: v["effective"] for k, v in self.derived.items()})  # fmt: skip
+        self._global_dev = jnp.full(gshape, UNKNOWN, jnp.int8)  # the global grid (device)
+        self._global_host: np.ndarray | None = None  # its host copy, made on demand
         self.global_resolution_m = g
         self.band_m = (float(c.band_m[0]), float(c.band_m[1]))
         self._band_z = np.asarray(self.band_m, np.float32)
@@ -246,6 +312,15 @@ class MapStack:
         )
         self._label_full: Any = None
         self._labels_cache: tuple[int, Grid2D] | None = None
+        # The one map step (search.mapstep); replaced kernels (a bundle's) run the chain.
+        self._chain = bool(set(kernels) - set(OTHER_KERNELS)) or bool(c.time_stages)
+        self._local_dev = (jnp.full(self.local_shape, UNKNOWN, jnp.int8), jnp.zeros(2, jnp.float32))
+        self.params = mapstep.step_params(oparams, self.pano_params, rparams, eparams, self._band_z)
+        self._step_fns: tuple[Any, Callable, Callable] | None = None
+        self._frac_jit = jax.jit(mapstep.explored_fraction)
+        self.last_buckets = (0, 0)  # (point bucket, octomap ray bucket) of the last map step
+        self.octomap_lock: Any = contextlib.nullcontext()  # held by readers of a shared octomap
+        self._is_snapshot = False
 
     # ------------------------------------------------------------------ geometry
     @property
@@ -254,6 +329,15 @@ class MapStack:
 
     def class_id(self, name: str) -> int:
         return self.class_names.index(name) if name in self.class_names else -1
+
+    @property
+    def global_values(self) -> np.ndarray:
+        """The global 2-D grid's values (host NumPy int8 {-1, 0, 1}; copied from the device
+        once per scan, on first use). Read-only: the map step owns the grid."""
+        if self._global_host is None:
+            self._global_host = np.asarray(jax.device_get(self._global_dev))
+            self._global_host.flags.writeable = False
+        return self._global_host
 
     def global_grid(self) -> Grid2D:
         """The global 2-D grid as a Grid2D (NumPy values, int8 {-1, 0, 1})."""
@@ -302,9 +386,147 @@ class MapStack:
             ]
         )
 
+    def _prepare(self, obs: Observation) -> dict[str, Any]:
+        """Host side of one observation: validation, padding, the panorama spec and pose."""
+        pos = np.asarray(obs.pose.position_m, np.float64)
+        yaw = float(obs.pose.yaw_rad)
+        if pos.shape != (3,) or not np.all(np.isfinite(pos)) or not math.isfinite(yaw):
+            raise ValueError(f"observation pose must be finite, got {pos}, {yaw}")
+        spec = self._pano_spec(np.asarray(obs.panorama_mask))
+        pts = np.asarray(obs.points_world, np.float32).reshape(-1, 3)
+        finite = np.all(np.isfinite(pts), axis=1)
+        pts = pts[finite]
+        n = pts.shape[0]
+        p = _bucket(max(n, 1), self.config.point_buckets)
+        pad = np.zeros((p, 3), np.float32)
+        pad[:n] = pts
+        valid = np.zeros(p, bool)
+        valid[:n] = True
+        T = obs.T_world_camera
+        if T is None:
+            T = pano.camera_pose_world(self.camera, jnp.asarray(pos, jnp.float32), yaw)
+        T = jnp.asarray(T, jnp.float32)
+        self.T_world_camera = np.asarray(T, np.float64)  # (4, 4) this panorama's camera pose
+        integrate = self.n_scans % max(1, self.config.scan_stride) == 0 and n > 0
+        return {"pos": pos, "yaw": yaw, "spec": spec, "pts": pts, "n": n, "pad": pad,
+                "valid": valid, "T": T, "integrate": integrate}  # fmt: skip
+
+    def _step_spec(self, pano_spec: pano.PanoramaSpec) -> mapstep.MapStepSpec:
+        return mapstep.MapStepSpec(
+            octomap=self.octomap_spec, pano=pano_spec, roadmap=self.roadmap.spec,
+            esdf=self.esdf.spec, band_m=self.band_m, local_shape=self.local_shape,
+            factor=self.factor, n_classes=self.n_classes,
+            n_candidates=self.roadmap.n_candidates,
+        )  # fmt: skip
+
+    def _steps(self, pano_spec: pano.PanoramaSpec) -> tuple[Callable, Callable]:
+        """(jitted map step, jitted ESDF refresh) for this panorama size (built once)."""
+        if self._step_fns is None or self._step_fns[0] != pano_spec:
+            spec = self._step_spec(pano_spec)
+            refresh = jax.jit(mapstep.esdf_refresh, static_argnums=0)
+            self._step_fns = (pano_spec, mapstep.make_map_step(spec, donate=True),
+                              lambda *a: refresh(spec, *a))  # fmt: skip
+        return self._step_fns[1], self._step_fns[2]
+
+    def map_state(self) -> mapstep.MapState:
+        """The maps as one :class:`~get_jax.search.mapstep.MapState` pytree (device arrays)."""
+        return mapstep.MapState(
+            octomap=self.octomap.state,
+            roadmap=self.roadmap.state,
+            key=self.roadmap._key,
+            esdf=self.esdf.window,
+            global_grid=self._global_dev,
+            local_values=self._local_dev[0],
+            local_origin_xy_m=self._local_dev[1],
+        )
+
+    def _set_state(self, st: mapstep.MapState) -> None:
+        """Adopt a MapState (the holders' views follow; host copies are made on demand)."""
+        self.octomap.state = st.octomap
+        self.roadmap.state = st.roadmap
+        self.roadmap._key = st.key
+        self._set_2d(st)
+
+    def _set_2d(self, st: mapstep.MapState) -> None:
+        """Adopt the ESDF window, the global grid and the local window of ``st``."""
+        self.esdf.window = st.esdf
+        self._global_dev = st.global_grid
+        self._global_host = None
+        self._local_dev = (st.local_values, st.local_origin_xy_m)
+        vals, origin = jax.device_get((st.local_values, st.local_origin_xy_m))
+        self.local = Grid2D(np.asarray(vals), np.asarray(origin, np.float64), self.resolution_m)
+
+    def _scan_input(self, prep: dict[str, Any], force_esdf: bool = False) -> mapstep.ScanInput:
+        rays = order = None
+        if prep.get("integrate"):
+            origin = self.lidar_origin_world(prep["pos"], prep["yaw"])
+            rays, _, order = om.prepare_scan(self.octomap_spec, self.octomap.params, prep["pts"],
+                                             origin, return_order=True)  # fmt: skip
+        center, cell0 = self._local_center(prep["pos"][:2])
+        return mapstep.ScanInput(
+            rays=rays,
+            order=order,
+            points=prep["pad"],
+            valid=prep["valid"],
+            mask=np.asarray(prep["mask"], np.int32),
+            T_world_camera=prep["T"],
+            position_m=np.asarray(prep["pos"], np.float32),
+            yaw_rad=np.float32(prep["yaw"]),
+            local_center_xy_m=np.asarray(center, np.float32),
+            global_cell0=np.asarray(cell0 // self.factor, np.int32),
+            force_esdf=np.bool_(force_esdf),
+        )
+
     def integrate(self, obs: Observation) -> SegmentObservation:
-        """Run steps 1-7 of the module docstring for one observation; returns this scan's
-        per-segment inputs (also kept as ``self.segments``)."""
+        """Run steps 1-7 of the module docstring for one observation (one jitted
+        :func:`~get_jax.search.mapstep.map_step`; with replaced kernels the chain of them);
+        returns this scan's per-segment inputs (also kept as ``self.segments``)."""
+        if self._is_snapshot:
+            raise RuntimeError("a map snapshot does not integrate scans (its live map does)")
+        if self._chain:
+            return self._integrate_chain(obs)
+        t0 = time.perf_counter()
+        tm = self.timings_ms
+        tm.clear()
+        prep = self._prepare(obs)
+        prep["mask"] = obs.panorama_mask
+        scan = self._scan_input(prep)
+        self.last_buckets = (len(prep["pad"]), 0 if scan.rays is None else scan.rays.real.shape[1])
+        t1 = time.perf_counter()
+        tm["map_prepare_ms"] = (t1 - t0) * 1e3  # host: validation, padding, float64 ray set-up
+        step, _ = self._steps(prep["spec"])
+        st, info = step(self.params, self.map_state(), scan)
+        keys = ("class_histogram", "obstacle_distance_m", "cover_area_m2", "overlap_area_m2",
+                "segment_yaw_rad", "octomap_error")  # fmt: skip
+        got = jax.device_get({k: info[k] for k in keys})
+        t2 = time.perf_counter()
+        tm["map_step_ms"] = (t2 - t1) * 1e3  # the one jitted step (device), to its results
+        self._set_state(st)
+        if prep["integrate"] and int(got["octomap_error"]):
+            msg = om.error_message(self.octomap_spec, int(got["octomap_error"]),
+                                   int(info["n_touched_blocks"]))  # fmt: skip
+            self._note_refused(msg)
+        self.n_scans += 1
+        advisory = AdvisoryInputs.of(
+            obstacle_distance_m=np.asarray(got["obstacle_distance_m"], np.float32),
+            cover_area_m2=np.asarray(got["cover_area_m2"], np.float32),
+            overlap_area_m2=np.asarray(got["overlap_area_m2"], np.float32),
+            segment_yaw_rad=np.asarray(got["segment_yaw_rad"], np.float32),
+        )
+        self.segments = SegmentObservation(advisory, np.asarray(got["class_histogram"], np.float32))
+        tm["perception_ms"] = (time.perf_counter() - t0) * 1e3  # the whole map step, host too
+        self._labels_cache = None
+        return self.segments
+
+    def _note_refused(self, why: str) -> None:
+        self.n_scans_refused += 1
+        if self.n_scans_refused == 1:
+            log.warning("octomap: %s; the search goes on without this scan's update "
+                        "(counted as octomap_scans_refused)", why)  # fmt: skip
+
+    def _integrate_chain(self, obs: Observation) -> SegmentObservation:
+        """Steps 1-7 as a chain of separately jitted (replaceable) kernels: the path of a map
+        stack built with ``kernels`` (a bundle's exported ones). Same results as the map step."""
         t0 = time.perf_counter()
         tm = self.timings_ms
         pos = np.asarray(obs.pose.position_m, np.float64)
@@ -346,10 +568,7 @@ class MapStack:
             try:
                 self._octomap_insert(self.octomap, pts, origin, np.asarray(labels[:n], np.int32))
             except om.OctoMapError as exc:  # refused whole: the map is as it was
-                self.n_scans_refused += 1
-                if self.n_scans_refused == 1:
-                    log.warning("octomap: %s; the search goes on without this scan's update "
-                                "(counted as octomap_scans_refused)", exc)  # fmt: skip
+                self._note_refused(str(exc))
         self.n_scans += 1
         t2 = time.perf_counter()
         tm["octomap_ms"] = (t2 - t1) * 1e3
@@ -380,27 +599,124 @@ class MapStack:
         else:
             coarse = vals
         gc0 = cell0 // f  # octomap origin == global origin, so cells line up
-        gx, gy = self.global_values.shape
+        glob = np.array(self.global_values)
+        gx, gy = glob.shape
         x0, y0 = max(gc0[0], 0), max(gc0[1], 0)
         x1 = min(gc0[0] + coarse.shape[0], gx)
         y1 = min(gc0[1] + coarse.shape[1], gy)
         if x1 > x0 and y1 > y0:
             src = coarse[x0 - gc0[0] : x1 - gc0[0], y0 - gc0[1] : y1 - gc0[1]]
-            dst = self.global_values[x0:x1, y0:y1]
+            dst = glob[x0:x1, y0:y1]
             # keep what the window does not know (its unknown cells) from earlier scans
-            self.global_values[x0:x1, y0:y1] = np.where(src == UNKNOWN, dst, src)
+            glob[x0:x1, y0:y1] = np.where(src == UNKNOWN, dst, src)
+        self._global_dev = jnp.asarray(glob)
+        self._global_host = None
+        self._local_dev = (jnp.asarray(vals), jnp.asarray(g.origin_xy_m, jnp.float32))
         return self.local
 
     def rebuild_esdf(self, robot_xy_m: np.ndarray) -> None:
         """Force a fresh projection and ESDF (dynamic obstacles, a blocked robot)."""
+        if not self._chain and self.pano_spec is not None:
+            xy = finite_xy(robot_xy_m)
+            center, cell0 = self._local_center(xy)
+            _, refresh = self._steps(self.pano_spec)
+            scan = mapstep.ScanInput(
+                rays=None, order=None, points=np.zeros((1, 3), np.float32),
+                valid=np.zeros(1, bool), mask=np.zeros((1, 1), np.int32),
+                T_world_camera=np.eye(4, dtype=np.float32),
+                position_m=np.asarray([xy[0], xy[1], 0.0], np.float32), yaw_rad=np.float32(0),
+                local_center_xy_m=np.asarray(center, np.float32),
+                global_cell0=np.asarray(cell0 // self.factor, np.int32),
+                force_esdf=np.bool_(True),
+            )  # fmt: skip
+            with self.octomap_lock:  # the octomap may be a live map's (a snapshot's reader)
+                st = refresh(self.params, self.map_state(), scan)
+            self._set_2d(st)
+            return
         self.refresh_local(robot_xy_m)
         self._esdf_update(self.esdf, self.local, np.asarray(robot_xy_m, np.float64), force=True)
+
+    def warmup_scans(self) -> list[tuple[int, int]]:
+        """The (point bucket, octomap ray bucket) pairs a scan can need: every point bucket
+        with every ray bucket its used rays can fall in (ray bucket 0: an empty scan)."""
+        pairs, rb = [], list(self.octomap_spec.buckets)
+        for p in self.config.point_buckets:
+            pairs.append((int(p), 0))
+            for i, b in enumerate(rb):
+                if (rb[i - 1] if i else 0) < p:
+                    pairs.append((int(p), int(b)))
+        return pairs
+
+    def warmup(self, panorama_hw: tuple[int, int]) -> dict[str, Any]:
+        """Compile (or load from the persistent cache) the map step for every bucket pair of
+        :meth:`warmup_scans` and the ESDF refresh, by integrating synthetic scans into a copy
+        of the maps; the maps are as they were afterwards. ``panorama_hw`` (H, W) of the masks.
+        Returns ``{"pairs": [...], "seconds": s}``."""
+        t0 = time.perf_counter()
+        h, w = (int(v) for v in panorama_hw)
+        saved_state = jax.block_until_ready(
+            jax.tree.map(lambda x: jnp.array(x, copy=True), self.map_state())
+        )
+        saved = (self.n_scans, self.n_scans_refused, self.segments, self.T_world_camera,
+                 self.local, dict(self.timings_ms), self.last_buckets)  # fmt: skip
+        lo = self.world_origin_xy_m
+        center = lo + 0.5 * self.world_size_xy_m
+        pose = Pose(np.array([center[0], center[1], 0.0]), 0.0)
+        rng = np.random.default_rng(0)
+        pairs = self.warmup_scans()
+        try:
+            for p, b in pairs:
+                n = 0 if b == 0 else min(p, b)
+                az = rng.uniform(-np.pi, np.pi, n)
+                r = rng.uniform(2.0, 6.0, n)
+                pts = np.stack([center[0] + r * np.cos(az), center[1] + r * np.sin(az),
+                                rng.uniform(0.0, 2.0, n)], -1).astype(np.float32)  # fmt: skip
+                obs = Observation(
+                    time_s=0.0, pose=pose, points_world=pts,
+                    panorama_rgb=np.zeros((h, w, 3), np.uint8),
+                    panorama_mask=np.zeros((h, w), np.int32),
+                )  # fmt: skip
+                self.n_scans = 0  # integrate every synthetic scan (scan_stride)
+                self.integrate(obs)
+                if p == self.config.point_buckets[0] and b == 0:
+                    self.rebuild_esdf(center)
+        finally:
+            self._set_state(saved_state)
+            (self.n_scans, self.n_scans_refused, self.segments, self.T_world_camera, self.local,
+             self.timings_ms, self.last_buckets) = saved  # fmt: skip
+            self._labels_cache = None
+        return {"pairs": pairs, "seconds": time.perf_counter() - t0}
+
+    def snapshot(self, octomap_lock: Any) -> MapStack:
+        """A consistent copy of the maps for a reader on another thread (the robot runtime's
+        decision worker) while this map stack goes on integrating scans.
+
+        Call it while no scan is being integrated (under the lock the integrating thread
+        holds, ``octomap_lock``). The copy has its own device copies of the roadmap (and its
+        PRNG key), the ESDF window, the global grid and the local window, and this scan's
+        per-segment inputs and camera pose; it shares the octomap holder (its block pool is
+        too large to copy per decision) and reads it under ``octomap_lock``, so an octomap
+        query (the label map) may see a few scans more than the 2-D maps. The copy must not
+        ``integrate``."""
+        def dup(tree: Any) -> Any:
+            return jax.block_until_ready(jax.tree.map(lambda x: jnp.array(x, copy=True), tree))
+
+        snap = copy.copy(self)
+        snap.roadmap = copy.copy(self.roadmap)
+        snap.roadmap.state, snap.roadmap._key = dup((self.roadmap.state, self.roadmap._key))
+        snap.esdf = copy.copy(self.esdf)
+        snap.esdf.window = dup(self.esdf.window)
+        snap._global_dev, snap._local_dev = dup((self._global_dev, self._local_dev))
+        snap.timings_ms = dict(self.timings_ms)
+        snap._labels_cache = None
+        snap.octomap_lock = octomap_lock
+        snap._is_snapshot = True
+        return snap
 
     # ------------------------------------------------------------------ queries
     def explored_fraction(self) -> float:
         """Explored share of the known-free global cells (roadmap explored raster)."""
-        known_free = jnp.asarray(self.global_values == FREE)
-        return float(rm.explored_fraction(self.roadmap.state, known_free))
+        return float(self._frac_jit(self.map_state()))
 
     def explored_area_m2(self) -> float:
         """Area of the roadmap's explored raster, m²."""
@@ -427,8 +743,10 @@ class MapStack:
             self._label_full = jax.jit(
                 lambda state: oq.label_map(self.octomap_spec, self.octomap.params, state)
             )
-        g = self._label_full(self.octomap.state)
-        grid = Grid2D(np.asarray(g.values), np.asarray(g.origin_xy_m, np.float64), g.resolution_m)
+        with self.octomap_lock:  # a snapshot reads its live map's octomap
+            g = self._label_full(self.octomap.state)
+            grid = Grid2D(np.asarray(g.values), np.asarray(g.origin_xy_m, np.float64),
+                          g.resolution_m)  # fmt: skip
         self._labels_cache = (self.n_scans, grid)
         return grid
 

@@ -49,10 +49,12 @@ def test_integrate_and_plan(stack):
 def test_no_recompile_in_steady_state(stack):
     ep, obs, maps, motion = stack
     maps.integrate(ep.step(Command(time_s=0.0, stop=True)))
-    before = maps._obstacle_jit._cache_size()
+    step, _ = maps._steps(maps.pano_spec)
+    before, buckets = step.jitted._cache_size(), maps.last_buckets
     for _ in range(2):
         maps.integrate(ep.step(Command(time_s=0.0, stop=True)))
-    assert maps._obstacle_jit._cache_size() == before == 1
+        assert maps.last_buckets == buckets  # the robot stands: the same buckets
+    assert step.jitted._cache_size() == before
 
 
 def test_goal_unreachable_stops(stack):
