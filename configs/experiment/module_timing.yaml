@@ -24,6 +24,10 @@ hydra:
   run:
     dir: outputs/experiments/module_timing/${now:%Y-%m-%d_%H-%M-%S}
 
+search:
+  map:
+    time_stages: true  # the map step's stages one by one, each timed (the same maps)
+
 run:
   seeds: [0, 1, 2]
   episodes: 1

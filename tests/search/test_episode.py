@@ -89,15 +89,36 @@ def test_target_identified_in_the_last_observation_is_recorded(tmp_path):
 
 
 def test_decision_records_time_each_module(two_episodes):
-    """The paper's Table 3 modules are timed per decision (wall ms, finite, non-negative)."""
+    """Decisions are timed per module (wall ms, finite, non-negative): the one map step as a
+    whole by default (``map_prepare_ms`` on the host, ``map_step_ms`` the jitted step)."""
     out, _, _ = two_episodes
     recs = [json.loads(x) for x in (out / "decisions_0_0.jsonl").read_text().splitlines()]
     keys = set().union(*(r["wall_ms"] for r in recs))
-    assert {"label_points_ms", "segment_stats_ms", "esdf_ms", "astar_ms", "trajectory_ms",
+    assert {"map_prepare_ms", "map_step_ms", "perception_ms", "astar_ms", "trajectory_ms",
             "model_ms", "evaluator_ms", "cycle_ms"} <= keys  # fmt: skip
+    assert "label_points_ms" not in keys  # stages are timed only with search.map.time_stages
     for r in recs:
         assert all(np.isfinite(v) and v >= 0 for v in r["wall_ms"].values()), r["wall_ms"]
-        assert r["wall_ms"]["label_points_ms"] <= r["wall_ms"]["perception_ms"] + 1e-6
+        assert r["wall_ms"]["map_step_ms"] <= r["wall_ms"]["perception_ms"] + 1e-6
+
+
+def test_time_stages_times_the_paper_modules_with_the_same_maps(fast_cfg):
+    """``search.map.time_stages``: the map step's stages run (and are timed) one by one, the
+    paper's Table 3 modules; the maps are those of the one step (tests/search/test_mapstep)."""
+    from get_jax.search.mapstack import MapStack
+    from get_jax.sim.runner import build_episode
+
+    ep = build_episode(fast_cfg, seed=0)
+    obs = ep.reset(0)
+    w = ep.scene.world
+    cfg = {**fast_cfg, "search": {**fast_cfg["search"],
+                                  "map": {**fast_cfg["search"]["map"], "time_stages": True}}}  # fmt: skip
+    timed = MapStack(cfg, ep.scene.class_names, w.origin_xy_m, w.size_m)
+    timed.integrate(obs)
+    tm = timed.timings_ms
+    assert {"label_points_ms", "segment_stats_ms", "perception_ms", "octomap_ms",
+            "projection_ms", "roadmap_ms", "esdf_ms"} <= set(tm)  # fmt: skip
+    assert tm["label_points_ms"] <= tm["perception_ms"] + 1e-6
 
 
 def test_changed_task_draws_a_new_start_and_target(tmp_path):
