@@ -249,13 +249,12 @@ def replay_bag(
         bag_path, topics, sync_tolerance_s=sync_tolerance_s, report=rep
     ):
         if rejected is None:  # (read once the bag is open)
-            rejected = runtime.status()["counters"]["rejected"]
+            rejected = runtime.n_rejected
         runtime.step(obs)
-        st = runtime.status()
-        if st["counters"]["rejected"] > rejected:
-            rejected = st["counters"]["rejected"]
+        if runtime.n_rejected > rejected:  # the cheap counter, not status() every step
+            rejected = runtime.n_rejected
             ns = round(obs.time_s * 1_000_000_000)
-            rep.rejected.append(rb.RejectedObservation(ns, str(st["last_reject"])))
+            rep.rejected.append(rb.RejectedObservation(ns, str(runtime.last_reject)))
     return _jsonable([dict(d) for d in runtime.decisions[n0:]])
 
 

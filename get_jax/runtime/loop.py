@@ -2,18 +2,29 @@
 so that the robot's control thread never waits for the map update or the model.
 
 ``runtime.step(observation) -> Command`` is the control-loop call. It validates the observation,
-hands it to the decision worker and returns at once with the *current* command.
+hands it to the mapping thread and returns at once with the *current* command.
 
-**The decision worker.** One daemon thread runs the decision cycle (``SearchAgent.act``:
-perception, octomap, roadmap, ESDF, the strategy and its proposer calls, motion planning) on the
-newest observation. The hand-off is a single slot, *latest wins*: an observation that arrives
-while a decision runs replaces any older one still waiting (counted as ``dropped_stale``), so the
-worker always decides on the freshest data. Each finished decision publishes its command (a
+**The mapping thread** (``RuntimeConfig.mapping_thread``, asynchronous mode) integrates every
+accepted scan, in arrival order, into the live maps (``self.maps``, a ``MapStack``) with the one
+jitted map step (``search.mapstep``), at the sensor's rate, while the model thinks; it keeps the
+newest local window for the watchdog and hands the newest integrated observation to the
+decision worker. A queue longer than ``map_queue`` drops its oldest scan (``map_dropped``).
+
+**The decision worker.** One daemon thread runs the decision cycle (``SearchAgent.act``: the
+strategy and its proposer calls, motion planning) on the newest integrated observation and a
+consistent snapshot of the maps (``MapStack.snapshot``, handed to the agent with
+``SearchAgent.use_maps``). The hand-off is a single slot, *latest wins*: an observation that
+arrives while a decision runs replaces any older one still waiting (counted as
+``dropped_stale``), so the worker always decides on the freshest data. Without the mapping
+thread the worker's cycle also integrates the observation it decides on (the scans in between
+are not mapped). Each finished decision publishes its command (a
 time-indexed trajectory, :func:`get_jax.search.motion.reference_at`: the robot's tracker follows
 it in absolute time while the next decision runs), its record, and a copy of the local obstacle
 window it was planned on. The proposer's per-decision wall budget is the proposer config's
 ``decision_budget_s`` (``dout.loop.LoopConfig``; ``RuntimeConfig.decision_budget_s`` overrides
 it); the decision loop falls back to the Evaluator's default order when the budget runs out.
+A finished decision whose trajectory has already ended is counted (``stale_plans``) and served
+as a stop (watchdog ``plan_ended``), never as ``running``.
 
 **The watchdog** runs on every ``step`` / :meth:`~SearchRuntime.current_command` /
 :meth:`~SearchRuntime.status` call, with ``now`` from the runtime's clock (the time base of
@@ -23,12 +34,16 @@ it); the decision loop falls back to the Evaluator's default order when the budg
 - ``decision_stalled``: the running decision started more than ``decision_timeout_s`` ago (a
   model that hangs past its budget, a stuck kernel), or no decision has finished within
   ``decision_timeout_s`` of the first observation;
-- ``fault``: a decision raised (the agent is then in an unknown state and gets no more
-  observations; ``status()["error"]`` says what happened).
+- ``fault``: the last decision raised (``status()["error"]`` says what happened; the robot is
+  stopped, the maps are kept and the next observation is decided; a decision that succeeds
+  clears it), or a worker thread died (until :meth:`~SearchRuntime.reset`, which restarts it);
+- ``plan_ended``: the last decision's trajectory is over.
 
-While tripped it *keeps* the last command if it is still safe: a trajectory whose reference
-lies ahead of ``now`` (its last sample is later than ``now``) and whose remaining samples all lie
-on known-free cells of the local obstacle window that trajectory was planned on. Otherwise it
+While tripped (except for ``fault`` and ``plan_ended``, which always stop) it *keeps* the last
+command if it is still safe: a trajectory whose reference lies ahead of ``now`` (its last
+sample is later than ``now``) and whose remaining samples all lie on known-free cells of the
+newest local obstacle window (with the mapping thread: the last integrated scan's; else the
+window that trajectory was planned on). Otherwise it
 returns a stop command (``Command.stop``; velocity commands such as the recovery back-off are
 never kept). The returned command's ``reason`` starts with ``watchdog keep (<why>)`` or
 ``watchdog stop (<why>)``. Before the first decision has finished the runtime returns a stop
@@ -38,16 +53,21 @@ kernels, so the robot stands still for that long.
 **Bad input** never reaches the maps. ``step`` rejects (and counts, with the reason in
 ``status()["last_reject"]``) an observation that is not an :class:`~get_jax.types.Observation`,
 whose ``time_s`` is not finite, is earlier than the last accepted one ("time went backwards") or
-equal to it ("duplicate time"), whose pose is not a finite (3,) position and finite yaw, whose
+equal to it ("duplicate time"), or stamped more than ``future_skew_s`` ahead of the clock
+("stamped in the future": it does not move the runtime's time), whose pose is not a finite (3,)
+position and finite yaw or puts the LiDAR outside the map ("pose outside the map"), whose
 points are not (N, 3), whose panorama is not (H, W, 3) uint8 with an (H, W) integer mask of class
 ids in ``[-1, K-1]``, or whose ``T_world_camera`` is not a finite (4, 4). A rejected observation
-changes nothing; the call returns the current command (under the watchdog's rules). Masked, not
-rejected: non-finite LiDAR points (dropped by the map stack; counted in ``nonfinite_points``)
-and detections with a non-finite position or range (dropped; ``bad_detections``).
+changes nothing; the call returns the current command (under the watchdog's rules);
+``runtime.n_rejected`` / ``runtime.last_reject`` read the count and reason cheaply. Masked, not
+rejected: non-finite LiDAR points (dropped by the map stack; counted in ``nonfinite_points``),
+detections with a non-finite position or range (dropped; ``bad_detections``) and scans larger
+than the largest point bucket (subsampled evenly to it; ``subsampled``).
 
 **Synchronous mode** (``RuntimeConfig.synchronous``): every accepted observation runs the
 decision cycle inline and ``step`` returns exactly what ``SearchAgent.act`` returned;
-deterministic, for bag replay and tests. An exception of the cycle is recorded and re-raised.
+deterministic, for bag replay and tests. An exception of the cycle is recorded and re-raised
+(``fault`` until the next decision succeeds).
 Without a clock the synchronous runtime's ``now`` is the last accepted observation's time.
 
 **Shutdown.** :meth:`~SearchRuntime.close` (or leaving the ``with`` block) stops the worker and
@@ -61,6 +81,7 @@ This module imports neither the simulator nor Hydra nor the experiments.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import math
 import threading
@@ -72,6 +93,7 @@ from typing import Any
 import numpy as np
 
 from get_jax.config import config_dict
+from get_jax.mapping import octomap as om
 from get_jax.mapping.grid2d import FREE
 from get_jax.search.motion import reference_at
 from get_jax.search.strategy import SearchTask
@@ -81,6 +103,8 @@ __all__ = [
     "RuntimeConfig",
     "RuntimeStateError",
     "SearchRuntime",
+    "SimulatedClock",
+    "bundle_cache_dir",
     "decision_summary",
     "trajectory_still_safe",
 ]
@@ -100,9 +124,16 @@ class RuntimeConfig:
     decision_margin_s: float = 10.0  # default decision_timeout_s = budget (or 20 s) + this
     decision_budget_s: float | None = None  # proposer wall budget per decision; None: config's
     shutdown_timeout_s: float = 2.0  # close() waits this long for the worker, s (wall)
+    # an observation stamped more than this ahead of the runtime's clock is rejected, s
+    future_skew_s: float = 0.5
+    mapping_thread: bool = True  # asynchronous: a mapping thread integrates every scan
+    map_queue: int = 64  # scans waiting for the mapping thread at most (older: dropped)
 
     def __post_init__(self) -> None:
-        for name in ("sensor_timeout_s", "decision_margin_s", "shutdown_timeout_s"):
+        if int(self.map_queue) < 1:
+            raise ValueError(f"runtime.map_queue must be >= 1, got {self.map_queue}")
+        for name in ("sensor_timeout_s", "decision_margin_s", "shutdown_timeout_s",
+                     "future_skew_s"):  # fmt: skip
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"runtime.{name} must be finite and >= 0, got {v}")
@@ -121,9 +152,47 @@ class RuntimeConfig:
 # ----------------------------------------------------------------------------- helpers
 
 
+class SimulatedClock:
+    """A clock in simulated time running at wall rate: ``now = start_s + (wall - wall0)``.
+
+    For a runtime fed by a simulator in real time (observation stamps start near 0, far from
+    the default ``time.time`` clock): ``SearchRuntime(..., clock=SimulatedClock(obs.time_s))``.
+    """
+
+    def __init__(self, start_s: float = 0.0):
+        self.start_s = float(start_s)
+        self._t0 = time.monotonic()
+
+    def __call__(self) -> float:
+        return self.start_s + (time.monotonic() - self._t0)
+
+
+def bundle_cache_dir(path: str | Path, manifest: Mapping[str, Any] | None = None) -> Path:
+    """The persistent compilation cache folder of a bundle: ``<default cache>/bundles/<bundle
+    folder name>-<manifest checksum, 12 hex>`` (a bundle is never written to; another export
+    gets another folder)."""
+    from get_jax.jax_setup import default_cache_dir
+    from get_jax.runtime.bundle import manifest_checksum, verify_bundle
+
+    p = Path(path)
+    m = manifest if manifest is not None else verify_bundle(p)
+    return default_cache_dir() / "bundles" / f"{p.resolve().name}-{manifest_checksum(m)[:12]}"
+
+
 def _local_snapshot(agent: Any) -> tuple[np.ndarray, np.ndarray, float] | None:
     """(values (X, Y) int8 copy, origin (2,) float64, resolution_m) of the agent's local window."""
-    g = getattr(agent.maps, "local", None)
+    return _local_snapshot_of(agent.maps)
+
+
+def _plan_ended(cmd: Command | None, now_s: float) -> bool:
+    """A trajectory command whose last sample is not later than ``now_s``."""
+    if cmd is None or cmd.stop or cmd.trajectory_xy_m is None or len(cmd.trajectory_xy_m) == 0:
+        return False
+    return not cmd.t0_s + cmd.dt_s * (len(cmd.trajectory_xy_m) - 1) > now_s
+
+
+def _local_snapshot_of(maps: Any) -> tuple[np.ndarray, np.ndarray, float] | None:
+    g = getattr(maps, "local", None)
     if g is None:
         return None
     return (
@@ -311,16 +380,30 @@ class SearchRuntime:
         task: SearchTask,
         *,
         task_map_path: str | Path | None = None,
+        warmup: bool = True,
+        cache_dir: str | Path | None = None,
         **kwargs: Any,
     ) -> SearchRuntime:
         """From an export bundle folder (``get-export``): its resolved config, world, task
         maps and exported kernels; no Hydra, no experiment code. The bundle's task maps are
         read; with ``task_map_path`` they are copied there first (if that file does not exist
         yet) and the runtime saves its successes there, else they stay in memory (a bundle is
-        never written to). Raises ``get_jax.runtime.bundle.BundleError`` for a bad bundle."""
-        from get_jax.memory.store import TaskMapStore
-        from get_jax.runtime.bundle import load_bundle
+        never written to). Raises ``get_jax.runtime.bundle.BundleError`` for a bad bundle.
 
+        Boot: JAX's persistent compilation cache is turned on in the folder the bundle names
+        (:func:`bundle_cache_dir`, or ``cache_dir``; if this process already has a cache, that
+        one is kept), and with ``warmup`` every point bucket is compiled (or loaded compiled)
+        before the runtime is returned (:meth:`warmup`)."""
+        from get_jax.jax_setup import enable_compilation_cache
+        from get_jax.memory.store import TaskMapStore
+        from get_jax.runtime.bundle import load_bundle, verify_bundle
+
+        manifest = verify_bundle(Path(path))
+        want = Path(cache_dir) if cache_dir is not None else bundle_cache_dir(path, manifest)
+        try:
+            enable_compilation_cache(want)
+        except RuntimeError:  # this process already has a cache (tests, an embedding app)
+            pass
         b = load_bundle(path)
         mem = dict(b.config["memory"])
         src = b.task_maps_path
@@ -334,7 +417,29 @@ class SearchRuntime:
         else:
             store = TaskMapStore.from_config({**mem, "path": None if src is None else str(src)})
             store.path = None  # loaded from the bundle, never saved into it
-        return cls.from_config(b.config, b.world, task, store=store, kernels=b.kernels, **kwargs)
+        rt = cls.from_config(b.config, b.world, task, store=store, kernels=b.kernels, **kwargs)
+        if warmup:
+            rt.warmup()
+        return rt
+
+    def warmup(self, panorama_hw: tuple[int, int] | None = None) -> dict[str, Any]:
+        """Compile (or load from the persistent cache) the map step of every point bucket
+        (``MapStack.warmup``) so that no live scan stalls on a compile; the maps are unchanged.
+        ``panorama_hw`` (H, W) of the masks (default: the config's ``sensor.camera``, else
+        ``perception.spec``). Returns ``{"pairs", "seconds"}``; ``status()["warmup"]`` keeps it.
+        Call it before the first observation (it holds the mapping lock)."""
+        if panorama_hw is None:
+            cfg = self.config_dict or {}
+            cam = (cfg.get("sensor") or {}).get("camera") or {}
+            spec = (cfg.get("perception") or {}).get("spec") or {}
+            src = cam if "height_px" in cam else spec
+            if "height_px" not in src:
+                raise ValueError("warmup: pass panorama_hw (the config names no panorama size)")
+            panorama_hw = (int(src["height_px"]), int(src["width_px"]))
+        with self._agent_lock, self._map_lock:
+            out = self.maps.warmup(panorama_hw)
+        self._warmup = {"pairs": [list(p) for p in out["pairs"]], "seconds": out["seconds"]}
+        return dict(self._warmup)
 
     # ------------------------------------------------------------------ set-up
     def _setup(self, agent: Any, task: SearchTask, rcfg: RuntimeConfig, clock) -> None:
@@ -352,22 +457,51 @@ class SearchRuntime:
         )
         self._cond = threading.Condition()
         self._agent_lock = threading.Lock()  # held by whoever runs agent.act / reset
+        self._map_lock = threading.Lock()  # held while the live maps integrate a scan
         self._closing = False
         self._closed = False
         self._thread: threading.Thread | None = None
+        self._map_thread: threading.Thread | None = None
         self._shutdown: dict[str, Any] | None = None
         self._episode = 0  # reset() count: an observation taken before a reset is not decided
+        # The live maps: the mapping thread integrates every scan into them; each decision
+        # runs on a snapshot (MapStack.snapshot). Without the mapping thread the decision
+        # cycle integrates the observation it decides on (the agent's own maps).
+        self.maps = agent.maps
+        self._mapping = (
+            not self.synchronous and bool(rcfg.mapping_thread) and hasattr(self.maps, "snapshot")
+        )
+        self.map_latencies_s: collections.deque[float] = collections.deque(maxlen=4096)
+        self._map_queue: collections.deque[tuple[Observation, float]] = collections.deque()
+        self._warmup: dict[str, Any] | None = None
         self._reset_state()
         self.agent.reset(task)
         self.task = task
-        if not self.synchronous:
+        self._start_threads()
+
+    def _start_threads(self) -> bool:
+        """Start the decision worker (and the mapping thread) where they are not alive;
+        returns whether one was (re)started."""
+        if self.synchronous:
+            return False
+        started = False
+        if self._thread is None or not self._thread.is_alive():
             self._thread = threading.Thread(
                 target=self._worker, name="get-jax-decision", daemon=True
             )
             self._thread.start()
+            started = True
+        if self._mapping and (self._map_thread is None or not self._map_thread.is_alive()):
+            self._map_thread = threading.Thread(
+                target=self._map_worker, name="get-jax-mapping", daemon=True
+            )
+            self._map_thread.start()
+            started = True
+        return started
 
     def _reset_state(self) -> None:
         self._pending: Observation | None = None
+        self._map_queue.clear()
         self._last_time_s: float | None = None  # last accepted observation time
         self._first_time_s: float | None = None  # first accepted observation (sensor time)
         self._first_now: float | None = None  # clock when it arrived
@@ -376,8 +510,11 @@ class SearchRuntime:
         self._grid: tuple[np.ndarray, np.ndarray, float] | None = None
         self._last_decision_time_s: float | None = None  # observation time of the last decision
         self._last_decision_now: float | None = None
-        self._error: str | None = None
+        self._error: str | None = None  # the last decision error (kept for the report)
+        self._fault = False  # the last decision raised: stop until one succeeds
+        self._dead: str | None = None  # a worker thread died (reset restarts it)
         self._last_reject: str | None = None
+        self._last_map_error: str | None = None
         self._watchdog = {"state": "ok", "action": "none", "reason": ""}
         self.decisions: list[dict[str, Any]] = []  # decision_summary per finished decision
         self.counters = {
@@ -391,6 +528,12 @@ class SearchRuntime:
             "nonfinite_points": 0,
             "bad_detections": 0,
             "errors": 0,
+            "subsampled": 0,
+            "integrated": 0,
+            "map_dropped": 0,
+            "map_errors": 0,
+            "stale_plans": 0,
+            "worker_restarts": 0,
         }
 
     def _now(self) -> float:
@@ -400,7 +543,24 @@ class SearchRuntime:
             return self._last_time_s if self._last_time_s is not None else 0.0
         return time.time()
 
+    @property
+    def n_rejected(self) -> int:
+        """Observations rejected so far (cheap: no lock, no status dict; see ``last_reject``)."""
+        return self.counters["rejected"]
+
+    @property
+    def last_reject(self) -> str | None:
+        """Why the last rejected observation was rejected."""
+        return self._last_reject
+
     # ------------------------------------------------------------------ validation
+    def _max_points(self) -> int | None:
+        """The largest scan the maps take (None: maps without buckets, e.g. a test double)."""
+        maps = self.maps
+        if not hasattr(maps, "octomap_spec"):
+            return None
+        return int(min(max(maps.config.point_buckets), max(maps.octomap_spec.buckets)))
+
     def _check(self, obs: Any) -> tuple[Observation | None, str]:
         """``(observation to use, "")`` or ``(None, why rejected)`` (module docstring)."""
         if not isinstance(obs, Observation):
@@ -415,6 +575,13 @@ class SearchRuntime:
             return None, "pose: not a Pose"
         if pos.shape != (3,) or not np.all(np.isfinite(pos)) or not yaw_ok:
             return None, f"pose not finite (3,) + yaw: {pos.tolist()}, {pose.yaw_rad!r}"
+        if hasattr(self.maps, "octomap_spec"):  # the LiDAR must lie inside the map
+            try:
+                om.check_origin(
+                    self.maps.octomap_spec, self.maps.lidar_origin_world(pos, float(pose.yaw_rad))
+                )
+            except ValueError as e:
+                return None, f"pose outside the map: {e}"
         pts = np.asarray(obs.points_world)
         if pts.ndim != 2 or pts.shape[1] != 3 or pts.dtype.kind != "f":
             return None, f"points_world must be (N, 3) float, got {pts.shape} {pts.dtype}"
@@ -426,7 +593,7 @@ class SearchRuntime:
                 f"panorama_mask must be (H, W) = {rgb.shape[:2]} integer, "
                 f"got {mask.shape} {mask.dtype}"
             )
-        k = len(self.agent.maps.class_names)
+        k = len(self.maps.class_names)
         lo, hi = int(mask.min()), int(mask.max())
         if lo < -1 or hi > k - 1:
             return None, f"panorama_mask class ids in [{lo}, {hi}], want [-1, {k - 1}]"
@@ -437,6 +604,13 @@ class SearchRuntime:
                 return None, f"T_world_camera must be a finite (4, 4), got {T.shape}"
         t = float(obs.time_s)
         last = self._last_time_s
+        if self._clock is not None or not self.synchronous:
+            now = self._now()
+            if t > now + self.config.future_skew_s:
+                return None, (
+                    f"stamped in the future: {t!r} s is {t - now:.3f} s ahead of the runtime "
+                    f"clock (future_skew_s={self.config.future_skew_s})"
+                )
         if last is not None and t < last:
             return None, f"time went backwards: {t!r} s after {last!r} s"
         if last is not None and t == last:
@@ -450,28 +624,61 @@ class SearchRuntime:
             and _float_ok(d.range_m)
         )
         n_bad = len(obs.detections) - len(good)
+        finite = np.all(np.isfinite(pts), axis=1)
+        n_finite = int(finite.sum())
+        cap = self._max_points()
+        over = cap is not None and n_finite > cap
         with self._cond:
-            self.counters["nonfinite_points"] += int(np.sum(~np.all(np.isfinite(pts), axis=1)))
+            self.counters["nonfinite_points"] += int(pts.shape[0] - n_finite)
             self.counters["bad_detections"] += n_bad
+            self.counters["subsampled"] += int(over)
         if n_bad:
             obs = dataclasses.replace(obs, detections=good)
+        if over:  # evenly over the scan (its azimuth order), down to the largest bucket
+            keep = pts[finite][np.linspace(0, n_finite - 1, cap).round().astype(np.int64)]
+            obs = dataclasses.replace(obs, points_world=keep)
         return obs, ""
 
     # ------------------------------------------------------------------ the cycle
     def _decide(self, obs: Observation) -> tuple[Command, dict[str, Any], Any]:
-        cmd = self.agent.act(obs)
+        if self._mapping:  # decide on a consistent snapshot of the live maps
+            with self._map_lock:
+                snap = self.maps.snapshot(self._map_lock)
+            self.agent.use_maps(snap)
+            cmd = self.agent.act(obs, integrate=False)
+        else:
+            cmd = self.agent.act(obs)
         rec = self.agent.records[-1]
         return cmd, decision_summary(rec, cmd), _local_snapshot(self.agent)
 
     def _publish(self, obs: Observation, cmd: Command, summary: dict, grid: Any) -> None:
         self._command = cmd
-        self._grid = grid
+        if not self._mapping:  # else the mapping thread keeps the newest map there
+            self._grid = grid
         self._last_decision_time_s = float(obs.time_s)
         self._last_decision_now = self._now()
         self.decisions.append(summary)
         self.counters["decisions"] += 1
+        self._fault = False
+        if _plan_ended(cmd, self._last_decision_now):
+            self.counters["stale_plans"] += 1  # served as a stop (watchdog "plan_ended")
+
+    def _fail(self, err: BaseException) -> None:
+        """A decision raised (call under ``_cond``): stop the robot, report, try the next one."""
+        self._error = f"{type(err).__name__}: {err}"
+        self._fault = True
+        self.counters["errors"] += 1
 
     def _worker(self) -> None:
+        try:
+            self._worker_loop()
+        except BaseException as e:  # noqa: BLE001 - the worker died: reported, reset restarts it
+            with self._cond:
+                self._in_flight_since = None
+                self._dead = f"decision worker died: {type(e).__name__}: {e}"
+                self._fault = True
+
+    def _worker_loop(self) -> None:
         while True:
             with self._cond:
                 while self._pending is None and not self._closing:
@@ -487,7 +694,7 @@ class SearchRuntime:
                     stale = episode != self._episode  # reset() ran in between: not this task's
                     if not stale:
                         cmd, summary, grid = self._decide(obs)
-            except BaseException as e:  # noqa: BLE001 - recorded; the runtime goes to fault
+            except Exception as e:  # noqa: BLE001 - reported; the next observation tries again
                 err = e
             with self._cond:
                 self._in_flight_since = None
@@ -496,10 +703,47 @@ class SearchRuntime:
                 if stale:
                     continue
                 if err is not None:
-                    self._error = f"{type(err).__name__}: {err}"
-                    self.counters["errors"] += 1
-                    return
+                    self._fail(err)
+                    continue
                 self._publish(obs, cmd, summary, grid)
+
+    def _map_worker(self) -> None:
+        """The mapping thread: every accepted scan into the live maps, in order."""
+        try:
+            while True:
+                with self._cond:
+                    while not self._map_queue and not self._closing:
+                        self._cond.wait()
+                    if self._closing:
+                        return
+                    obs, t_arrival = self._map_queue.popleft()
+                    episode = self._episode
+                err = None
+                try:
+                    with self._map_lock:
+                        self.maps.integrate(obs)
+                        grid = _local_snapshot_of(self.maps)
+                except Exception as e:  # noqa: BLE001 - counted; the next scan goes on
+                    err = e
+                with self._cond:
+                    if self._closing:
+                        return
+                    if err is not None:
+                        self.counters["map_errors"] += 1
+                        self._last_map_error = f"{type(err).__name__}: {err}"
+                        continue
+                    self.counters["integrated"] += 1
+                    self.map_latencies_s.append(time.perf_counter() - t_arrival)
+                    self._grid = grid  # the watchdog checks against the newest map
+                    if episode == self._episode:
+                        if self._pending is not None:
+                            self.counters["dropped_stale"] += 1
+                        self._pending = obs  # the decision worker takes the newest one
+                        self._cond.notify_all()
+        except BaseException as e:  # noqa: BLE001 - the thread died: reported, reset restarts it
+            with self._cond:
+                self._dead = f"mapping thread died: {type(e).__name__}: {e}"
+                self._fault = True
 
     # ------------------------------------------------------------------ control calls
     def step(self, observation: Observation) -> Command:
@@ -511,8 +755,6 @@ class SearchRuntime:
                 return Command(time_s=self._now(), stop=True, reason="closed")
         obs, why = self._check(observation)
         with self._cond:
-            if obs is not None and self._error is not None:
-                obs, why = None, "runtime fault: " + self._error
             if obs is None:
                 self.counters["rejected"] += 1
                 self._last_reject = why
@@ -521,6 +763,13 @@ class SearchRuntime:
             self._last_time_s = float(obs.time_s)
             if self._first_time_s is None:
                 self._first_time_s, self._first_now = float(obs.time_s), self._now()
+            if self._mapping:  # every scan to the mapping thread, in order
+                if len(self._map_queue) >= self.config.map_queue:
+                    self._map_queue.popleft()
+                    self.counters["map_dropped"] += 1
+                self._map_queue.append((obs, time.perf_counter()))
+                self._cond.notify_all()
+                return self._current_locked()
             if not self.synchronous:
                 if self._pending is not None:
                     self.counters["dropped_stale"] += 1
@@ -530,10 +779,9 @@ class SearchRuntime:
         with self._agent_lock:  # synchronous: the cycle inline
             try:
                 cmd, summary, grid = self._decide(obs)
-            except BaseException as e:
+            except Exception as e:
                 with self._cond:
-                    self._error = f"{type(e).__name__}: {e}"
-                    self.counters["errors"] += 1
+                    self._fail(e)
                 raise
         with self._cond:
             self._publish(obs, cmd, summary, grid)
@@ -558,6 +806,8 @@ class SearchRuntime:
                 return Command(time_s=now, stop=True, reason="starting: no decision yet")
             return cmd
         ok, not_ok = trajectory_still_safe(cmd, now, self._grid)
+        if why in ("fault", "plan_ended"):  # never keep: stop
+            ok, not_ok = False, (self._dead or self._error or "") if why == "fault" else not_ok
         if ok:
             self.counters["watchdog_keep"] += int(count)
             self._watchdog = {"state": why, "action": "keep", "reason": why}
@@ -567,7 +817,7 @@ class SearchRuntime:
         return Command(time_s=now, stop=True, reason=f"watchdog stop ({why}): {not_ok}")
 
     def _trip_reason(self, now: float) -> str:
-        if self._error is not None:
+        if self._fault or self._dead is not None:
             return "fault"
         if self._last_time_s is None:
             return ""  # nothing seen yet: "starting" (stop), not a watchdog case
@@ -579,6 +829,8 @@ class SearchRuntime:
         elif self._command is None and self._first_now is not None and not self.synchronous:
             if now - self._first_now > self.decision_timeout_s:
                 return "decision_stalled"
+        if _plan_ended(self._command, now):
+            return "plan_ended"  # its trajectory is over: not "running"
         return ""
 
     def status(self) -> dict[str, Any]:
@@ -598,7 +850,7 @@ class SearchRuntime:
                 wd = {"state": "closed", "action": "stop", "reason": "closed"}
             if self._closed:
                 mode = "closed"
-            elif self._error is not None:
+            elif self._fault or self._dead is not None:
                 mode = "fault"
             elif wd["action"] in ("keep", "stop"):
                 mode = "watchdog_" + wd["action"]
@@ -621,7 +873,11 @@ class SearchRuntime:
                 else now - self._in_flight_since,
                 "counters": dict(self.counters),
                 "last_reject": self._last_reject,
-                "error": self._error,
+                "error": self._dead or self._error,
+                "last_map_error": self._last_map_error,
+                "mapping_thread": self._mapping,
+                "warmup": self._warmup,
+                "map_queue": len(self._map_queue),
                 "shutdown": None if self._shutdown is None else dict(self._shutdown),
                 "decision_budget_s": self.decision_budget_s,
                 "decision_timeout_s": self.decision_timeout_s,
@@ -642,11 +898,13 @@ class SearchRuntime:
                 decisions, counters, error = self.decisions, self.counters, self._error
                 self._reset_state()
                 self._episode += 1
-                self._error = error
+                self._error = error  # reported until the next decision error; no fault
                 self.counters = counters
                 self.decisions = decisions
                 self.agent.reset(task)
                 self.task = task
+                if self._start_threads():  # a dead worker (or mapping thread) runs again
+                    self.counters["worker_restarts"] += 1
         finally:
             self._agent_lock.release()
 
@@ -669,6 +927,9 @@ class SearchRuntime:
         th = self._thread
         if th is not None:
             th.join(timeout=self.config.shutdown_timeout_s)
+        if self._map_thread is not None:
+            left = self.config.shutdown_timeout_s - (time.monotonic() - t0)
+            self._map_thread.join(timeout=max(left, 0.0))
         joined = th is None or not th.is_alive()
         rec = {
             "joined": joined,

@@ -188,6 +188,9 @@ def test_hanging_model_does_not_block_step_and_shutdown_does_not_hang(live):
             cmd = rt.step(obs[k])
             assert not gate.finished.is_set()
             assert cmd.stop and cmd.reason.startswith("starting")
+        # ... while the mapping thread integrates every scan beside the hanging decision
+        assert _wait(lambda: rt.counters["integrated"] == 3, 120.0)
+        assert rt.maps.n_scans == 3 and rt.agent.maps is not rt.maps  # it decides on a snapshot
         st = rt.status()
         assert st["counters"]["dropped_stale"] == 1 and st["counters"]["decisions"] == 0
         assert st["decision_in_flight_s"] is not None and st["mode"] == "starting"
@@ -351,21 +354,143 @@ def _boom(agent, obs):
 TASK = SearchTask("vehicle", "vehicle-1")
 
 
-def test_a_failing_decision_puts_the_runtime_in_fault_mode():
+def _boom_once(agent, obs):
+    if not getattr(agent, "exploded", False):
+        agent.exploded = True
+        raise FloatingPointError("kernel exploded")
+    return _hold(agent, obs)
+
+
+def _trajectory(agent, obs):
+    _hold(agent, obs)
+    traj = np.stack([np.linspace(0.0, 2.0, 5), np.zeros(5)], -1)
+    return Command(time_s=obs.time_s, trajectory_xy_m=traj, t0_s=obs.time_s, dt_s=0.5)
+
+
+def test_a_failing_decision_stops_the_robot_and_the_next_observation_tries_again():
     clock = Clock(0.0)
-    rt = SearchRuntime.from_agent(FakeAgent(_boom), TASK, clock=clock)
+    agent = FakeAgent(_boom_once)
+    rt = SearchRuntime.from_agent(agent, TASK, clock=clock)
     rt.step(_tiny(0.0))
     assert _wait(lambda: rt.status()["mode"] == "fault", 10.0)
     st = rt.status()
     assert st["error"] == "FloatingPointError: kernel exploded" and st["counters"]["errors"] == 1
-    cmd = rt.step(_tiny(0.5))
+    cmd = rt.current_command()
     assert cmd.stop and cmd.reason.startswith("watchdog stop (fault)")
-    assert rt.status()["last_reject"].startswith("runtime fault")
+    clock.t = 0.5
+    rt.step(_tiny(0.5))  # accepted: the next observation is decided
+    assert rt.n_rejected == 0
+    assert _wait(lambda: rt.counters["decisions"] == 1, 10.0)
+    assert rt.status()["mode"] == "running" and rt.current_command().reason == "coverage:no goal"
+    assert rt.status()["error"] == "FloatingPointError: kernel exploded"  # still reported
     assert rt.close()["joined"]
-    sync = SearchRuntime.from_agent(FakeAgent(_boom), TASK, runtime={"synchronous": True})
+    sync = SearchRuntime.from_agent(FakeAgent(_boom_once), TASK, runtime={"synchronous": True})
     with pytest.raises(FloatingPointError, match="kernel exploded"):
         sync.step(_tiny(0.0))
     assert sync.status()["mode"] == "fault"
+    assert sync.step(_tiny(1.0)).reason == "coverage:no goal"  # and the next one decides
+    assert sync.status()["mode"] == "running"
+
+
+def test_reset_restarts_a_dead_worker():
+    def die(agent, obs):
+        if not agent.records:
+            agent.records.append({})
+            raise SystemExit("worker killed")
+        agent.records.clear()
+        return _hold(agent, obs)
+
+    clock = Clock(0.0)
+    rt = SearchRuntime.from_agent(FakeAgent(die), TASK, clock=clock)
+    try:
+        rt.step(_tiny(0.0))
+        assert _wait(lambda: not rt._thread.is_alive(), 10.0)
+        st = rt.status()
+        assert st["mode"] == "fault" and st["error"].startswith("decision worker died: SystemExit")
+        assert rt.current_command().stop
+        rt.reset(TASK)
+        assert rt._thread.is_alive() and rt.counters["worker_restarts"] == 1
+        assert rt.status()["mode"] == "starting"
+        clock.t = 1.0
+        rt.step(_tiny(1.0))
+        assert _wait(lambda: rt.counters["decisions"] == 1, 10.0)
+        assert rt.status()["mode"] == "running"
+    finally:
+        rt.close()
+
+
+def test_a_future_stamp_is_rejected_and_does_not_move_the_clock():
+    clock = Clock(10.0)
+    rt = SearchRuntime.from_agent(FakeAgent(_hold), TASK, clock=clock,
+                                  runtime={"sensor_timeout_s": 1.0, "future_skew_s": 0.5})  # fmt: skip
+    try:
+        rt.step(_tiny(10.0))
+        assert _wait(lambda: rt.counters["decisions"] == 1, 10.0)
+        rt.step(_tiny(10.0 + 3600.0))  # one hour ahead
+        assert rt.n_rejected == 1 and rt.last_reject.startswith("stamped in the future")
+        assert rt.status()["last_observation_time_s"] == 10.0  # the clock did not move
+        clock.t = 10.4
+        rt.step(_tiny(10.8))  # within the skew: accepted
+        clock.t = 10.9
+        rt.step(_tiny(10.9))  # correctly stamped ones go on being accepted
+        assert rt.n_rejected == 1 and rt.counters["accepted"] == 3
+        clock.t = 13.0  # ... and the sensor watchdog still trips
+        assert "sensor_stale" in rt.current_command().reason
+    finally:
+        rt.close()
+
+
+def test_a_finished_plan_whose_trajectory_ended_is_not_running():
+    clock = Clock(0.0)
+
+    def late(agent, obs):
+        cmd = _trajectory(agent, obs)
+        clock.t = obs.time_s + 5.0  # the decision took longer than its trajectory lasts
+        return cmd
+
+    rt = SearchRuntime.from_agent(FakeAgent(late), TASK, clock=clock,
+                                  runtime={"sensor_timeout_s": 1e6})  # fmt: skip
+    try:
+        rt.step(_tiny(0.0))
+        assert _wait(lambda: rt.counters["decisions"] == 1, 10.0)
+        cmd = rt.current_command()
+        assert cmd.stop and cmd.reason.startswith("watchdog stop (plan_ended)")
+        st = rt.status()
+        assert st["mode"] == "watchdog_stop" and st["counters"]["stale_plans"] == 1
+    finally:
+        rt.close()
+    fresh = SearchRuntime.from_agent(FakeAgent(_trajectory), TASK, clock=Clock(0.0))
+    try:
+        fresh.step(_tiny(0.0))
+        assert _wait(lambda: fresh.counters["decisions"] == 1, 10.0)
+        assert fresh.status()["mode"] == "running"  # a plan still running is served
+        assert fresh.counters["stale_plans"] == 0
+    finally:
+        fresh.close()
+
+
+def test_an_oversized_scan_is_subsampled_and_a_pose_outside_the_map_rejected(live):
+    cfg, ep, obs = live["cfg"], live["ep"], live["obs"]
+    rt = SearchRuntime.from_config(cfg, _world(ep), live["task"], store=_store(cfg),
+                                   runtime={"synchronous": True})  # fmt: skip
+    try:
+        o = obs[0]
+        cap = max(rt.maps.config.point_buckets)
+        reps = -(-(cap + 100) // len(o.points_world))
+        big = dataclasses.replace(o, points_world=np.tile(o.points_world, (reps, 1)))
+        assert len(big.points_world) > cap
+        cmd = rt.step(big)
+        assert rt.counters["subsampled"] == 1 and rt.counters["decisions"] == 1
+        assert rt.maps.n_scans == 1 and not cmd.reason.startswith("watchdog")
+        far = dataclasses.replace(obs[1], pose=dataclasses.replace(obs[1].pose,
+                                  position_m=np.array([1e5, 0.0, 0.0])))  # fmt: skip
+        assert rt.step(far) is cmd
+        assert rt.n_rejected == 1 and rt.last_reject.startswith("pose outside the map")
+        assert rt.maps.n_scans == 1
+        rt.step(obs[1])  # the next good one goes on
+        assert rt.counters["decisions"] == 2 and rt.status()["mode"] == "running"
+    finally:
+        rt.close()
 
 
 def test_reset_waits_for_the_running_decision():
@@ -377,7 +502,7 @@ def test_reset_waits_for_the_running_decision():
         return _hold(agent, obs)
 
     agent = FakeAgent(slow)
-    clock = Clock(0.0)
+    clock = Clock(5.0)  # (an observation stamped ahead of the clock would be rejected)
     rt = SearchRuntime.from_agent(agent, TASK, clock=clock)
     try:
         rt.step(_tiny(5.0))
@@ -390,6 +515,7 @@ def test_reset_waits_for_the_running_decision():
         rt.reset(task2)
         assert agent.tasks[-1] is task2 and rt.task is task2
         assert rt.status()["mode"] == "starting"
+        clock.t = 0.0
         assert rt.step(_tiny(0.0)).reason.startswith("starting")  # the new episode's clock
         assert _wait(lambda: rt.counters["decisions"] == 2, 10.0)
         assert rt.current_command().reason == "coverage:no goal"
