@@ -140,7 +140,7 @@ class CoverageSearch:
         robot = np.asarray(ctx.pose_xy_yaw[:2], np.float64)
         explored = ctx.maps.roadmap.state.explored
         cells = ctx.maps.world_to_global_cell(self.points)
-        gx, gy = ctx.maps.global_values.shape
+        gx, gy = ctx.maps.global_shape
         inside = (cells[:, 0] >= 0) & (cells[:, 0] < gx) & (cells[:, 1] >= 0) & (cells[:, 1] < gy)
         ex = np.zeros(len(self.points), bool)
         if inside.any():

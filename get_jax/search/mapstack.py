@@ -83,12 +83,12 @@ import numpy as np
 from get_jax.config import config_dict
 from get_jax.dout import segment_inputs
 from get_jax.dout.advisory import AdvisoryInputs
+from get_jax.geometry import finite_xy
 from get_jax.mapping import esdf as esdf_mod
 from get_jax.mapping import octomap as om
 from get_jax.mapping import octomap_query as oq
 from get_jax.mapping import roadmap as rm
 from get_jax.mapping.grid2d import FREE, OCCUPIED, UNKNOWN, Grid2D
-from get_jax.geometry import finite_xy
 from get_jax.perception import panorama as pano
 from get_jax.search import mapstep
 from get_jax.types import Observation, Pose
@@ -318,6 +318,7 @@ class MapStack:
         self.params = mapstep.step_params(oparams, self.pano_params, rparams, eparams, self._band_z)
         self._step_fns: tuple[Any, Callable, Callable] | None = None
         self._frac_jit = jax.jit(mapstep.explored_fraction)
+        self._known_jit = jax.jit(lambda g: jnp.count_nonzero(g != UNKNOWN))
         self.last_buckets = (0, 0)  # (point bucket, octomap ray bucket) of the last map step
         self.octomap_lock: Any = contextlib.nullcontext()  # held by readers of a shared octomap
         self._is_snapshot = False
@@ -338,6 +339,11 @@ class MapStack:
             self._global_host = np.asarray(jax.device_get(self._global_dev))
             self._global_host.flags.writeable = False
         return self._global_host
+
+    @property
+    def global_shape(self) -> tuple[int, int]:
+        """(GX, GY) cells of the global 2-D grid (no host copy)."""
+        return tuple(int(v) for v in self._global_dev.shape)
 
     def global_grid(self) -> Grid2D:
         """The global 2-D grid as a Grid2D (NumPy values, int8 {-1, 0, 1})."""
@@ -698,6 +704,7 @@ class MapStack:
         too large to copy per decision) and reads it under ``octomap_lock``, so an octomap
         query (the label map) may see a few scans more than the 2-D maps. The copy must not
         ``integrate``."""
+
         def dup(tree: Any) -> Any:
             return jax.block_until_ready(jax.tree.map(lambda x: jnp.array(x, copy=True), tree))
 
@@ -726,7 +733,11 @@ class MapStack:
     def known_area_m2(self) -> float:
         """Area of the global 2-D grid's known (free or occupied) cells, m²: what the LiDAR has
         mapped so far (driving over mapped ground adds nothing)."""
-        return int(np.count_nonzero(self.global_values != UNKNOWN)) * self.global_resolution_m**2
+        if self._global_host is not None:
+            n = int(np.count_nonzero(self._global_host != UNKNOWN))
+        else:  # on the device: no host copy of the grid for one count
+            n = int(self._known_jit(self._global_dev))
+        return n * self.global_resolution_m**2
 
     def unexplored_regions(self, min_area_m2: float = 4.0, max_regions: int = 64) -> dict:
         return rm.unexplored_regions(

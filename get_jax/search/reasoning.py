@@ -114,7 +114,7 @@ class ReasoningSearch:
             return
         if self.searched is None:
             m = ctx.maps
-            extent = np.asarray(m.global_values.shape[:2], np.float64) * m.global_resolution_m
+            extent = np.asarray(m.global_shape, np.float64) * m.global_resolution_m
             self.searched = checked_mod.SearchedArea(
                 m.global_origin_xy_m, extent, self.mark_searched_m
             )

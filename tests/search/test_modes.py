@@ -43,6 +43,7 @@ class StubMaps:
         self.n_scans = n_scans
         self.area = 0.0
         self.global_values = np.zeros((50, 50), np.int8)
+        self.global_shape = self.global_values.shape
         self.roadmap = types.SimpleNamespace(
             state=types.SimpleNamespace(explored=np.zeros((50, 50), bool))
         )
