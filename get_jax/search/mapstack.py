@@ -392,8 +392,10 @@ class MapStack:
             ]
         )
 
-    def _prepare(self, obs: Observation) -> dict[str, Any]:
-        """Host side of one observation: validation, padding, the panorama spec and pose."""
+    def _prepare(self, obs: Observation, octomap: bool | None = None) -> dict[str, Any]:
+        """Host side of one observation: validation, padding, the panorama spec and pose.
+        ``octomap``: whether the scan goes into the octomap (None: every ``scan_stride``-th
+        scan with points; the warm-up forces it off to compile a scan without rays)."""
         pos = np.asarray(obs.pose.position_m, np.float64)
         yaw = float(obs.pose.yaw_rad)
         if pos.shape != (3,) or not np.all(np.isfinite(pos)) or not math.isfinite(yaw):
@@ -413,7 +415,9 @@ class MapStack:
             T = pano.camera_pose_world(self.camera, jnp.asarray(pos, jnp.float32), yaw)
         T = jnp.asarray(T, jnp.float32)
         self.T_world_camera = np.asarray(T, np.float64)  # (4, 4) this panorama's camera pose
-        integrate = self.n_scans % max(1, self.config.scan_stride) == 0 and n > 0
+        if octomap is None:
+            octomap = self.n_scans % max(1, self.config.scan_stride) == 0
+        integrate = bool(octomap) and n > 0
         return {"pos": pos, "yaw": yaw, "spec": spec, "pts": pts, "n": n, "pad": pad,
                 "valid": valid, "T": T, "integrate": integrate}  # fmt: skip
 
@@ -487,6 +491,9 @@ class MapStack:
         """Run steps 1-7 of the module docstring for one observation (one jitted
         :func:`~get_jax.search.mapstep.map_step`; with replaced kernels the chain of them);
         returns this scan's per-segment inputs (also kept as ``self.segments``)."""
+        return self._integrate(obs)
+
+    def _integrate(self, obs: Observation, octomap: bool | None = None) -> SegmentObservation:
         if self._is_snapshot:
             raise RuntimeError("a map snapshot does not integrate scans (its live map does)")
         if self._chain:
@@ -494,7 +501,7 @@ class MapStack:
         t0 = time.perf_counter()
         tm = self.timings_ms
         tm.clear()
-        prep = self._prepare(obs)
+        prep = self._prepare(obs, octomap)
         prep["mask"] = obs.panorama_mask
         scan = self._scan_input(prep)
         self.last_buckets = (len(prep["pad"]), 0 if scan.rays is None else scan.rays.real.shape[1])
@@ -668,22 +675,29 @@ class MapStack:
         lo = self.world_origin_xy_m
         center = lo + 0.5 * self.world_size_xy_m
         pose = Pose(np.array([center[0], center[1], 0.0]), 0.0)
+        sensor = self.lidar_origin_world(pose.position_m, 0.0).astype(np.float32)
         rng = np.random.default_rng(0)
         pairs = self.warmup_scans()
         try:
             for p, b in pairs:
-                n = 0 if b == 0 else min(p, b)
-                az = rng.uniform(-np.pi, np.pi, n)
-                r = rng.uniform(2.0, 6.0, n)
-                pts = np.stack([center[0] + r * np.cos(az), center[1] + r * np.sin(az),
-                                rng.uniform(0.0, 2.0, n)], -1).astype(np.float32)  # fmt: skip
+                # p points (point bucket p), m of them rays (ray bucket b: m in (b', b], m <= p,
+                # see warmup_scans); the other p - m lie at the sensor, which casts no ray.
+                # b == 0: a scan that skips the octomap (scan_stride, or no points).
+                m = min(p, b) if b else p
+                az = rng.uniform(-np.pi, np.pi, m)
+                r = rng.uniform(2.0, 6.0, m)
+                ring = np.stack([center[0] + r * np.cos(az), center[1] + r * np.sin(az),
+                                 rng.uniform(0.0, 2.0, m)], -1).astype(np.float32)  # fmt: skip
+                pts = np.concatenate([ring, np.repeat(sensor[None], p - m, 0)])
                 obs = Observation(
                     time_s=0.0, pose=pose, points_world=pts,
                     panorama_rgb=np.zeros((h, w, 3), np.uint8),
                     panorama_mask=np.zeros((h, w), np.int32),
                 )  # fmt: skip
-                self.n_scans = 0  # integrate every synthetic scan (scan_stride)
-                self.integrate(obs)
+                self._integrate(obs, octomap=b > 0)
+                if not self._chain and self.last_buckets != (p, b):
+                    raise RuntimeError(f"warmup: a synthetic scan for the bucket pair {(p, b)} "
+                                       f"ran as {self.last_buckets}")  # fmt: skip
                 if p == self.config.point_buckets[0] and b == 0:
                     self.rebuild_esdf(center)
         finally:

@@ -4,6 +4,8 @@ key, ESDF window, global grid, local window, and the per-segment outputs)."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import numpy as np
 import pytest
@@ -113,3 +115,47 @@ def test_skipped_and_empty_scans_leave_the_octomap(fast_cfg, recorded):
     assert seg.obstacle_distance_m.shape == (maps.n_segments,)
     assert np.all(np.isinf(seg.obstacle_distance_m))  # no point: no obstacle in any sector
     assert maps.n_scans == 2 and maps.n_scans_refused == 0
+
+
+def test_warmup_compiles_every_bucket_pair_and_leaves_the_maps(fast_cfg, recorded):
+    """``MapStack.warmup`` integrates a synthetic scan of every (point bucket, ray bucket) pair
+    into a copy of the maps: afterwards no live scan compiles, and the maps are as before."""
+    ep, seq = recorded
+    w = ep.scene.world
+    search, octo = fast_cfg["search"], fast_cfg["octomap"]
+    cfg = {
+        **fast_cfg,
+        "search": {**search, "map": {**search["map"], "point_buckets": [4096, 8192]}},
+        "octomap": {**octo, "spec": {**octo["spec"], "buckets": [4096, 16384]}},
+    }
+    maps = MapStack(cfg, ep.scene.class_names, w.origin_xy_m, w.size_m)
+    ref = MapStack(cfg, ep.scene.class_names, w.origin_xy_m, w.size_m)
+    hw = np.asarray(seq[0].panorama_mask).shape
+    maps.integrate(seq[0])
+    ref.integrate(seq[0])
+    first = maps.last_buckets
+    step, _ = maps._steps(maps.pano_spec)
+    n0 = step.jitted._cache_size()  # (jit's cache is shared by the map stacks of one spec)
+    out = maps.warmup(hw)
+    assert out["pairs"] == [(4096, 0), (4096, 4096), (8192, 0), (8192, 4096), (8192, 16384)]
+    for x, y in zip(_leaves(maps), _leaves(ref), strict=True):
+        np.testing.assert_array_equal(x, y)  # the maps are as they were
+    assert maps.n_scans == 1 and maps.segments is not None and maps.last_buckets == first
+    n = step.jitted._cache_size()
+    assert first in out["pairs"] and n - n0 == len(out["pairs"]) - 1  # each other pair once
+    # live scans of other pairs: two scans' points in one (8192 points, 16384 rays), and a
+    # scan the octomap skips (scan_stride) with 8192 points
+    big = dataclasses.replace(
+        seq[2], points_world=np.concatenate([seq[2].points_world, seq[1].points_world])
+    )
+    assert 4096 < len(big.points_world) <= 8192
+    live = [(seq[1], None), (big, None), (big, False)]
+    got = []
+    for obs, octo in live:  # no new compile, the same maps as without the warm-up
+        maps._integrate(obs, octomap=octo)
+        ref._integrate(obs, octomap=octo)
+        got.append(maps.last_buckets)
+        assert step.jitted._cache_size() == n
+    assert got[1:] == [(8192, 16384), (8192, 0)]
+    for x, y in zip(_leaves(maps), _leaves(ref), strict=True):
+        np.testing.assert_array_equal(x, y)
