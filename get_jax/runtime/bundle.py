@@ -15,6 +15,13 @@ Exported kernels (their call signatures in :attr:`Bundle.kernels` equal the in-p
 functions they replace, so ``make_agent(..., kernels=bundle.kernels)`` runs on them; see
 ``get_jax.search.mapstack``):
 
+- ``map_step`` (per (point bucket, ray bucket) pair, ``MapStack.warmup_scans``; the manifest's
+  ``bucket`` is :func:`step_bucket` = points x 10^6 + rays) as
+  ``search.mapstep.map_step(spec, params, state, scan) -> (state, info)``: the one map step the
+  map stack runs per scan (float64 inside, the state donated). With it in the kernels the map
+  stack runs the bundle's step; the per-stage kernels below stay exported for callers of the
+  single stages (and a map stack given only those runs them as a chain);
+- ``esdf_refresh`` as ``search.mapstep.esdf_refresh`` (a blocked robot's forced rebuild);
 - ``label_points`` (per ``search.map.point_buckets``) as ``perception.panorama.label_points``;
 - ``segment_obstacle_distance`` (per point bucket) as ``panorama.segment_obstacle_distance``;
 - ``segment_class_histogram`` as ``panorama.segment_class_histogram`` (K = the world's classes);
@@ -84,18 +91,21 @@ from get_jax.mapping import octomap_query as oq
 from get_jax.mapping import roadmap as rm
 from get_jax.mapping.grid2d import Grid2D
 from get_jax.perception import panorama as pano
+from get_jax.search import mapstep
 from get_jax.search.mapstack import KERNEL_NAMES, OTHER_KERNELS
 
 FORMAT = "get_jax.bundle"
 # 2: the evaluator's export takes its criteria table's arguments (weights w (C,), criteria
 # parameters, inputs by name) and segment_areas the explored raster; version-1 bundles are
 # refused (their argument order differs)
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 MANIFEST = "manifest.json"
 KERNEL_DIR = "kernels"
 # the callables of Bundle.kernels: the map stack's per-cycle kernels and the evaluator's
 KERNELS = KERNEL_NAMES + OTHER_KERNELS
 EXPORTS = (  # the exported functions behind them (files kernels/<export>[__<bucket>])
+    "map_step",
+    "esdf_refresh",
     "label_points",
     "segment_obstacle_distance",
     "segment_class_histogram",
@@ -443,6 +453,70 @@ def _kernel_exports(maps: Any, evaluator: ev.Evaluator, pano_spec: pano.Panorama
         return tuple(jax.tree.leaves(ev.rank_kernel(espec_ev, params, inputs)))
 
     out.append(_KernelExport("evaluate", None, evaluate, v_sds + i_sds))
+    out += _map_step_exports(maps, pano_spec)
+    return out
+
+
+def step_bucket(point_bucket: int, ray_bucket: int) -> int:
+    """The manifest's ``bucket`` of a map-step export: point bucket x 10^6 + ray bucket."""
+    if not 0 <= int(ray_bucket) < 1_000_000:
+        raise ValueError(f"octomap ray bucket {ray_bucket} does not fit a map-step bucket (< 10^6)")
+    return int(point_bucket) * 1_000_000 + int(ray_bucket)
+
+
+def _scan_sds(p: int, b: int, h: int, w: int) -> mapstep.ScanInput:
+    rays = None
+    if b:
+        rays = om.PreparedRays(*(_sds(s, d) for s, d in om.prepared_rays_shapes(b)))
+    return mapstep.ScanInput(
+        rays=rays, order=_sds((b,), jnp.int32) if b else None, points=_sds((p, 3), _F32),
+        valid=_sds((p,), jnp.bool_), mask=_sds((h, w), jnp.int32),
+        T_world_camera=_sds((4, 4), _F32), position_m=_sds((3,), _F32), yaw_rad=_sds((), _F32),
+        local_center_xy_m=_sds((2,), _F32), global_cell0=_sds((2,), jnp.int32),
+        force_esdf=_sds((), jnp.bool_),
+    )  # fmt: skip
+
+
+def _map_step_exports(maps: Any, pano_spec: pano.PanoramaSpec) -> list:
+    """The one map step per (point bucket, ray bucket) pair (``MapStack.warmup_scans``; float64
+    inside, the state donated) and the ESDF refresh."""
+    out = []
+    spec = maps._step_spec(pano_spec)
+    params = maps.params
+    pdef, p_sds = jax.tree.structure(params), _leaf_sds(params)
+    state = maps.map_state()
+    sdef, s_sds = jax.tree.structure(state), _leaf_sds(state)
+    n_p, n_s = len(p_sds), len(s_sds)
+    h, w = pano_spec.height_px, pano_spec.width_px
+    for p, b in maps.warmup_scans():
+        scan = _scan_sds(p, b, h, w)
+        cdef = jax.tree.structure(scan)
+
+        def step(*args, cdef=cdef):
+            prm = jax.tree.unflatten(pdef, args[:n_p])
+            st = jax.tree.unflatten(sdef, args[n_p : n_p + n_s])
+            sc = jax.tree.unflatten(cdef, args[n_p + n_s :])
+            new, info = mapstep.map_step(spec, prm, st, sc)
+            return (*jax.tree.leaves(new), *(info[k] for k in mapstep.INFO_KEYS))
+
+        out.append(
+            _KernelExport(
+                "map_step", step_bucket(p, b), step, [*p_sds, *s_sds, *jax.tree.leaves(scan)],
+                True, tuple(range(n_p, n_p + n_s)),
+            )
+        )  # fmt: skip
+    scan = _scan_sds(1, 0, 1, 1)
+    cdef = jax.tree.structure(scan)
+
+    def refresh(*args):
+        prm = jax.tree.unflatten(pdef, args[:n_p])
+        st = jax.tree.unflatten(sdef, args[n_p : n_p + n_s])
+        sc = jax.tree.unflatten(cdef, args[n_p + n_s :])
+        return tuple(jax.tree.leaves(mapstep.esdf_refresh(spec, prm, st, sc)))
+
+    out.append(
+        _KernelExport("esdf_refresh", None, refresh, [*p_sds, *s_sds, *jax.tree.leaves(scan)])
+    )
     return out
 
 
@@ -708,6 +782,42 @@ class _Kernels:
             raise ValueError(f"bundle kernel {name}: {what} {got} differs from the bundle's {want}")
 
     # -------------------------------------------------------------- the kernels
+    def _check_step_spec(self, name: str, spec: mapstep.MapStepSpec) -> None:
+        for what, got, want in (("PanoramaSpec", spec.pano, self.pano_spec),
+                                ("OctoMapSpec", spec.octomap, self.octomap_spec),
+                                ("RoadmapSpec", spec.roadmap, self.roadmap_spec),
+                                ("EsdfSpec", spec.esdf, self.esdf_spec)):  # fmt: skip
+            self._check(name, what, got, want)
+
+    def map_step(self, spec, params, state, scan):
+        """``search.mapstep.map_step(spec, params, state, scan) -> (state, info)`` on the
+        export of the scan's (point bucket, ray bucket); the state is donated."""
+        self._check_step_spec("map_step", spec)
+        p = int(np.shape(scan.points)[0])
+        b = 0 if scan.rays is None else int(np.shape(scan.rays.real)[1])
+        if ("map_step", step_bucket(p, b)) not in self._fns:
+            have = [(x // 1_000_000, x % 1_000_000) for x in self.buckets("map_step")]
+            raise ValueError(
+                f"bundle kernel map_step: no export for {p} points and {b} octomap rays; the "
+                f"bundle has the (points, rays) bucket pairs {have} (re-export with buckets that "
+                f"cover the scan)"
+            )
+        leaves = jax.tree.leaves((params, state, scan))
+        out = self._call("map_step", step_bucket(p, b), leaves, x64=True)
+        sdef = jax.tree.structure(state)
+        n = sdef.num_leaves
+        return jax.tree.unflatten(sdef, out[:n]), dict(zip(mapstep.INFO_KEYS, out[n:], strict=True))
+
+    def esdf_refresh(self, spec, params, state, scan):
+        """``search.mapstep.esdf_refresh`` (the forced re-projection and ESDF rebuild)."""
+        self._check_step_spec("esdf_refresh", spec)
+        small = dataclasses.replace(
+            scan, points=np.zeros((1, 3), np.float32), valid=np.zeros(1, bool),
+            mask=np.zeros((1, 1), np.int32), rays=None, order=None,
+        )  # fmt: skip
+        out = self._call("esdf_refresh", None, jax.tree.leaves((params, state, small)))
+        return jax.tree.unflatten(jax.tree.structure(state), out)
+
     def label_points(self, spec, T_world_camera, points_world, valid, mask, params=None):
         self._check("label_points", "PanoramaSpec", spec, self.pano_spec)
         params = pano.PanoramaParams() if params is None else params
@@ -1017,6 +1127,10 @@ def summary(manifest: Mapping[str, Any]) -> str:
     ]
     for k, bs in ks.items():
         b = sorted(x for x in bs if x is not None)
+        if k == "map_step":  # (point bucket, ray bucket) pairs (step_bucket)
+            b = [f"{x // 1_000_000}/{x % 1_000_000}" for x in b]
+            lines.append(f"  {k}: points/rays buckets {b}")
+            continue
         lines.append(f"  {k}: {'buckets ' + str(b) if b else 'one export'}")
     lines.append(f"manifest sha256 {manifest['manifest_sha256']}")
     return "\n".join(lines)
@@ -1028,6 +1142,7 @@ __all__ = [
     "EXPORTS",
     "KERNELS",
     "check_world",
+    "step_bucket",
     "export_bundle",
     "load_bundle",
     "manifest_checksum",

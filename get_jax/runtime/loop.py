@@ -392,8 +392,9 @@ class SearchRuntime:
 
         Boot: JAX's persistent compilation cache is turned on in the folder the bundle names
         (:func:`bundle_cache_dir`, or ``cache_dir``; if this process already has a cache, that
-        one is kept), and with ``warmup`` every point bucket is compiled (or loaded compiled)
-        before the runtime is returned (:meth:`warmup`)."""
+        one is kept), and with ``warmup`` the map step of every (point bucket, octomap ray
+        bucket) pair is compiled (or loaded compiled) before the runtime is returned
+        (:meth:`warmup`)."""
         from get_jax.jax_setup import enable_compilation_cache
         from get_jax.memory.store import TaskMapStore
         from get_jax.runtime.bundle import load_bundle, verify_bundle
@@ -423,7 +424,7 @@ class SearchRuntime:
         return rt
 
     def warmup(self, panorama_hw: tuple[int, int] | None = None) -> dict[str, Any]:
-        """Compile (or load from the persistent cache) the map step of every point bucket
+        """Compile (or load from the persistent cache) the map step of every bucket pair
         (``MapStack.warmup``) so that no live scan stalls on a compile; the maps are unchanged.
         ``panorama_hw`` (H, W) of the masks (default: the config's ``sensor.camera``, else
         ``perception.spec``). Returns ``{"pairs", "seconds"}``; ``status()["warmup"]`` keeps it.

@@ -5,11 +5,12 @@ and sets up the octomap's rays in float64 (``octomap.prepare_scan``), then steps
 **one jitted map step** (``search.mapstep.map_step`` over a ``MapState`` pytree: the octomap, the
 roadmap with its PRNG key, the ESDF window, the global 2-D grid and the local window, all on the
 device). The simulator's episodes, the robot runtime's mapping thread and the bundle's runtime
-all come through here. ``search.map.time_stages`` (or replaced kernels, below) runs the same
-stages as a chain of separately jitted kernels instead, each timed (the paper's Table 3:
-``label_points_ms``, ``segment_stats_ms``, ``octomap_ms``, ``projection_ms``, ``roadmap_ms``,
-``esdf_ms``); the maps are the same bit for bit (``tests/search/test_mapstep.py``). The one
-step's records hold ``map_prepare_ms`` (host) and ``map_step_ms`` (the step, to its results).
+all come through here. ``search.map.time_stages`` (or replaced single-stage kernels without a
+replaced ``map_step``, below) runs the same stages as a chain of separately jitted kernels
+instead, each timed (the paper's Table 3: ``label_points_ms``, ``segment_stats_ms``,
+``octomap_ms``, ``projection_ms``, ``roadmap_ms``, ``esdf_ms``); the maps are the same bit for
+bit (``tests/search/test_mapstep.py``). The one step's records hold ``map_prepare_ms`` (host)
+and ``map_step_ms`` (the step, to its results).
 
 1. **Perception.** The LiDAR points (world frame) are padded to a bucket size (``point_buckets``)
    with a valid mask so nothing recompiles per scan, and labelled through the panorama's semantic
@@ -53,13 +54,16 @@ Everything else (perception, the params of every group) comes from the config gr
 Replaceable kernels. ``MapStack(..., kernels={...})`` swaps the per-cycle kernels for
 callables with the same signatures (the robot runtime passes ``get_jax.runtime.bundle``'s
 ``jax.export``-ed ones); keys of :data:`KERNEL_NAMES`, absent keys keep the in-process kernel:
-``label_points``, ``segment_obstacle_distance``, ``segment_class_histogram`` (as in
-``perception.panorama``), ``octomap_insert`` (as the unbound ``SemanticOctoMap.insert``),
-``esdf_update`` (as the unbound ``EsdfMap.update``), ``segment_areas`` (as
-``dout.segment_inputs.segment_areas``), ``roadmap_update`` (as the unbound ``Roadmap.update``)
-and ``obstacle_map``
-(``(octomap state, center_xy_m (2,) float32) -> Grid2D``, the local window of step 4). Keys of
-:data:`OTHER_KERNELS` (a bundle's advisory ``evaluate``) are accepted and left to their users.
+``map_step`` (as ``search.mapstep.map_step(spec, params, state, scan) -> (state, info)``, the
+state donated; with it the map stack runs this step, not the chain) and ``esdf_refresh`` (as
+``search.mapstep.esdf_refresh``, the forced rebuild of :meth:`MapStack.rebuild_esdf`), and the
+single stages of the chain: ``label_points``, ``segment_obstacle_distance``,
+``segment_class_histogram`` (as in ``perception.panorama``), ``octomap_insert`` (as the unbound
+``SemanticOctoMap.insert``), ``esdf_update`` (as the unbound ``EsdfMap.update``),
+``segment_areas`` (as ``dout.segment_inputs.segment_areas``), ``roadmap_update`` (as the
+unbound ``Roadmap.update``) and ``obstacle_map`` (``(octomap state, center_xy_m (2,) float32) ->
+Grid2D``, the local window of step 4). Keys of :data:`OTHER_KERNELS` (a bundle's advisory
+``evaluate``) are accepted and left to their users.
 
 Grids are indexed ``[ix, iy]`` (axis 0 = world x); a cell's centre is
 ``origin_xy_m + (index + 0.5) * resolution_m``.
@@ -70,6 +74,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import dataclasses
+import functools
 import logging
 import math
 import time
@@ -139,6 +144,8 @@ class SegmentObservation:
 
 
 KERNEL_NAMES = (
+    "map_step",
+    "esdf_refresh",
     "label_points",
     "segment_obstacle_distance",
     "segment_class_histogram",
@@ -312,8 +319,11 @@ class MapStack:
         )
         self._label_full: Any = None
         self._labels_cache: tuple[int, Grid2D] | None = None
-        # The one map step (search.mapstep); replaced kernels (a bundle's) run the chain.
-        self._chain = bool(set(kernels) - set(OTHER_KERNELS)) or bool(c.time_stages)
+        # The one map step (search.mapstep), a bundle's when it gives one; replaced single-stage
+        # kernels without a replaced map_step run the chain of them.
+        self._step_kernels = {k: kernels[k] for k in ("map_step", "esdf_refresh") if k in kernels}
+        chain_kernels = set(kernels) - set(OTHER_KERNELS) - set(self._step_kernels)
+        self._chain = (bool(chain_kernels) and "map_step" not in kernels) or bool(c.time_stages)
         self._local_dev = (jnp.full(self.local_shape, UNKNOWN, jnp.int8), jnp.zeros(2, jnp.float32))
         self.params = mapstep.step_params(oparams, self.pano_params, rparams, eparams, self._band_z)
         self._step_fns: tuple[Any, Callable, Callable] | None = None
@@ -433,9 +443,16 @@ class MapStack:
         """(jitted map step, jitted ESDF refresh) for this panorama size (built once)."""
         if self._step_fns is None or self._step_fns[0] != pano_spec:
             spec = self._step_spec(pano_spec)
-            refresh = jax.jit(mapstep.esdf_refresh, static_argnums=0)
-            self._step_fns = (pano_spec, mapstep.make_map_step(spec, donate=True),
-                              lambda *a: refresh(spec, *a))  # fmt: skip
+            step_k, refresh_k = (self._step_kernels.get(k) for k in ("map_step", "esdf_refresh"))
+            if step_k is not None:  # a bundle's exported step: (spec, params, state, scan)
+                step = functools.partial(step_k, spec)
+            else:
+                step = mapstep.make_map_step(spec, donate=True)
+            if refresh_k is not None:
+                refresh = functools.partial(refresh_k, spec)
+            else:
+                refresh = functools.partial(jax.jit(mapstep.esdf_refresh, static_argnums=0), spec)
+            self._step_fns = (pano_spec, step, refresh)
         return self._step_fns[1], self._step_fns[2]
 
     def map_state(self) -> mapstep.MapState:

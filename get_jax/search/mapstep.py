@@ -51,7 +51,23 @@ from get_jax.mapping.grid2d import FREE, OCCUPIED, UNKNOWN, Grid2D
 from get_jax.perception import panorama as pano
 from get_jax.pytree import pytree_dataclass, spec_dataclass
 
+INFO_KEYS = (
+    "class_histogram",
+    "cover_area_m2",
+    "esdf_rebuilt",
+    "explored_fraction",
+    "n_new_blocks",
+    "n_pruned_blocks",
+    "n_touched_blocks",
+    "obstacle_distance_m",
+    "octomap_error",
+    "octomap_integrated",
+    "overlap_area_m2",
+    "segment_yaw_rad",
+)  # map_step's info keys (sorted: the order of its leaves)
+
 __all__ = [
+    "INFO_KEYS",
     "MapState",
     "MapStepParams",
     "MapStepSpec",

@@ -4,6 +4,7 @@ without Hydra, and damaged or incompatible bundles are refused."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -270,6 +271,8 @@ def test_agent_on_bundle_kernels_decides_as_the_default(bundle, cfg, tmp_path):
     c0, r0, a0 = run(None, cfg, "a.json")
     c1, r1, a1 = run(bundle.kernels, bundle.config, "b.json")
     assert a1.maps._label_points == bundle.kernels["label_points"]
+    assert not a1.maps._chain  # the bundle's one map step runs (not the chain of its stages)
+    assert a1.maps._step_kernels["map_step"] == bundle.kernels["map_step"]
     assert json.dumps(r1, default=str) == json.dumps(r0, default=str)
     for x, y in zip(c1, c0, strict=True):
         assert (x.v_mps, x.omega_radps, x.stop, x.reason) == (y.v_mps, y.omega_radps, y.stop,
@@ -409,3 +412,42 @@ def test_get_export_main_writes_a_bundle(tmp_path):
     r = subprocess.run([sys.executable, "-c", code, f"out={out}", "scene=small"], cwd=tmp_path,
                        capture_output=True, text=True, timeout=300, env=env)  # fmt: skip
     assert r.returncode == 2 and "exists" in r.stderr  # no silent overwrite
+
+
+def test_map_step_export_equals_in_process_and_the_chain_of_exports(bundle, cfg):
+    """The bundle's map step gives the in-process step's maps bit for bit, and so does the
+    chain of the bundle's single-stage kernels (a map stack given only those)."""
+    from get_jax.search.mapstack import MapStack
+    from get_jax.search.mapstep import INFO_KEYS
+    from get_jax.sim.runner import build_episode
+    from get_jax.types import Command
+
+    ep = build_episode(cfg, 0)
+    obs = ep.reset(0)
+    w = ep.scene.world
+    singles = {k: v for k, v in bundle.kernels.items() if k not in ("map_step", "esdf_refresh")}
+    stacks = [MapStack(cfg, ep.scene.class_names, w.origin_xy_m, w.size_m, kernels=k)
+              for k in (None, bundle.kernels, singles)]  # fmt: skip
+    assert [m._chain for m in stacks] == [False, False, True]
+    for i in range(3):
+        for m in stacks:
+            m.integrate(obs)
+        if i == 1:
+            for m in stacks:
+                m.rebuild_esdf(obs.pose.as_se2()[:2])
+        ref = [np.asarray(x) for x in jax.tree.leaves(stacks[0].map_state())]
+        for m in stacks[1:]:
+            got = [np.asarray(x) for x in jax.tree.leaves(m.map_state())]
+            for x, y in zip(got, ref, strict=True):
+                assert np.array_equal(x, y, equal_nan=True)
+            assert np.array_equal(m.segments.class_histogram, stacks[0].segments.class_histogram)
+        obs = ep.step(Command(time_s=obs.time_s, stop=True))
+    spec = stacks[1]._step_spec(stacks[1].pano_spec)
+    prep = stacks[1]._prepare(obs)
+    prep["mask"] = obs.panorama_mask
+    scan = stacks[1]._scan_input(prep)
+    _, info = bundle.kernels["map_step"](spec, stacks[1].params, stacks[1].map_state(), scan)
+    assert tuple(sorted(info)) == INFO_KEYS
+    odd = dataclasses.replace(scan, points=np.zeros((7, 3), np.float32), valid=np.ones(7, bool))
+    with pytest.raises(ValueError, match=r"no export for 7 points"):  # no such bucket pair
+        bundle.kernels["map_step"](spec, stacks[1].params, stacks[1].map_state(), odd)

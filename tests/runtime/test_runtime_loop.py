@@ -295,6 +295,8 @@ def test_from_bundle_decides_as_the_in_process_runtime(tmp_path):
         SearchRuntime.from_bundle(bdir, task, runtime=sync) as b,
     ):
         assert b.agent.maps._octomap_insert is not om.SemanticOctoMap.insert  # exported kernels
+        assert "map_step" in b.maps._step_kernels and not b.maps._chain  # the bundle's step
+        assert b.status()["warmup"]["pairs"]  # from_bundle compiled every bucket up front
         for _ in range(3):
             ca = a.step(obs)
             cb = b.step(obs)
@@ -421,8 +423,9 @@ def test_reset_restarts_a_dead_worker():
 
 def test_a_future_stamp_is_rejected_and_does_not_move_the_clock():
     clock = Clock(10.0)
-    rt = SearchRuntime.from_agent(FakeAgent(_hold), TASK, clock=clock,
-                                  runtime={"sensor_timeout_s": 1.0, "future_skew_s": 0.5})  # fmt: skip
+    rt = SearchRuntime.from_agent(
+        FakeAgent(_hold), TASK, clock=clock, runtime={"sensor_timeout_s": 1.0, "future_skew_s": 0.5}
+    )
     try:
         rt.step(_tiny(10.0))
         assert _wait(lambda: rt.counters["decisions"] == 1, 10.0)
