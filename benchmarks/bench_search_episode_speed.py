@@ -8,7 +8,12 @@ and their buckets, and any XLA backend compile that still happens during the mea
 
 Reference: real time (1 simulated second per wall second). ``ours_ms`` = wall ms per simulated
 second (one value per measured episode), so ``ratio`` = 1 / speed-up; the bar is a speed-up of
-at least 10x (ratio <= 0.1). Details hold the per-stage mean cycle times.
+at least 25x (ratio <= 0.04). Details hold, per episode, the per-stage mean cycle times
+(``mean_stage_ms``: the decision records' ``wall_ms``, e.g. ``map_prepare_ms`` the host ray
+set-up, ``map_step_ms`` the one jitted map step, ``perception_ms`` both, ``astar_ms``,
+``trajectory_ms``, ``evaluator_ms``, ``decide_ms``, ``cycle_ms``), the simulator's share
+(``sim_step_ms_est``: wall per decision not inside the agent's cycle), the map step's bucket
+pairs and the path length (the same episode must give the same path).
 
 Run: ``.venv/bin/python -m benchmarks.bench_search_episode_speed [--scene campus] [--seeds 0]``.
 """
@@ -83,6 +88,7 @@ def main(argv: list[str] | None = None) -> dict:
                 "path_length_m": rec["path_length_m"],
                 "mean_stage_ms": stages,
                 "sim_step_ms_est": 1000.0 * net / rec["decisions"] - stages["cycle_ms"],
+                "wall_ms_per_sim_s": 1000.0 * net / rec["time_s"],
             }
         )
     ratio = float(np.median(ours_ms)) / 1000.0
@@ -91,8 +97,8 @@ def main(argv: list[str] | None = None) -> dict:
         ours_ms,
         "real time (1000 ms wall per simulated second)",
         [1000.0],
-        bar="speed-up >= 10x real time (ratio <= 0.1), compile excluded",
-        passed=ratio <= 0.1,
+        bar="speed-up >= 25x real time (ratio <= 0.04), compile excluded",
+        passed=ratio <= 0.04,
         scene=args.scene,
         speed_x=[d["speed_x"] for d in details],
         episodes=details,
