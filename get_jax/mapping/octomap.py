@@ -789,7 +789,9 @@ def error_message(spec: OctoMapSpec, err: int, n_touched_blocks: int) -> str:
     """Why a scan was refused, from the kernel's ``state.error`` flags."""
     reasons = []
     if err & ERR_CAPACITY:
-        reasons.append(f"block pool exhausted ({spec.capacity_blocks} blocks): raise capacity_blocks")
+        reasons.append(
+            f"block pool exhausted ({spec.capacity_blocks} blocks): raise capacity_blocks"
+        )
     if err & ERR_BLOCKS_PER_SCAN:
         reasons.append(
             f"scan touched {n_touched_blocks} blocks, more than "

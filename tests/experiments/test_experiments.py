@@ -22,7 +22,6 @@ from get_jax.testing import FAST_SEARCH_OVERRIDES  # noqa: E402
 
 FAST = list(FAST_SEARCH_OVERRIDES)
 
-pytestmark = pytest.mark.filterwarnings("ignore:(?s).*validated against ConfigStore schema")
 
 METHODS = ["get", "frontier_nearest", "frontier_tsp", "hierarchical_coverage", "semantic_frontier"]
 SEARCH = {  # experiment -> (primary config, module)

@@ -21,19 +21,26 @@ HERE = Path(__file__).resolve().parent
 TINY_JOB = HERE / "tiny_job.py"
 SEARCHPATH = f"hydra.searchpath=[file://{CONFIGS}]"
 
-# Our launcher files share their names with the plugins' schemas, which Hydra 1.3 still uses to
-# validate them, with a deprecation warning.
-pytestmark = pytest.mark.filterwarnings("ignore:(?s).*validated against ConfigStore schema")
-
 TARGETS = {
     "joblib": "hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher",
     "submitit_local": "hydra_plugins.hydra_submitit_launcher.submitit_launcher.LocalLauncher",
-    "submitit_slurm": "hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher",
+    "slurm": "hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher",
     "ray": "hydra_plugins.hydra_ray_launcher.ray_launcher.RayLauncher",
 }
 
 
-@pytest.mark.parametrize("option", sorted(TARGETS))
+RAY_MISSING = (
+    importlib.util.find_spec("hydra_plugins.hydra_ray_launcher") is None
+    or importlib.util.find_spec("ray") is None
+)
+NO_RAY = pytest.mark.skipif(
+    RAY_MISSING, reason="the optional `ray` extra (hydra-ray-launcher, ray) is not installed"
+)
+
+
+@pytest.mark.parametrize(
+    "option", [pytest.param(o, marks=NO_RAY) if o == "ray" else o for o in sorted(TARGETS)]
+)
 def test_launcher_config_composes(option: str) -> None:
     with initialize_config_dir(str(HERE / "conf"), version_base="1.3"):
         cfg = compose(
@@ -41,10 +48,31 @@ def test_launcher_config_composes(option: str) -> None:
         )
     launcher = OmegaConf.to_container(cfg.hydra.launcher, resolve=False)
     assert launcher["_target_"] == TARGETS[option]
-    on_disk = yaml.safe_load((CONFIGS / "hydra" / "launcher" / f"{option}.yaml").read_text())
+    ours = CONFIGS / "hydra" / "launcher" / f"{option}.yaml"
+    if not ours.is_file():  # the plugin's own config (joblib, ray): no file of ours shadows it
+        return
+    on_disk = yaml.safe_load(ours.read_text())
+    on_disk.pop("defaults", None)  # the plugin's schema it extends
     for key, value in on_disk.items():  # our file, not the plugin's defaults, was used
         assert launcher[key] == value, key
     assert set(launcher) >= set(on_disk)
+
+
+def test_no_launcher_config_triggers_hydra_s_deprecated_schema_matching() -> None:
+    """A config file named like a plugin's ConfigStore node is matched against it, which Hydra
+    1.1+ warns about (automatic schema matching, deprecated): none of ours does."""
+    import warnings
+
+    from hydra.core.config_store import ConfigStore
+
+    with initialize_config_dir(str(CONFIGS), version_base="1.3"):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            compose("config", return_hydra_config=True)
+    assert not [w for w in caught if "schema_matching" in str(w.message)]
+    stored = set(ConfigStore.instance().repo["hydra"]["launcher"])
+    ours = {p.name for p in (CONFIGS / "hydra" / "launcher").glob("*.yaml")}  # slurm.yaml
+    assert not ours & stored
 
 
 def _multirun(tmp_path: Path, *overrides: str, timeout_s: float = 120) -> Path:
@@ -100,11 +128,7 @@ def test_submitit_local_executor_runs_two_jobs(tmp_path: Path) -> None:
     assert list((sweep / ".submitit").glob("*/*_result.pkl"))  # went through submitit
 
 
-@pytest.mark.skipif(
-    importlib.util.find_spec("hydra_plugins.hydra_ray_launcher") is None
-    or importlib.util.find_spec("ray") is None,
-    reason="the optional `ray` extra (hydra-ray-launcher, ray) is not installed",
-)
+@NO_RAY
 def test_ray_local_instance_runs_two_jobs(tmp_path: Path) -> None:
     sweep = _multirun(tmp_path, "hydra/launcher=ray", timeout_s=300)
     assert sorted(_results(sweep)) == [3, 4]

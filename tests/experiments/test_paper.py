@@ -10,14 +10,12 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
 import yaml
 
 from experiments import paper
 from get_jax.testing import FAST_SEARCH_OVERRIDES
 
 ROOT = Path(__file__).resolve().parents[2]
-pytestmark = pytest.mark.filterwarnings("ignore:(?s).*validated against ConfigStore schema")
 
 SIZES = {  # experiment -> jobs at the documented size (the product of its sweep)
     "first_search": 10, "repeated_search_same": 10, "repeated_search_changed": 10,

@@ -111,8 +111,8 @@ def test_time_stages_times_the_paper_modules_with_the_same_maps(fast_cfg):
     ep = build_episode(fast_cfg, seed=0)
     obs = ep.reset(0)
     w = ep.scene.world
-    cfg = {**fast_cfg, "search": {**fast_cfg["search"],
-                                  "map": {**fast_cfg["search"]["map"], "time_stages": True}}}  # fmt: skip
+    timed_map = {**fast_cfg["search"]["map"], "time_stages": True}
+    cfg = {**fast_cfg, "search": {**fast_cfg["search"], "map": timed_map}}
     timed = MapStack(cfg, ep.scene.class_names, w.origin_xy_m, w.size_m)
     timed.integrate(obs)
     tm = timed.timings_ms

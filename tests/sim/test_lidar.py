@@ -221,19 +221,16 @@ def test_random_boxes_match_analytic(boxes, ox, oy, oz, phase):
     d, cls, _, _ = cast(w, o, az, slopes, 60.0)
     rng = (d * np.sqrt(1 + slopes**2)).reshape(-1)
     ref_rng, ref_lab = analytic.cast_rays(ref, o, _dirs(az, slopes), 60.0)
-    # the map ends at its border, the analytic ground does not
+    # the map ends at its border, the analytic ground does not: the range along each unit
+    # direction at which the ray leaves the 40 m x 40 m map
     end = _dirs(az, slopes)
-    t_border = (
-        np.min(
-            np.where(
-                end[:, :2] > 0,
-                (40.0 - o[:2]) / np.where(end[:, :2] > 0, end[:, :2], 1),
-                np.where(end[:, :2] < 0, -o[:2] / np.where(end[:, :2] < 0, end[:, :2], 1), np.inf),
-            ),
-            axis=1,
-        )
-        / np.hypot(end[:, 0], end[:, 1])
-        * np.linalg.norm(end, axis=1)
+    t_border = np.min(
+        np.where(
+            end[:, :2] > 0,
+            (40.0 - o[:2]) / np.where(end[:, :2] > 0, end[:, :2], 1),
+            np.where(end[:, :2] < 0, -o[:2] / np.where(end[:, :2] < 0, end[:, :2], 1), np.inf),
+        ),
+        axis=1,
     )
     inside = ref_rng < t_border - 1e-6
     np.testing.assert_array_equal(np.isfinite(rng[inside]), np.isfinite(ref_rng[inside]))

@@ -10,7 +10,7 @@ import pytest
 from get_jax.sim.camera import CameraSpec, PanoramaCamera
 from get_jax.sim.lidar import LidarSpec, lidar_scan
 from get_jax.sim.scene import generate
-from get_jax.sim.scene_spec import SceneSpec, load_scene_spec, load_yaml_config
+from get_jax.sim.scene_spec import SceneSpec, load_scene_spec
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
@@ -48,7 +48,7 @@ def test_full_scenes_generate(name):
     sc = generate(load_scene_spec(name), 3)
     w = sc.world
     assert w.size_m == pytest.approx((sc.spec.size_x_m, sc.spec.size_y_m))
-    assert sc.class_names == tuple(load_yaml_config("scene", name)["class_names"])
+    assert sc.class_names == tuple(load_scene_spec(name).class_names)
     t = sc.sample_task(1)
     assert t.class_name == sc.spec.target_class
     if name == "buildings":
@@ -95,7 +95,7 @@ def test_bad_scene_configs_are_clear(override, match):
 
 
 def test_scene_missing_a_class_it_paints():
-    names = [c for c in load_yaml_config("scene", "small")["class_names"] if c != "sidewalk"]
+    names = [c for c in load_scene_spec("small").class_names if c != "sidewalk"]
     spec = load_scene_spec("small", class_names=names)
     with pytest.raises(ValueError, match="sidewalk"):
         generate(spec, 0)
@@ -131,12 +131,14 @@ def test_every_config_composes_with_hydra(group):
             cfg = compose(config_name=None, overrides=[f"+{group}={opt}"])
             node = dict(cfg[group])
             if group == "scene":
-                assert SceneSpec.from_config(cfg[group]).scene == node["scene"]
+                # Hydra composes what the Hydra-free loader reads (YAML over SceneSpec defaults)
+                assert SceneSpec.from_config(cfg[group]) == load_scene_spec(opt)
             elif opt == "sim":
                 from get_jax.sim.episode import episode_from_config
                 from get_jax.sim.scene import generate
 
                 ep = episode_from_config(generate(load_scene_spec("small"), 0), cfg[group])
-                assert ep.lidar.points_per_scan == cfg[group]["lidar"]["points_per_scan"]
+                lidar = LidarSpec.from_config(cfg[group]["lidar"])
+                assert ep.lidar.points_per_scan == lidar.points_per_scan
             else:
                 builders[opt](node)
