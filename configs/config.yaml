@@ -53,19 +53,5 @@ planner:
     params:
       v_max_mps: ${sensor.robot.max_speed_mps}
 
-run:
-  seeds: [0]  # one world + task per seed
-  episodes: 1  # episodes per seed (same world, task and start: repeated search)
-  keep_map: true  # repeated episodes start from the previous episode's octomap
-  change_task: false  # true: episodes after the first draw a new start and target (same world)
-  task: null  # instance name (e.g. vehicle-3); null: drawn from the scene prior with the seed
-  start: null  # [x, y, yaw]; null: a random free start drawn with the seed
-  time_budget_s: null  # null: the scene's time_budget_s
-  png: true  # top-down picture per episode
-  record_sequence: true  # the decisions' inputs as a dout.sequence .npz per episode
-  task_map_path: null  # null: <output_dir>/task_maps.json (memory.path is for the main job)
-  progress_every: 10  # progress line every this many decisions
-  # every DoUT decision's record gets the oracle's ranking at its pose (get_jax.sim.oracle, the
-  # simulator's ground truth) and the Kendall tau of D and D* to it: the proposer ladder's
-  # diagnostic, never an input to a decision
-  oracle_tau: true
+# run: what the main job runs (seeds, episodes, repeated search, task, start, pictures, records,
+# the oracle's tau): get_jax.schemas.RunConfig holds every key with its default and meaning.

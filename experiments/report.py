@@ -93,6 +93,9 @@ METHOD_LABELS = {
 SCENE_LABELS = {"campus": "Scene 1 (campus)", "buildings": "Scene 2 (buildings)"}
 # Table 3 columns: decisions' wall_ms key -> the paper's module name.
 TIMING_KEYS = {
+    # the one jitted map step per scan (labelling, octomap, roadmap, ESDF together); its stages
+    # are timed one by one only with search.map.time_stages (the module_timing experiment)
+    "map_step_ms": "map step",
     "label_points_ms": "panorama labelling",
     "segment_stats_ms": "semantic match",
     "model_ms": "model response",

@@ -170,6 +170,10 @@ def _yaml_files():
     for mount in SENSORS:
         p = CONFIGS / "sensor" / f"{mount}.yaml"
         yield p, sensor[mount], yaml.safe_load(p.read_text()) or {}
+    root = CONFIGS / "config.yaml"  # the main job's own values (interpolations are references)
+    for g, node in (yaml.safe_load(root.read_text()) or {}).items():
+        if g in schemas.GROUPS and isinstance(node, dict) and g not in ("method", "proposer"):
+            yield root, schemas.schema(g, node), node
 
 
 def test_yaml_files_hold_only_values_that_differ_from_the_schema_defaults():

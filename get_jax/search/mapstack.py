@@ -350,6 +350,17 @@ class MapStack:
             self._global_host.flags.writeable = False
         return self._global_host
 
+    def set_global_values(self, values: np.ndarray) -> None:
+        """Replace the global 2-D grid (GX, GY) int8 {-1, 0, 1} (a prior map, a test layout);
+        the next scans integrate on top of it. ValueError on a wrong shape or value."""
+        v = np.asarray(values)
+        if v.shape != self.global_shape:
+            raise ValueError(f"global grid must be {self.global_shape}, got {v.shape}")
+        if not np.isin(v, (UNKNOWN, FREE, OCCUPIED)).all():
+            raise ValueError("global grid values must be -1 (unknown), 0 (free) or 1 (occupied)")
+        self._global_dev = jnp.asarray(v, jnp.int8)
+        self._global_host = None
+
     @property
     def global_shape(self) -> tuple[int, int]:
         """(GX, GY) cells of the global 2-D grid (no host copy)."""

@@ -100,7 +100,9 @@ def make_results(root: Path) -> Path:
     from experiments.rescore import main as rescore_main
 
     gets = [str(root / "single" / "get_same"), str(sweep)]
-    assert rescore_main([*gets, "--out", str(root / "rescore"), "--weights", "200"]) == 0
+    # the ablation sweep records under several weights: pooled on purpose (the report reads it)
+    argv = [*gets, "--out", str(root / "rescore"), "--weights", "200", "--pool-weights"]
+    assert rescore_main(argv) == 0
     return root
 
 

@@ -89,7 +89,9 @@ def test_tables_match_a_direct_computation_from_the_jsonl(results: Path, tmp_pat
             compiled.append(TIMING_KEYS[key])
         else:
             assert row[key] is None, key
-    assert row["label_points_ms"] is not None and row["model_ms"] is not None
+    # the map step is timed whole, or stage by stage (search.map.time_stages: module_timing)
+    assert row["map_step_ms"] is not None or row["label_points_ms"] is not None
+    assert row["model_ms"] is not None
     assert row["evaluator_ms"] is not None  # timed by every DoUT decision: never "–"
     if compiled:
         assert row["status"].startswith("partial: ") and compiled[0] in row["status"]

@@ -92,11 +92,19 @@ def test_map_step_is_pure_and_compiles_once(fast_cfg, recorded):
     s2, i2 = nodonate(maps.params, s0, scan)
     for x, y in zip(jax.tree.leaves((s1, i1)), jax.tree.leaves((s2, i2)), strict=True):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    # jit's cache is shared by every map stack of this spec (earlier tests may have filled it):
+    # count what this stack adds, then show a second stack of the same spec compiles nothing
+    n0 = step.jitted._cache_size()
     seen = {maps.last_buckets}
     for obs in seq[1:5]:
         maps.integrate(obs)
         seen.add(maps.last_buckets)
-    assert step.jitted._cache_size() == len(seen)  # one compile per (points, rays) bucket pair
+    n1 = step.jitted._cache_size()
+    assert n1 - n0 <= len(seen)  # at most one compile per (points, rays) bucket pair
+    again = MapStack(fast_cfg, ep.scene.class_names, w.origin_xy_m, w.size_m)
+    for obs in seq[:5]:
+        again.integrate(obs)
+    assert step.jitted._cache_size() == n1  # the same bucket pairs: no new compile
 
 
 def test_skipped_and_empty_scans_leave_the_octomap(fast_cfg, recorded):

@@ -64,7 +64,7 @@ class Layout:
 
 
 def _ctx(maps, motion, robot_xy, layout: Layout, t=0.0):
-    maps.global_values[...] = layout.v
+    maps.set_global_values(layout.v)
     motion.reset()
     no_detections = types.SimpleNamespace(detections=())
     return StepContext(observation=no_detections, maps=maps, motion=motion, task=TASK,
