@@ -413,10 +413,10 @@ class MapStack:
             ]
         )
 
-    def _prepare(self, obs: Observation, octomap: bool | None = None) -> dict[str, Any]:
-        """Host side of one observation: validation, padding, the panorama spec and pose.
-        ``octomap``: whether the scan goes into the octomap (None: every ``scan_stride``-th
-        scan with points; the warm-up forces it off to compile a scan without rays)."""
+    def _host_scan(self, obs: Observation) -> tuple:
+        """(position (3,) float64, yaw, panorama spec, finite points (n, 3), n, points padded
+        to their bucket (P, 3) float32, valid (P,), T_world_camera (4, 4)) of one observation;
+        sets ``T_world_camera``. ValueError on a non-finite pose."""
         pos = np.asarray(obs.pose.position_m, np.float64)
         yaw = float(obs.pose.yaw_rad)
         if pos.shape != (3,) or not np.all(np.isfinite(pos)) or not math.isfinite(yaw):
@@ -436,6 +436,13 @@ class MapStack:
             T = pano.camera_pose_world(self.camera, jnp.asarray(pos, jnp.float32), yaw)
         T = jnp.asarray(T, jnp.float32)
         self.T_world_camera = np.asarray(T, np.float64)  # (4, 4) this panorama's camera pose
+        return pos, yaw, spec, pts, n, pad, valid, T
+
+    def _prepare(self, obs: Observation, octomap: bool | None = None) -> dict[str, Any]:
+        """Host side of one observation: validation, padding, the panorama spec and pose.
+        ``octomap``: whether the scan goes into the octomap (None: every ``scan_stride``-th
+        scan with points; the warm-up forces it off to compile a scan without rays)."""
+        pos, yaw, spec, pts, n, pad, valid, T = self._host_scan(obs)
         if octomap is None:
             octomap = self.n_scans % max(1, self.config.scan_stride) == 0
         integrate = bool(octomap) and n > 0
@@ -570,25 +577,7 @@ class MapStack:
         stack built with ``kernels`` (a bundle's exported ones). Same results as the map step."""
         t0 = time.perf_counter()
         tm = self.timings_ms
-        pos = np.asarray(obs.pose.position_m, np.float64)
-        yaw = float(obs.pose.yaw_rad)
-        if pos.shape != (3,) or not np.all(np.isfinite(pos)) or not math.isfinite(yaw):
-            raise ValueError(f"observation pose must be finite, got {pos}, {yaw}")
-        spec = self._pano_spec(np.asarray(obs.panorama_mask))
-        pts = np.asarray(obs.points_world, np.float32).reshape(-1, 3)
-        finite = np.all(np.isfinite(pts), axis=1)
-        pts = pts[finite]
-        n = pts.shape[0]
-        p = _bucket(max(n, 1), self.config.point_buckets)
-        pad = np.zeros((p, 3), np.float32)
-        pad[:n] = pts
-        valid = np.zeros(p, bool)
-        valid[:n] = True
-        T = obs.T_world_camera
-        if T is None:
-            T = pano.camera_pose_world(self.camera, jnp.asarray(pos, jnp.float32), yaw)
-        T = jnp.asarray(T, jnp.float32)
-        self.T_world_camera = np.asarray(T, np.float64)  # (4, 4) this panorama's camera pose
+        pos, yaw, spec, pts, n, pad, valid, T = self._host_scan(obs)
         mask = jnp.asarray(obs.panorama_mask, jnp.int32)
         labels = self._label_points(spec, T, pad, valid, mask, self.pano_params)
         labels.block_until_ready()  # the paper's Table 3 times labelling on its own
