@@ -668,10 +668,14 @@ class MapStack:
 
     def warmup_scans(self) -> list[tuple[int, int]]:
         """The (point bucket, octomap ray bucket) pairs a scan can need: every point bucket
-        with every ray bucket its used rays can fall in (ray bucket 0: an empty scan)."""
+        with every ray bucket its used rays can fall in, and ray bucket 0 (the octomap skipped)
+        for an empty scan (the smallest point bucket) or, with ``scan_stride`` > 1, for every
+        point bucket."""
         pairs, rb = [], list(self.octomap_spec.buckets)
-        for p in self.config.point_buckets:
-            pairs.append((int(p), 0))
+        buckets = [int(p) for p in self.config.point_buckets]
+        for p in buckets:
+            if p == min(buckets) or self.config.scan_stride > 1:
+                pairs.append((int(p), 0))
             for i, b in enumerate(rb):
                 if (rb[i - 1] if i else 0) < p:
                     pairs.append((int(p), int(b)))

@@ -136,6 +136,11 @@ def test_warmup_compiles_every_bucket_pair_and_leaves_the_maps(fast_cfg, recorde
         "search": {**search, "map": {**search["map"], "point_buckets": [4096, 8192]}},
         "octomap": {**octo, "spec": {**octo["spec"], "buckets": [4096, 16384]}},
     }
+    every = MapStack(cfg, ep.scene.class_names, w.origin_xy_m, w.size_m)
+    # the octomap takes every scan: ray bucket 0 only for an empty scan (the smallest bucket)
+    assert every.config.scan_stride == 1
+    assert every.warmup_scans() == [(4096, 0), (4096, 4096), (8192, 4096), (8192, 16384)]
+    cfg["search"]["map"]["scan_stride"] = 2  # every other scan skips the octomap: (p, 0) too
     maps = MapStack(cfg, ep.scene.class_names, w.origin_xy_m, w.size_m)
     ref = MapStack(cfg, ep.scene.class_names, w.origin_xy_m, w.size_m)
     hw = np.asarray(seq[0].panorama_mask).shape
@@ -151,8 +156,8 @@ def test_warmup_compiles_every_bucket_pair_and_leaves_the_maps(fast_cfg, recorde
     assert maps.n_scans == 1 and maps.segments is not None and maps.last_buckets == first
     n = step.jitted._cache_size()
     assert first in out["pairs"] and n - n0 == len(out["pairs"]) - 1  # each other pair once
-    # live scans of other pairs: two scans' points in one (8192 points, 16384 rays), and a
-    # scan the octomap skips (scan_stride) with 8192 points
+    # live scans of other pairs: a scan the octomap skips (scan_stride), two scans' points in
+    # one (8192 points, 16384 rays), and that scan skipped by the octomap (8192 points, no rays)
     big = dataclasses.replace(
         seq[2], points_world=np.concatenate([seq[2].points_world, seq[1].points_world])
     )
