@@ -35,12 +35,15 @@ its own placement (e.g. the ESDF window: ``Grid2D(window.distance_m, window.orig
 spec.resolution_m)``); cells outside either raster are not candidates.
 
 ``select_local_target_kernel`` is pure and jittable; ``select_local_target`` is its jitted entry
-and ``LocalTargetPlanner`` a thin shell that validates inputs and returns Python values.
+and ``LocalTargetPlanner`` a thin shell that validates inputs, runs ``select_local_target`` (or a
+replacement with its signature such as an export bundle's ``select_local_target``) and returns
+Python values.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import Any
 
 import jax
@@ -208,18 +211,29 @@ class LocalTargetChoice:
 
 
 class LocalTargetPlanner:
-    """Shell: validates inputs, calls the jitted kernel, returns a ``LocalTargetChoice``."""
+    """Shell: validates inputs, calls the jitted kernel, returns a ``LocalTargetChoice``.
 
-    def __init__(self, spec: LocalTargetSpec, params: LocalTargetParams):
+    ``kernel`` replaces the jitted :data:`select_local_target` (same signature, e.g. a bundle's
+    exported ``select_local_target``); None: the in-process one."""
+
+    def __init__(
+        self,
+        spec: LocalTargetSpec,
+        params: LocalTargetParams,
+        kernel: Callable[..., LocalTarget] | None = None,
+    ):
         self.spec = spec
         self.params = params
+        self._select = select_local_target if kernel is None else kernel
 
     @classmethod
-    def from_config(cls, cfg: Any) -> LocalTargetPlanner:
+    def from_config(
+        cls, cfg: Any, kernel: Callable[..., LocalTarget] | None = None
+    ) -> LocalTargetPlanner:
         """From the ``local_target`` node of ``configs/planner/*.yaml`` (``spec`` / ``params``)."""
         spec = LocalTargetSpec(**dict(cfg["spec"]))
         params = LocalTargetParams(**{k: float(v) for k, v in dict(cfg["params"]).items()})
-        return cls(spec, params)
+        return cls(spec, params, kernel)
 
     def select(
         self,
@@ -246,7 +260,7 @@ class LocalTargetPlanner:
         if np.ndim(known.values) != 2 or np.ndim(clearance.values) != 2:
             raise ValueError("known and clearance must be 2-D Grid2D rasters")
         r = jax.device_get(
-            select_local_target(self.spec, self.params, ranked, theta, pose, known, clearance)
+            self._select(self.spec, self.params, ranked, theta, pose, known, clearance)
         )
         return LocalTargetChoice(
             found=bool(r.found),

@@ -49,12 +49,14 @@ returned), ``OUTSIDE_WINDOW`` (a sample left the ESDF window). ``valid = (status
 infeasible trajectory is flagged, never returned as valid.
 
 ``refine_kernel`` is pure and jittable; ``refine`` is its jitted entry; ``TrajectoryRefiner`` is
-the host shell that fits the initial control points to an A* path and returns Python values.
+the host shell that fits the initial control points to an A* path and returns Python values (it
+runs ``refine``, or a replacement with its signature such as an export bundle's ``refine``).
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import Any
 
 import jax
@@ -451,7 +453,10 @@ class RefinedTrajectory:
 
 
 class TrajectoryRefiner:
-    """Shell: fit a path, refine on the ESDF window, return a ``RefinedTrajectory``."""
+    """Shell: fit a path, refine on the ESDF window, return a ``RefinedTrajectory``.
+
+    ``kernel`` replaces the jitted :data:`refine` (same signature, e.g. a bundle's exported
+    ``refine``); None: the in-process one."""
 
     def __init__(
         self,
@@ -460,20 +465,25 @@ class TrajectoryRefiner:
         esdf_spec: EsdfSpec,
         knot_spacing_m: float = 0.3,
         v_nominal_mps: float = 0.8,
+        kernel: Callable[..., TrajectoryResult] | None = None,
     ):
         if esdf_spec.ndim != 2:
             raise ValueError("trajectory refinement needs a 2-D ESDF window")
         self.spec, self.params, self.esdf_spec = spec, params, esdf_spec
         self.knot_spacing_m, self.v_nominal_mps = float(knot_spacing_m), float(v_nominal_mps)
+        self._refine = refine if kernel is None else kernel
 
     @classmethod
-    def from_config(cls, cfg: Any, esdf_spec: EsdfSpec) -> TrajectoryRefiner:
+    def from_config(
+        cls, cfg: Any, esdf_spec: EsdfSpec, kernel: Callable[..., TrajectoryResult] | None = None
+    ) -> TrajectoryRefiner:
         """From the ``trajectory`` node of ``configs/planner/*.yaml``."""
         spec = TrajectorySpec(**dict(cfg["spec"]))
         params = TrajectoryParams(**{k: float(v) for k, v in dict(cfg["params"]).items()})
         return cls(
-            spec, params, esdf_spec, float(cfg["knot_spacing_m"]), float(cfg["v_nominal_mps"])
-        )
+            spec, params, esdf_spec, float(cfg["knot_spacing_m"]), float(cfg["v_nominal_mps"]),
+            kernel,
+        )  # fmt: skip
 
     def refine(
         self,
@@ -486,8 +496,8 @@ class TrajectoryRefiner:
             start_velocity_mps,
         )  # fmt: skip
         r = jax.device_get(
-            refine(self.spec, self.params, self.esdf_spec, window, q0.astype(np.float32),
-                   np.float32(dt), goal.astype(np.float32))
+            self._refine(self.spec, self.params, self.esdf_spec, window, q0.astype(np.float32),
+                         np.float32(dt), goal.astype(np.float32))
         )  # fmt: skip
         status = int(r.status)
         return RefinedTrajectory(
