@@ -11,6 +11,12 @@ were first found), runs the jitted kernels, and saves the whole map after every 
 :func:`get_jax.io.atomic_write_bytes` (temporary file, fsync, rename), so a crash leaves either
 the previous file or the new one.
 
+Replaceable kernels (keys of :data:`KERNEL_NAMES`; e.g. an export bundle's, see
+``get_jax.runtime.bundle``), each with the signature of the jitted entry it replaces:
+``gmm_log_density`` (``gmm.log_density_jit``), ``gmm_add_observation``
+(``gmm.add_observation_jit``), ``gmm_searched_components`` (``gmm.searched_components_jit``)
+and ``gmm_fade`` (``gmm.fade_jit``); an absent key keeps the in-process kernel.
+
 File format (JSON, UTF-8)::
 
     {"schema": "get_jax.task_maps", "schema_version": 2,
@@ -33,7 +39,7 @@ import hashlib
 import json
 import logging
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +54,14 @@ SCHEMA = "get_jax.task_maps"
 SCHEMA_VERSION = 2
 _LAYERS_KEY = {1: "classes", 2: "targets"}  # where each version keeps its layers
 _LAYER_KEYS = ("weight", "mean_m", "cov_m2", "valid", "n_updates", "n_overflow")
+# the replaceable kernels (module docstring) and the jitted entries they replace
+_IN_PROCESS = {
+    "gmm_log_density": G.log_density_jit,
+    "gmm_add_observation": G.add_observation_jit,
+    "gmm_searched_components": G.searched_components_jit,
+    "gmm_fade": G.fade_jit,
+}
+KERNEL_NAMES = tuple(_IN_PROCESS)
 
 log = logging.getLogger(__name__)
 
@@ -185,6 +199,7 @@ class TaskMapStore:
 
     ``TaskMapStore(spec, params, path)`` loads ``path`` if it exists (refusing a corrupt file
     with :class:`TaskMapFileError` rather than starting over silently), else starts empty.
+    ``kernels`` replaces the GMM kernels (module docstring; :meth:`use_kernels`).
     """
 
     def __init__(
@@ -192,11 +207,14 @@ class TaskMapStore:
         spec: G.GMMSpec,
         params: G.GMMParams,
         path: str | os.PathLike[str] | None = None,
+        kernels: Mapping[str, Callable] | None = None,
     ):
         params.check()
         self.spec = spec
         self.params = params
         self.path = Path(path) if path is not None else None
+        self.kernels: dict[str, Callable] = dict(_IN_PROCESS)
+        self.use_kernels(kernels)
         self._names: list[str] = []
         self._layers = G.empty(spec, n_layers=0)
         if self.path is not None and self.path.exists():
@@ -205,9 +223,18 @@ class TaskMapStore:
             self._layers = maps.layers
 
     @classmethod
-    def from_config(cls, cfg: Mapping[str, Any]) -> TaskMapStore:
+    def from_config(
+        cls, cfg: Mapping[str, Any], kernels: Mapping[str, Callable] | None = None
+    ) -> TaskMapStore:
         """From the ``memory`` config group: ``spec``, ``params`` and ``path`` (may be null)."""
-        return cls(G.GMMSpec(**cfg["spec"]), G.GMMParams(**cfg["params"]), cfg.get("path"))
+        return cls(G.GMMSpec(**cfg["spec"]), G.GMMParams(**cfg["params"]), cfg.get("path"), kernels)
+
+    def use_kernels(self, kernels: Mapping[str, Callable] | None) -> None:
+        """Run the keys of :data:`KERNEL_NAMES` in ``kernels`` (other keys, e.g. the rest of a
+        bundle's kernels, are ignored) instead of the current ones."""
+        for name in KERNEL_NAMES:
+            if kernels is not None and kernels.get(name) is not None:
+                self.kernels[name] = kernels[name]
 
     # ------------------------------------------------------------------ queries
     @property
@@ -247,7 +274,7 @@ class TaskMapStore:
         layer = self.layer(target)
         if layer is None:
             return np.full(pts.shape[0], -np.inf, np.float32)
-        return np.asarray(G.log_density_jit(layer, jnp.asarray(pts)))
+        return np.asarray(self.kernels["gmm_log_density"](layer, jnp.asarray(pts)))
 
     # ------------------------------------------------------------------ updates
     def record_success(self, target: str, position_m: np.ndarray, size_m: float) -> G.GMM:
@@ -268,7 +295,7 @@ class TaskMapStore:
             )
         i = names.index(target)
         old = jax.tree.map(lambda a: a[i], layers)
-        new = G.add_observation_jit(
+        new = self.kernels["gmm_add_observation"](
             self.spec, self.params, old, jnp.asarray(p, jnp.float32), jnp.float32(size_m)
         )
         if int(new.n_overflow) > int(old.n_overflow):
@@ -296,10 +323,12 @@ class TaskMapStore:
             return np.zeros(self.spec.capacity, bool)
         i = self._names.index(target)
         old = jax.tree.map(lambda a: a[i], self._layers)
-        searched = G.searched_components_jit(old, jnp.asarray(pts), jnp.float32(radius_m))
+        searched = self.kernels["gmm_searched_components"](
+            old, jnp.asarray(pts), jnp.float32(radius_m)
+        )
         mask = np.asarray(searched)
         if mask.any():
-            faded = G.fade_jit(self.spec, self.params, old, searched)
+            faded = self.kernels["gmm_fade"](self.spec, self.params, old, searched)
             self._commit(list(self._names), self._layers, i, faded)
         return mask
 
