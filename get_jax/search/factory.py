@@ -8,7 +8,8 @@ stores): groups ``method``, ``proposer``, ``evaluator``, ``planner``, ``percepti
 
 Methods are registered in :data:`METHODS` by their ``method.name``: GET
 (:func:`get_jax.search.get.build_get`) and the baselines (``get_jax.search.baselines``), each a
-builder ``(cfg, store, candidates, proposer, identify_range_m) -> Strategy``.
+builder ``(cfg, store, candidates, proposer, identify_range_m, kernels) -> Strategy``
+(``kernels``: replacements of its kernels, e.g. a bundle's ``select_local_target``).
 """
 
 from __future__ import annotations
@@ -33,8 +34,8 @@ Builder = Callable[..., Strategy]
 
 
 def _baseline(name: str) -> Builder:
-    def build(cfg, store, candidates, proposer=None, identify_range_m=None) -> Strategy:
-        del store, proposer, identify_range_m  # no task map, no model
+    def build(cfg, store, candidates, proposer=None, identify_range_m=None, kernels=None):
+        del store, proposer, identify_range_m, kernels  # no task map, no model, no local target
         return baselines.build_baseline(dict(cfg["method"]), cfg, candidates)
 
     return build
@@ -82,10 +83,13 @@ def make_strategy(
     store: TaskMapStore | None,
     proposer: Any = None,
     identify_range_m: float | None = None,
+    kernels: Mapping[str, Callable] | None = None,
 ) -> Strategy:
-    """The ``method`` config's strategy from :data:`METHODS`."""
+    """The ``method`` config's strategy from :data:`METHODS` (``kernels``: see
+    :func:`make_agent`)."""
     build = METHODS[method_name(cfg)]
-    return build(cfg, store, candidate_config(cfg, identify_range_m), proposer, identify_range_m)
+    c = candidate_config(cfg, identify_range_m)
+    return build(cfg, store, c, proposer, identify_range_m, kernels=kernels)
 
 
 def make_agent(
@@ -106,14 +110,23 @@ def make_agent(
     ``identify_range_m`` is the detector's identification range as the robot knows it: a
     detection counts as checked (``search.agent.checked_range_m``, capped at 0.8 x the range),
     and a candidate as visited, only well inside it (door signs are read at 4 m, vehicles at
-    8 m). ``success_radius_m`` overrides ``search.agent``'s. ``kernels`` replaces the map
-    stack's per-cycle kernels (``MapStack``; e.g. a bundle's)."""
+    8 m). ``success_radius_m`` overrides ``search.agent``'s.
+
+    ``kernels`` (e.g. a bundle's ``Bundle.kernels``) replaces the per-cycle kernels: the map
+    stack's (``MapStack``), the trajectory refinement ``refine`` (the motion planner's), the
+    local target ``select_local_target`` (GET's reasoning search) and the task map's GMM
+    kernels (``memory.store.KERNEL_NAMES``: ``store`` runs them from then on); an absent key
+    keeps the in-process kernel."""
     origin = np.asarray(origin_xy_m, np.float64)
     size = np.asarray(size_m, np.float64)
     maps = MapStack(cfg, tuple(class_names), origin, size, seed=seed, kernels=kernels)
     scfg = cfg.get("search") or {}
-    motion = MotionPlanner(MotionConfig.from_config(scfg.get("motion")), cfg["planner"], maps)
-    strategy = make_strategy(cfg, store, proposer, identify_range_m)
+    motion = MotionPlanner(
+        MotionConfig.from_config(scfg.get("motion")), cfg["planner"], maps, kernels=kernels
+    )
+    if store is not None and kernels is not None:
+        store.use_kernels(kernels)
+    strategy = make_strategy(cfg, store, proposer, identify_range_m, kernels=kernels)
     acfg = AgentConfig.from_config(scfg.get("agent"))
     if success_radius_m is not None:
         acfg = dataclasses.replace(acfg, success_radius_m=float(success_radius_m))

@@ -37,7 +37,7 @@ Each decision's record names where its goal came from (``goal_source``): ``dout`
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -361,12 +361,14 @@ def build_get(
     candidates: CandidateConfig,
     proposer: Any = None,
     identify_range_m: float | None = None,
+    kernels: Mapping[str, Callable] | None = None,
 ) -> GetStrategy:
     """GET from the composed root config (``method``, ``proposer``, ``evaluator``, ``planner``,
     ``perception``, ``tsp`` nodes). ``proposer`` (default: built from ``cfg['proposer']``) is
     used only with ``method.reasoning``; ``identify_range_m`` (the detector's) caps the
     searched-ground radius ``mark_searched_m``: ground farther than a target can be identified
-    at is not searched."""
+    at is not searched. ``kernels["select_local_target"]`` (e.g. a bundle's) replaces the
+    in-process local-target selection."""
     from get_jax.dout.evaluator import Evaluator
     from get_jax.dout.factory import make_proposer
     from get_jax.dout.loop import LoopConfig
@@ -389,7 +391,9 @@ def build_get(
         reasoning = ReasoningSearch(
             proposer,
             Evaluator.from_config(dict(cfg["evaluator"])),
-            LocalTargetPlanner.from_config(cfg["planner"]["local_target"]),
+            LocalTargetPlanner.from_config(
+                cfg["planner"]["local_target"], (kernels or {}).get("select_local_target")
+            ),
             LoopConfig.from_config(pcfg),
             send_image=pcfg.get("kind") == "openai" or render is not perception.render,
             render_cfg=render,

@@ -62,8 +62,11 @@ single stages of the chain: ``label_points``, ``segment_obstacle_distance``,
 ``SemanticOctoMap.insert``), ``esdf_update`` (as the unbound ``EsdfMap.update``),
 ``segment_areas`` (as ``dout.segment_inputs.segment_areas``), ``roadmap_update`` (as the
 unbound ``Roadmap.update``) and ``obstacle_map`` (``(octomap state, center_xy_m (2,) float32) ->
-Grid2D``, the local window of step 4). Keys of :data:`OTHER_KERNELS` (a bundle's advisory
-``evaluate``) are accepted and left to their users.
+Grid2D``, the local window of step 4). Keys of :data:`OTHER_KERNELS` are accepted and left to
+their users: a bundle's advisory ``evaluate``, the trajectory refinement ``refine`` and local
+target ``select_local_target`` (``search.factory.make_agent`` hands them to the motion planner
+and GET's reasoning search) and the task map's GMM kernels (``memory.store.KERNEL_NAMES``,
+handed to the task-map store).
 
 Grids are indexed ``[ix, iy]`` (axis 0 = world x); a cell's centre is
 ``origin_xy_m + (index + 0.5) * resolution_m``.
@@ -94,6 +97,7 @@ from get_jax.mapping import octomap as om
 from get_jax.mapping import octomap_query as oq
 from get_jax.mapping import roadmap as rm
 from get_jax.mapping.grid2d import FREE, OCCUPIED, UNKNOWN, Grid2D
+from get_jax.memory.store import KERNEL_NAMES as TASK_MAP_KERNELS
 from get_jax.perception import panorama as pano
 from get_jax.search import mapstep
 from get_jax.types import Observation, Pose
@@ -155,7 +159,8 @@ KERNEL_NAMES = (
     "segment_areas",
     "roadmap_update",
 )
-OTHER_KERNELS = ("evaluate",)  # bundle kernels the map stack does not run
+# bundle kernels the map stack does not run (module docstring)
+OTHER_KERNELS = ("evaluate", "refine", "select_local_target", *TASK_MAP_KERNELS)
 
 
 def _bucket(n: int, buckets: Sequence[int]) -> int:

@@ -34,7 +34,7 @@ import collections
 import dataclasses
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -163,14 +163,23 @@ def _nearest_reachable(dist: np.ndarray, cell: np.ndarray, radius_cells: int) ->
 class MotionPlanner:
     """Shared planner (see the module docstring). One per agent; ``reset`` per episode."""
 
-    def __init__(self, config: MotionConfig, planner_cfg: Mapping[str, Any], maps: MapStack):
+    def __init__(
+        self,
+        config: MotionConfig,
+        planner_cfg: Mapping[str, Any],
+        maps: MapStack,
+        kernels: Mapping[str, Callable] | None = None,
+    ):
         self.config = config
         self.maps = maps
         acfg = dict(planner_cfg.get("astar", {}) or {})
         self.unknown_is_obstacle = bool(acfg.get("unknown_is_obstacle", False))
         self.corner_rule = str(acfg.get("corner_rule", "strict"))
         self.shortcut = bool(acfg.get("shortcut", True))
-        self.refiner = TrajectoryRefiner.from_config(planner_cfg["trajectory"], maps.esdf.spec)
+        refine = (kernels or {}).get("refine")  # e.g. a bundle's exported refinement
+        self.refiner = TrajectoryRefiner.from_config(
+            planner_cfg["trajectory"], maps.esdf.spec, kernel=refine
+        )
         self.v_nominal_mps = self.refiner.v_nominal_mps
         self.robot_radius_m = float(
             planner_cfg["trajectory"]["params"].get("collision_distance_m", 0.4)
