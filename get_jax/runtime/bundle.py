@@ -9,7 +9,8 @@ Layout of a bundle folder::
                                       success_radius_m}
   task_maps.json                     a copy of the task-map store (only if one was given)
   kernels/<name>__<bucket>.jaxexport one serialised ``jax.export.Exported`` per kernel and bucket
-                                     (``<name>.jaxexport`` for kernels without point input)
+                                     (``<name>.jaxexport`` for kernels without point input;
+                                     ``<name>@<platform>.jaxexport`` for one exported per platform)
 
 Exported kernels (their call signatures in :attr:`Bundle.kernels` equal the in-process
 functions they replace, so ``make_agent(..., kernels=bundle.kernels)`` runs on them; see
@@ -44,24 +45,52 @@ functions they replace, so ``make_agent(..., kernels=bundle.kernels)`` runs on t
   criteria table (the weights ``w (C,)``, the criteria's parameters, one array per input of
   ``advisory.table_inputs``); the manifest names the criteria, resolved in the registry on
   load.
+- ``refine`` as ``planning.trajectory.refine(spec, params, esdf_spec, window,
+  init_control_points (n_control, 2), dt_s, goal_xy_m (2,)) -> TrajectoryResult`` (the B-spline
+  refinement on the ESDF window, the map stack's ``EsdfSpec``); exported once per platform
+  (``refine@cpu``, ``refine@cuda``): lowered for several platforms at once, its L-BFGS dot
+  products sit in per-platform branches and cpu computes other bits than the in-process jit;
+- ``select_local_target`` as ``planning.local_target.select_local_target(spec, params, ranked
+  (N,), theta_world_rad (N,), pose_xy_yaw (3,), known, clearance) -> LocalTarget`` (N = the
+  panorama's segments; ``known`` the local window, int8 codes of the map stack's local shape
+  and resolution; ``clearance`` the ESDF window's distances at its resolution; ranked as
+  int32);
+- the task map's GMM kernels on one layer of ``memory.spec.capacity`` slots (the layer's valid
+  mask marks its components, so any count from 0 to the capacity runs on the one export):
+  ``gmm_add_observation`` as ``memory.gmm.add_observation_jit(spec, params, gmm, position_m,
+  size_m)``, ``gmm_fade`` as ``gmm.fade_jit(spec, params, gmm, searched)``,
+  ``gmm_searched_components`` (per :data:`GMM_POINT_BUCKETS`) as
+  ``gmm.searched_components_jit(gmm, points_m, radius_m)`` (the points padded with NaN rows,
+  which it ignores) and ``gmm_log_density`` (per :data:`GMM_POINT_BUCKETS`) as
+  ``gmm.log_density_jit(gmm, points_m)`` (float32; the points padded to a bucket, results
+  cut back); more points than the largest bucket run in pieces of it. The manifest's
+  ``specs.gmm`` is the store's ``GMMSpec``.
 
-Specs are baked into each exported function (a call with another spec raises ``ValueError``
-naming both); Params and inputs are arguments, so swept weights need no re-export. Point
-inputs must have a bucket's length (``jax.export`` rejects a symbolic dimension of 0, hence
-fixed buckets with a validity mask). The exported functions take and return flat tuples of
-arrays; the wrappers rebuild the pytrees from ``get_jax``'s own dataclasses, which is why the
-major.minor version of ``get_jax`` must match.
+``search.factory.make_agent(..., kernels=bundle.kernels)`` hands the map stack its kernels,
+the motion planner ``refine``, GET's reasoning search ``select_local_target`` and the task-map
+store the ``gmm_*`` kernels; :meth:`SearchRuntime.from_bundle
+<get_jax.runtime.loop.SearchRuntime.from_bundle>` builds its agent so. A bundle lacking any of
+:data:`EXPORTS` is refused naming the missing ones.
+
+Specs (and the grids' resolutions) are baked into each exported function (a call with
+another spec raises ``ValueError`` naming both); Params and inputs are arguments, so swept
+weights need no re-export. Point inputs must have a bucket's length (``jax.export`` rejects a
+symbolic dimension of 0, hence fixed buckets with a validity mask). The exported functions
+take and return flat tuples of arrays; the wrappers rebuild the pytrees from ``get_jax``'s own
+dataclasses, which is why the major.minor version of ``get_jax`` must match.
 
 Serialisation is for ``platforms`` (default cpu and cuda; cross-lowering for cuda works on a
-CPU-only machine). :func:`load_bundle` needs neither Hydra nor the experiment code, checks
-versions, every file's sha256 and the manifest's own checksum, and refuses anything off with a
-:class:`BundleError`. :func:`export_bundle` builds in a temporary folder beside ``out_dir`` and
-renames it into place: a reader never sees a half-written bundle.
+CPU-only machine). :func:`load_bundle` needs neither Hydra nor the experiment code, checks the
+format version (:data:`FORMAT_VERSION`), the other versions, every file's sha256 and the
+manifest's own checksum, and refuses anything off with a :class:`BundleError`.
+:func:`export_bundle` builds in a temporary folder beside ``out_dir`` and renames it into
+place: a reader never sees a half-written bundle.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -91,18 +120,22 @@ from get_jax.mapping import octomap as om
 from get_jax.mapping import octomap_query as oq
 from get_jax.mapping import roadmap as rm
 from get_jax.mapping.grid2d import Grid2D
+from get_jax.memory import gmm as G
+from get_jax.memory.store import KERNEL_NAMES as TASK_MAP_KERNELS
 from get_jax.perception import panorama as pano
+from get_jax.planning import local_target as lt
+from get_jax.planning import trajectory as traj
 from get_jax.search import mapstep
 from get_jax.search.mapstack import KERNEL_NAMES, OTHER_KERNELS
 
 FORMAT = "get_jax.bundle"
-# 2: the evaluator's export takes its criteria table's arguments (weights w (C,), criteria
-# parameters, inputs by name) and segment_areas the explored raster; version-1 bundles are
-# refused (their argument order differs)
-FORMAT_VERSION = 3
+# the version of the bundle's layout and of its exports' argument lists: load_bundle refuses any
+# other by name (a bundle without refine, select_local_target and the gmm_* kernels is older)
+FORMAT_VERSION = 4
 MANIFEST = "manifest.json"
 KERNEL_DIR = "kernels"
-# the callables of Bundle.kernels: the map stack's per-cycle kernels and the evaluator's
+# the callables of Bundle.kernels: the map stack's per-cycle kernels, the evaluator's, the
+# planner's and the task map's (mapstack.OTHER_KERNELS)
 KERNELS = KERNEL_NAMES + OTHER_KERNELS
 EXPORTS = (  # the exported functions behind them (files kernels/<export>[__<bucket>])
     "map_step",
@@ -118,7 +151,13 @@ EXPORTS = (  # the exported functions behind them (files kernels/<export>[__<buc
     "roadmap_candidates",
     "roadmap_insert",
     "evaluate",
+    "refine",
+    "select_local_target",
+    *TASK_MAP_KERNELS,
 )
+# point buckets of gmm_log_density and gmm_searched_components (larger inputs run in pieces of
+# the largest); the component axis is the layer's capacity (GMMSpec.capacity, a valid mask)
+GMM_POINT_BUCKETS = (64, 4096)
 OCTOMAP_AUX = ("n_touched_blocks", "n_new_blocks", "n_pruned_blocks")
 DEFAULT_PLATFORMS = ("cpu", "cuda")
 Platform = typing.Literal["cpu", "cuda", "rocm", "tpu"]  # jax.export's lowering platforms
@@ -206,12 +245,9 @@ def _f32_leaves(tree: Any) -> list[np.ndarray]:
     return [np.asarray(x, np.float32) for x in jax.tree.leaves(tree)]
 
 
-def _file_name(kernel: str, bucket: int | None) -> str:
-    return (
-        f"{KERNEL_DIR}/{kernel}.jaxexport"
-        if bucket is None
-        else (f"{KERNEL_DIR}/{kernel}__{int(bucket)}.jaxexport")
-    )
+def _file_name(kernel: str, bucket: int | None, platform: str | None = None) -> str:
+    stem = kernel if bucket is None else f"{kernel}__{int(bucket)}"
+    return f"{KERNEL_DIR}/{stem}{'' if platform is None else '@' + platform}.jaxexport"
 
 
 def _panorama_px(cfg: Mapping[str, Any]) -> tuple[int, int]:
@@ -296,6 +332,8 @@ class _KernelExport:
     args: list[jax.ShapeDtypeStruct]
     x64: bool = False
     donate: tuple[int, ...] = ()  # argument indices the caller gives up (a state updated in place)
+    # one export per platform: a multi-platform lowering of it computes other bits on cpu
+    per_platform: bool = False
 
 
 def _kernel_exports(maps: Any, evaluator: ev.Evaluator, pano_spec: pano.PanoramaSpec) -> list:
@@ -538,6 +576,110 @@ def _map_step_exports(maps: Any, pano_spec: pano.PanoramaSpec) -> list:
     return out
 
 
+def _planner_exports(
+    refiner: traj.TrajectoryRefiner, planner: lt.LocalTargetPlanner, maps: Any, n_segments: int
+) -> list:
+    """The trajectory refinement and the local-target selection, from the shells the runtime
+    builds (``TrajectoryRefiner`` on the map stack's ESDF spec, ``LocalTargetPlanner``): their
+    specs and the grids' resolutions baked in, params, windows and grids as arguments."""
+    out = []
+    espec, tspec = maps.esdf.spec, refiner.spec
+    tdef = jax.tree.structure(refiner.params)
+    n_t = tdef.num_leaves
+    window = jax.eval_shape(lambda: esdf_mod.empty_window(espec, maps.esdf.params))
+    wdef, w_sds = jax.tree.structure(window), jax.tree.leaves(window)
+    n_w = len(w_sds)
+
+    def refine(*args):
+        params = jax.tree.unflatten(tdef, args[:n_t])
+        win = jax.tree.unflatten(wdef, args[n_t : n_t + n_w])
+        q0, dt, goal = args[n_t + n_w :]
+        return tuple(jax.tree.leaves(traj.refine_kernel(tspec, params, espec, win, q0, dt, goal)))
+
+    out.append(
+        _KernelExport(
+            "refine", None, refine,
+            [_sds((), _F32)] * n_t + w_sds
+            + [_sds((tspec.n_control, 2), _F32), _sds((), _F32), _sds((2,), _F32)],
+            per_platform=True,  # L-BFGS's dots: a platform case around each changes cpu's bits
+        )
+    )  # fmt: skip
+    lspec = planner.spec
+    ldef = jax.tree.structure(planner.params)
+    n_l = ldef.num_leaves
+    res_known, res_clear = maps.resolution_m, espec.resolution_m
+
+    def select(*args):
+        params = jax.tree.unflatten(ldef, args[:n_l])
+        ranked, theta, pose, known, known_origin, clear, clear_origin = args[n_l:]
+        r = lt.select_local_target_kernel(
+            lspec, params, ranked, theta, pose, Grid2D(known, known_origin, res_known),
+            Grid2D(clear, clear_origin, res_clear),
+        )  # fmt: skip
+        return tuple(jax.tree.leaves(r))
+
+    n = int(n_segments)
+    out.append(
+        _KernelExport(
+            "select_local_target", None, select,
+            [_sds((), _F32)] * n_l
+            + [_sds((n,), jnp.int32), _sds((n,), _F32), _sds((3,), _F32),
+               _sds(maps.local_shape, jnp.int8), _sds((2,), _F32),
+               _sds(espec.size_cells, _F32), _sds((2,), _F32)],
+        )
+    )  # fmt: skip
+    return out
+
+
+def _task_map_exports(spec: G.GMMSpec, params: G.GMMParams) -> list:
+    """The task map's GMM kernels on one layer of ``spec.capacity`` slots (the valid mask marks
+    the components, so any count from 0 to the capacity fits): the update and the fading once,
+    the searched-components test and the log-density per :data:`GMM_POINT_BUCKETS`."""
+    out = []
+    pdef = jax.tree.structure(params)
+    n_p = pdef.num_leaves
+    p_sds = [_sds((), _F32)] * n_p
+    layer = jax.eval_shape(lambda: G.empty(spec))
+    gdef, g_sds = jax.tree.structure(layer), jax.tree.leaves(layer)
+    n_g = len(g_sds)
+    k, m = spec.dim, spec.capacity
+
+    def add(*args):
+        prm = jax.tree.unflatten(pdef, args[:n_p])
+        gmm = jax.tree.unflatten(gdef, args[n_p : n_p + n_g])
+        pos, size = args[n_p + n_g :]
+        return tuple(jax.tree.leaves(G.add_observation(spec, prm, gmm, pos, size)))
+
+    def fade(*args):
+        prm = jax.tree.unflatten(pdef, args[:n_p])
+        gmm = jax.tree.unflatten(gdef, args[n_p : n_p + n_g])
+        return tuple(jax.tree.leaves(G.fade(spec, prm, gmm, args[n_p + n_g])))
+
+    out.append(
+        _KernelExport(
+            "gmm_add_observation", None, add, [*p_sds, *g_sds, _sds((k,), _F32), _sds((), _F32)]
+        )
+    )
+    out.append(_KernelExport("gmm_fade", None, fade, [*p_sds, *g_sds, _sds((m,), jnp.bool_)]))
+
+    def searched(*args):
+        gmm = jax.tree.unflatten(gdef, args[:n_g])
+        return (G.searched_components(gmm, *args[n_g:]),)
+
+    def density(*args):
+        gmm = jax.tree.unflatten(gdef, args[:n_g])
+        return (G.log_density(gmm, args[n_g]),)
+
+    for p in GMM_POINT_BUCKETS:
+        out.append(
+            _KernelExport(
+                "gmm_searched_components", p, searched, [*g_sds, _sds((p, k), _F32), _sds((), _F32)]
+            )
+        )
+        out.append(_KernelExport("gmm_log_density", p, density, [*g_sds, _sds((p, k), _F32)]))
+    return out
+
+
 def _evaluator_params_def(spec: ev.EvaluatorSpec) -> tuple[Any, list[jax.ShapeDtypeStruct]]:
     ex = jax.eval_shape(lambda: ev.EvaluatorParams.create(criteria=spec.criteria))
     return jax.tree.structure(ex), jax.tree.leaves(ex)
@@ -547,6 +689,11 @@ def _advisory_inputs_def(spec: ev.EvaluatorSpec) -> tuple[Any, list[jax.ShapeDty
     n = spec.num_segments
     ex = ev.AdvisoryInputs({f.name: _sds(f.shape(n), f.dtype) for f in spec.inputs})
     return jax.tree.structure(ex), jax.tree.leaves(ex)
+
+
+def _dataclass_def(cls: type) -> Any:
+    """The treedef of a pytree dataclass whose fields are all leaves."""
+    return jax.tree.structure(cls(**{f.name: 0 for f in dataclasses.fields(cls)}))
 
 
 def _write_json(path: Path, obj: Any) -> bytes:
@@ -603,6 +750,15 @@ def export_bundle(
             f"evaluator.num_segments {evaluator.spec.num_segments} != perception n_segments "
             f"{pano_spec.n_segments}"
         )
+    refiner = traj.TrajectoryRefiner.from_config(cfg["planner"]["trajectory"], maps.esdf.spec)
+    planner = lt.LocalTargetPlanner.from_config(cfg["planner"]["local_target"])
+    gspec = G.GMMSpec(**dict(cfg["memory"]["spec"]))
+    gparams = G.GMMParams(**dict(cfg["memory"]["params"]))
+    exports = [
+        *_kernel_exports(maps, evaluator, pano_spec),
+        *_planner_exports(refiner, planner, maps, pano_spec.n_segments),
+        *_task_map_exports(gspec, gparams),
+    ]
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = out_dir.parent / f".{out_dir.name}.tmp-{uuid.uuid4().hex[:8]}"
     tmp.mkdir()
@@ -610,14 +766,20 @@ def export_bundle(
         files: dict[str, str] = {}
         kernels: dict[str, dict] = {}
         ccv = set()
-        for k in _kernel_exports(maps, evaluator, pano_spec):
+        for k, plats in (
+            (e, plats)
+            for e in exports
+            for plats in (
+                [(p,) for p in platforms] if e.per_platform and len(platforms) > 1 else [platforms]
+            )
+        ):
             try:
                 with jax.enable_x64(k.x64):
-                    exp = jax_export.export(jax.jit(k.fn), platforms=platforms)(*k.args)
+                    exp = jax_export.export(jax.jit(k.fn), platforms=plats)(*k.args)
             except Exception as exc:  # noqa: BLE001 - re-raised with the kernel's name
                 raise BundleError(f"exporting {k.name} (bucket {k.bucket}) failed: {exc}") from exc
             data = bytes(exp.serialize())
-            rel = _file_name(k.name, k.bucket)
+            rel = _file_name(k.name, k.bucket, plats[0] if plats != platforms else None)
             atomic_write_bytes(tmp / rel, data)
             files[rel] = _sha256(data)
             ccv.add(int(exp.calling_convention_version))
@@ -650,12 +812,16 @@ def export_bundle(
             "export_s": None,
             "point_buckets": [int(b) for b in maps.config.point_buckets],
             "octomap_buckets": [int(b) for b in maps.octomap_spec.buckets],
+            "gmm_point_buckets": list(GMM_POINT_BUCKETS),
             "specs": {
                 "panorama": _spec_to_dict(pano_spec),
                 "octomap": _spec_to_dict(maps.octomap_spec),
                 "esdf": _spec_to_dict(maps.esdf.spec),
                 "roadmap": _spec_to_dict(maps.roadmap.spec),
                 "evaluator": evaluator.spec.to_dict(),
+                "trajectory": _spec_to_dict(refiner.spec),
+                "local_target": _spec_to_dict(planner.spec),
+                "gmm": _spec_to_dict(gspec),
             },
             "n_classes": maps.n_classes,
             "band_m": list(maps.band_m),
@@ -742,6 +908,14 @@ class _Kernels:
         self.esdf_spec = _spec_from_dict(esdf_mod.EsdfSpec, specs["esdf"])
         self.evaluator_spec = ev.EvaluatorSpec.from_dict(specs["evaluator"])
         self.roadmap_spec = _spec_from_dict(rm.RoadmapSpec, specs["roadmap"])
+        self.trajectory_spec = _spec_from_dict(traj.TrajectorySpec, specs["trajectory"])
+        self.local_target_spec = _spec_from_dict(lt.LocalTargetSpec, specs["local_target"])
+        self.gmm_spec = _spec_from_dict(G.GMMSpec, specs["gmm"])
+        self._result_defs = {
+            name: _dataclass_def(cls)
+            for name, cls in (("refine", traj.TrajectoryResult),
+                              ("select_local_target", lt.LocalTarget), ("gmm", G.GMM))
+        }  # fmt: skip
         self.local_shape = tuple(int(s) for s in manifest["local_shape"])
         self.local_resolution_m = float(manifest["local_resolution_m"])
         self.n_candidates = int(manifest["roadmap_candidates"])
@@ -1004,6 +1178,88 @@ class _Kernels:
         out = self._call("evaluate", None, [*jax.tree.leaves(params), *jax.tree.leaves(inputs)])
         return jax.tree.unflatten(self._ranking_def, out)
 
+    def refine(self, spec, params, esdf_spec, window, init_control_points, dt_s, goal_xy_m):
+        """``planning.trajectory.refine`` (the B-spline refinement on the ESDF window)."""
+        self._check("refine", "TrajectorySpec", spec, self.trajectory_spec)
+        self._check("refine", "EsdfSpec", esdf_spec, self.esdf_spec)
+        out = self._call(
+            "refine", None,
+            [*_f32_leaves(params), *jax.tree.leaves(window), init_control_points, dt_s, goal_xy_m],
+        )  # fmt: skip
+        return jax.tree.unflatten(self._result_defs["refine"], out)
+
+    def select_local_target(self, spec, params, ranked, theta_world_rad, pose_xy_yaw, known,
+                            clearance):  # fmt: skip
+        """``planning.local_target.select_local_target`` (the grids at the bundle's local and
+        ESDF resolutions; ranked as int32)."""
+        name = "select_local_target"
+        self._check(name, "LocalTargetSpec", spec, self.local_target_spec)
+        for what, grid, res in (("known", known, self.local_resolution_m),
+                                ("clearance", clearance, self.esdf_spec.resolution_m)):  # fmt: skip
+            if not math.isclose(grid.resolution_m, res, rel_tol=1e-6):
+                raise ValueError(
+                    f"bundle kernel {name}: {what} grid resolution {grid.resolution_m} m differs "
+                    f"from the bundle's {res} m"
+                )
+        out = self._call(
+            name, None,
+            [*_f32_leaves(params), ranked, theta_world_rad, pose_xy_yaw, known.values,
+             known.origin_xy_m, clearance.values, clearance.origin_xy_m],
+        )  # fmt: skip
+        return jax.tree.unflatten(self._result_defs[name], out)
+
+    def gmm_add_observation(self, spec, params, gmm, position_m, size_m):
+        """``memory.gmm.add_observation_jit`` on one layer."""
+        name = "gmm_add_observation"
+        self._check(name, "GMMSpec", spec, self.gmm_spec)
+        args = [*_f32_leaves(params), *jax.tree.leaves(gmm), position_m, size_m]
+        return jax.tree.unflatten(self._result_defs["gmm"], self._call(name, None, args))
+
+    def gmm_fade(self, spec, params, gmm, searched):
+        """``memory.gmm.fade_jit`` on one layer."""
+        self._check("gmm_fade", "GMMSpec", spec, self.gmm_spec)
+        args = [*_f32_leaves(params), *jax.tree.leaves(gmm), searched]
+        return jax.tree.unflatten(self._result_defs["gmm"], self._call("gmm_fade", None, args))
+
+    def _point_pieces(self, name: str, points_m: Any, fill: float) -> list[tuple[int, np.ndarray]]:
+        """(bucket, points padded to it with ``fill``) pieces of ``points_m`` (P, k): one piece in
+        the smallest bucket that holds them, else pieces of the largest bucket."""
+        pts = np.asarray(points_m, np.float32)
+        if pts.ndim != 2:
+            raise ValueError(f"bundle kernel {name}: points must be (P, k), got {pts.shape}")
+        buckets = self.buckets(name)
+        big = buckets[-1]
+        out = []
+        for start in range(0, max(pts.shape[0], 1), big):
+            piece = pts[start : start + big]
+            b = next(x for x in buckets if x >= piece.shape[0])
+            pad = np.full((b - piece.shape[0], pts.shape[1]), fill, np.float32)
+            out.append((b, np.concatenate([piece, pad])))
+        return out
+
+    def gmm_searched_components(self, gmm, points_m, radius_m):
+        """``memory.gmm.searched_components_jit``: the points padded with NaN rows (ignored) to
+        a bucket, or run in pieces of the largest whose masks are or-ed."""
+        name = "gmm_searched_components"
+        leaves = jax.tree.leaves(gmm)
+        masks = [
+            self._call(name, b, [*leaves, x, radius_m])[0]
+            for b, x in self._point_pieces(name, points_m, np.nan)
+        ]
+        return functools.reduce(jnp.logical_or, masks)
+
+    def gmm_log_density(self, gmm, points_m, chunk=32768):
+        """``memory.gmm.log_density_jit`` (float32): the points padded to a bucket, or run in
+        pieces of the largest (``chunk`` has no effect; each point's value is its own)."""
+        del chunk
+        name = "gmm_log_density"
+        n = int(np.shape(points_m)[0])
+        leaves = jax.tree.leaves(gmm)
+        parts = [
+            self._call(name, b, [*leaves, x])[0] for b, x in self._point_pieces(name, points_m, 0.0)
+        ]
+        return (parts[0] if len(parts) == 1 else jnp.concatenate(parts))[:n]
+
     def as_dict(self) -> dict[str, Callable]:
         return {name: getattr(self, name) for name in KERNELS}
 
@@ -1101,7 +1357,14 @@ def _load(path: Path, manifest: dict, platform: str | None) -> Bundle:
         raise BundleError(f"bundle {path}: platform {name!r} has no device in this process")
     exported: dict[tuple[str, int | None], Any] = {}
     donate: dict[tuple[str, int | None], tuple[int, ...]] = {}
+    # each (kernel, bucket) from the file exported for this platform (alone or with others)
+    entries: dict[tuple[str, int | None], dict] = {}
     for entry in manifest["kernels"].values():
+        b = entry["bucket"]
+        key = (entry["kernel"], None if b is None else int(b))
+        if key not in entries or name in entry["platforms"]:
+            entries[key] = entry
+    for entry in entries.values():
         try:
             exp = jax_export.deserialize(bytearray((path / entry["file"]).read_bytes()))
         except Exception as exc:  # noqa: BLE001 - any deserialisation failure is the bundle's

@@ -25,6 +25,7 @@ from get_jax.mapping import octomap as om
 from get_jax.mapping import octomap_query as oq
 from get_jax.mapping.grid2d import Grid2D
 from get_jax.perception import panorama as pano
+from get_jax.planning import trajectory as traj
 from get_jax.runtime import bundle as B
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -77,8 +78,14 @@ def test_manifest_lists_versions_platforms_shapes_and_checksums(bundle, bundle_d
     names = {e["kernel"] for e in m["kernels"].values()}
     assert names == set(B.EXPORTS) and set(bundle.kernels) == set(B.KERNELS)
     for stem, e in m["kernels"].items():
-        assert e["platforms"] == ["cpu", "cuda"], stem  # cross-lowered for cuda on this CPU
+        if e["kernel"] == "refine":  # one export per platform (bundle._planner_exports)
+            assert stem == f"refine@{e['platforms'][0]}" and len(e["platforms"]) == 1, stem
+        else:
+            assert e["platforms"] == ["cpu", "cuda"], stem  # cross-lowered for cuda on this CPU
         assert e["in"] and e["out"] and e["file"] in m["files"]
+    assert {"refine@cpu", "refine@cuda"} <= set(m["kernels"])
+    assert m["kernels"]["gmm_log_density__4096"]["in"][-1] == {"shape": [4096, 3],
+                                                               "dtype": "float32"}  # fmt: skip
     lp = m["kernels"]["label_points__8192"]
     assert lp["in"][1] == {"shape": [8192, 3], "dtype": "float32"}
     assert lp["out"] == [{"shape": [8192], "dtype": "int32"}]
@@ -192,6 +199,177 @@ def test_evaluator_and_esdf_equal_in_process(bundle, maps, cfg):
     assert k["esdf_update"](b, grid, np.array([-5.1, -4.0]))[1] is False  # no rebuild needed
 
 
+def _same(got, want) -> None:
+    """Equal pytrees, leaf by leaf, bit for bit (NaN = NaN)."""
+    assert jax.tree.structure(got) == jax.tree.structure(want)
+    for x, y in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
+        x, y = np.asarray(x), np.asarray(y)
+        assert x.dtype == y.dtype and x.shape == y.shape
+        assert np.array_equal(x, y, equal_nan=True)
+
+
+def _planner_world(maps, rng):
+    """A local grid with a wall east of the robot at its centre, and its ESDF window."""
+    robot = np.array([30.0, 25.0])
+    values = np.zeros(maps.local_shape, np.int8)
+    res = maps.resolution_m
+    c = np.array(maps.local_shape) // 2
+    wall = slice(int(c[0] + 3 / res), int(c[0] + 3.6 / res))
+    values[wall, int(c[1] - 3 / res) : int(c[1] + 3 / res)] = 1
+    grid = Grid2D(values, robot - c * res, res)
+    esdf = esdf_mod.EsdfMap(maps.esdf.spec, maps.esdf.params)
+    window, _ = esdf.update(grid, robot)
+    return robot, grid, window
+
+
+def test_planner_kernels_equal_in_process(bundle, maps, cfg):
+    """The bundle's trajectory refinement and local target give the in-process results bit for
+    bit, on a free path, one through a wall, non-finite inputs, and blocked or empty rankings."""
+    from get_jax.planning import local_target as lt
+    from get_jax.planning import trajectory as traj
+
+    k = bundle.kernels
+    rng = np.random.default_rng(21)
+    robot, grid, window = _planner_world(maps, rng)
+    tcfg = cfg["planner"]["trajectory"]
+    ref = traj.TrajectoryRefiner.from_config(tcfg, maps.esdf.spec)
+    exp = traj.TrajectoryRefiner.from_config(tcfg, maps.esdf.spec, kernel=k["refine"])
+    assert exp._refine == k["refine"] and ref._refine is traj.refine
+    statuses = set()
+    for goal in ([0.0, 7.0], [8.0, 0.5], [-5.0, -5.0]):  # free, through the wall, free
+        path = np.stack([robot, robot + 0.5 * np.asarray(goal), robot + np.asarray(goal)])
+        a, b = ref.refine(path, window), exp.refine(path, window)
+        assert dataclasses.asdict(a).keys() == dataclasses.asdict(b).keys()
+        for key, x in dataclasses.asdict(a).items():
+            assert np.array_equal(np.asarray(dataclasses.asdict(b)[key]), np.asarray(x)), key
+        statuses.add(a.status)
+    assert 0 in statuses and len(statuses) > 1  # a valid curve and a flagged one
+    q0, dt, goal = traj.initial_control_points(
+        np.stack([robot, robot + [0.0, 5.0]]), ref.spec.n_control, 0.3, 0.8, None
+    )
+    q0 = q0.astype(np.float32)
+    q0[7] = np.nan
+    args = (ref.spec, ref.params, maps.esdf.spec, window, q0, np.float32(dt),
+            goal.astype(np.float32))  # fmt: skip
+    got = k["refine"](*args)
+    _same(got, jax.device_get(traj.refine(*args)))
+    assert int(got.status) & traj.NON_FINITE and type(got) is traj.TrajectoryResult
+    with pytest.raises(ValueError, match="TrajectorySpec"):
+        k["refine"](dataclasses.replace(ref.spec, n_iterations=3), *args[1:])
+    # local target: the map stack's window and the ESDF clearance
+    planner = lt.LocalTargetPlanner.from_config(cfg["planner"]["local_target"])
+    spec, params = planner.spec, planner.params
+    n = maps.n_segments
+    theta = np.linspace(-np.pi, np.pi, n, endpoint=False).astype(np.float32)
+    clear = Grid2D(window.distance_m, window.origin_xy_m, maps.esdf.spec.resolution_m)
+    pose = np.array([robot[0], robot[1], 0.3], np.float32)
+    ranked = rng.permutation(n)
+    cases = [
+        (ranked, grid),
+        (np.where(np.arange(n) < 3, -1, ranked), grid),  # invalid entries skipped
+        (np.full(n, -1), grid),  # no directions
+        (ranked, Grid2D(np.ones_like(grid.values), grid.origin_xy_m, grid.resolution_m)),  # blocked
+    ]
+    reasons = []
+    for r, known in cases:
+        want = lt.select_local_target(spec, params, r, theta, pose, known, clear)
+        got = k["select_local_target"](spec, params, r, theta, pose, known, clear)
+        _same(got, jax.device_get(want))
+        reasons.append(int(got.reason))
+    assert reasons == [lt.OK, lt.OK, lt.NO_DIRECTIONS, lt.NO_TARGET]
+    shell = lt.LocalTargetPlanner(spec, params, kernel=k["select_local_target"])
+    assert shell._select == k["select_local_target"]
+    a, b = planner.select(ranked, theta, pose, grid, clear), shell.select(ranked, theta, pose,
+                                                                         grid, clear)  # fmt: skip
+    assert a.found and a.segment == b.segment
+    assert np.array_equal(a.target_xy_m, b.target_xy_m)
+    coarse = Grid2D(grid.values, grid.origin_xy_m, 2 * grid.resolution_m)
+    with pytest.raises(ValueError, match="known grid resolution"):
+        k["select_local_target"](spec, params, ranked, theta, pose, coarse, clear)
+
+
+def _gmm_layers(spec, params, rng):
+    """An empty layer, one with 3 of its capacity's components, and a full one."""
+    from get_jax.memory import gmm as G
+
+    layers = {"empty": G.empty(spec)}
+    g = G.empty(spec)
+    for i in range(spec.capacity + 4):
+        pos = np.array([(i % 6) * 7.0 - 20, (i // 6) * 7.0 - 20, 0.5], np.float32)
+        g = G.add_observation_jit(spec, params, g, pos + rng.normal(0, 0.1, 3).astype(np.float32),
+                                  jnp.float32(1.5))  # fmt: skip
+        if i == 2:
+            layers["three"] = g
+    layers["full"] = g
+    return layers
+
+
+def test_task_map_kernels_equal_in_process(bundle, cfg):
+    """The bundle's GMM kernels give the in-process results bit for bit on layers with no
+    component, fewer than the capacity and a full one, for point counts below, between and
+    above the buckets (the largest runs in pieces)."""
+    from get_jax.memory import gmm as G
+
+    k = bundle.kernels
+    spec = G.GMMSpec(**cfg["memory"]["spec"])
+    params = G.GMMParams(**cfg["memory"]["params"])
+    assert bundle.manifest["specs"]["gmm"] == dataclasses.asdict(spec)
+    assert bundle.manifest["gmm_point_buckets"] == list(B.GMM_POINT_BUCKETS)
+    rng = np.random.default_rng(8)
+    layers = _gmm_layers(spec, params, rng)
+    assert [int(G.n_components(g)) for g in layers.values()] == [0, 3, spec.capacity]
+    assert int(layers["full"].n_overflow) > 0
+    big = B.GMM_POINT_BUCKETS[-1]
+    for name, layer in layers.items():
+        pos = jnp.asarray([1.0, -2.0, 0.5], jnp.float32)
+        want = G.add_observation_jit(spec, params, layer, pos, jnp.float32(2.0))
+        _same(k["gmm_add_observation"](spec, params, layer, pos, jnp.float32(2.0)), want)
+        means = np.asarray(layer.mean_m)[np.asarray(layer.valid)]
+        hits = 0
+        for n in (0, 5, B.GMM_POINT_BUCKETS[0] + 1, big + 100):
+            pts = rng.uniform(-25, 25, (n, 3)).astype(np.float32)
+            if n:
+                pts[0] = np.nan
+                m = min(len(means), n - 1, 2)
+                pts[n - m :] = means[:m] + 0.5  # searched near two components (last piece)
+            want = G.searched_components_jit(layer, jnp.asarray(pts), jnp.float32(1.5))
+            got = k["gmm_searched_components"](layer, pts, jnp.float32(1.5))
+            _same(got, want)
+            hits += int(np.asarray(got).sum())
+            _same(k["gmm_fade"](spec, params, layer, got),
+                  G.fade_jit(spec, params, layer, want))  # fmt: skip
+            want = G.log_density_jit(layer, jnp.asarray(pts))
+            got = k["gmm_log_density"](layer, pts)
+            _same(got, want)
+            if n > 1:  # -inf everywhere on the empty layer, finite on the others (row 0 is NaN)
+                assert np.isfinite(np.asarray(got)[1:]).all() == (name != "empty")
+        assert (hits > 0) == (name != "empty")
+    with pytest.raises(ValueError, match="GMMSpec"):
+        k["gmm_fade"](dataclasses.replace(spec, overflow="evict_weakest"), params,
+                      layers["three"], np.zeros(spec.capacity, bool))  # fmt: skip
+
+
+def test_task_map_store_on_bundle_kernels_equals_the_default(bundle, cfg, tmp_path):
+    from get_jax.memory import gmm as G
+    from get_jax.memory.store import KERNEL_NAMES, TaskMapStore
+
+    mem = dict(cfg["memory"])
+    a = TaskMapStore.from_config({**mem, "path": str(tmp_path / "a.json")})
+    b = TaskMapStore.from_config({**mem, "path": str(tmp_path / "b.json")}, kernels=bundle.kernels)
+    assert all(b.kernels[n] == bundle.kernels[n] for n in KERNEL_NAMES)
+    assert a.kernels["gmm_fade"] is G.fade_jit
+    for s in (a, b):
+        for i, xyz in enumerate(([3.0, 4.0, 0.5], [3.2, 4.1, 0.5], [-10.0, 2.0, 0.4])):
+            s.record_success("vehicle-17", np.array(xyz), 2.0 + i)
+        s.record_success("A-105", np.array([1.0, 1.0, 1.0]), 1.0)
+    masks = [s.record_empty_search("vehicle-17", np.array([[3.0, 4.0, 0.5]]), 2.0) for s in (a, b)]
+    assert np.array_equal(*masks) and masks[0].any()
+    pts = np.random.default_rng(2).uniform(-12, 12, (300, 3))
+    assert np.array_equal(a.log_density("vehicle-17", pts), b.log_density("vehicle-17", pts))
+    _same(b.snapshot().layers, a.snapshot().layers)
+    assert (tmp_path / "a.json").read_bytes() == (tmp_path / "b.json").read_bytes()
+
+
 def _scan(rng, origin, n):
     az = rng.uniform(-np.pi, np.pi, n)
     el = rng.uniform(-0.4, 0.3, n)
@@ -268,8 +446,23 @@ def test_agent_on_bundle_kernels_decides_as_the_default(bundle, cfg, tmp_path):
         recs = [_untimed(r) for r in agent.records]
         return cmds, recs, agent
 
+    calls = {"refine": 0, "select_local_target": 0}
+
+    def counted(name):
+        def call(*args, **kwargs):
+            calls[name] += 1
+            return bundle.kernels[name](*args, **kwargs)
+
+        return call
+
     c0, r0, a0 = run(None, cfg, "a.json")
-    c1, r1, a1 = run(bundle.kernels, bundle.config, "b.json")
+    kernels = {**bundle.kernels, **{n: counted(n) for n in calls}}
+    c1, r1, a1 = run(kernels, bundle.config, "b.json")
+    assert a1.motion.refiner._refine is kernels["refine"]
+    assert a1.strategy.reasoning.local_target._select is kernels["select_local_target"]
+    assert a1.store.kernels["gmm_add_observation"] == bundle.kernels["gmm_add_observation"]
+    assert calls["refine"] > 0 and calls["select_local_target"] > 0  # they ran in the 4 steps
+    assert a0.motion.refiner._refine is traj.refine
     assert a1.maps._label_points == bundle.kernels["label_points"]
     assert not a1.maps._chain  # the bundle's one map step runs (not the chain of its stages)
     assert a1.maps._step_kernels["map_step"] == bundle.kernels["map_step"]
@@ -284,6 +477,9 @@ def test_agent_on_bundle_kernels_decides_as_the_default(bundle, cfg, tmp_path):
                     strict=True):  # fmt: skip
         assert np.array_equal(np.asarray(x), np.asarray(y), equal_nan=True)
     assert int(a1.maps.octomap.state.n_scans) == 4
+    for a in (a0, a1):  # the task map's update on the bundle's kernel
+        assert a.record_success(np.array([12.0, 8.0, 0.5]), 2.0)
+    _same(a1.store.snapshot().layers, a0.store.snapshot().layers)
 
 
 def test_loads_in_a_fresh_process_without_hydra_or_experiments(bundle_dir):
@@ -365,6 +561,47 @@ def test_damaged_or_incompatible_bundles_are_refused(bundle_dir, tmp_path):
     if not any(d.platform == "gpu" for d in jax.devices()):
         with pytest.raises(B.BundleError, match="'cuda' has no device in this process"):
             B.load_bundle(bundle_dir, platform="cuda")
+
+
+def test_a_bundle_lacking_a_kernel_or_of_an_older_format_is_refused(bundle_dir, tmp_path):
+    p = Path(shutil.copytree(bundle_dir, tmp_path / "lacking"))
+    m = json.loads((p / B.MANIFEST).read_text())
+    new = ("refine", "select_local_target", "gmm_log_density", "gmm_add_observation",
+           "gmm_searched_components", "gmm_fade")  # fmt: skip
+    assert set(new) <= set(B.EXPORTS)
+    for name in new:
+        drop = {stem for stem, e in m["kernels"].items() if e["kernel"] == name}
+        assert drop, name
+        kernels = {s: e for s, e in m["kernels"].items() if s not in drop}
+        files = {f: d for f, d in m["files"].items() if Path(f).stem not in drop}
+        _rewrite_manifest(p, kernels=kernels, files=files)
+        with pytest.raises(B.BundleError, match=rf"lacks exported functions \['{name}'\]"):
+            B.load_bundle(p)
+    _rewrite_manifest(p, **{k: m[k] for k in ("kernels", "files")}, format_version=3)
+    with pytest.raises(B.BundleError, match="format version 3, this get_jax reads 4"):
+        B.load_bundle(p)
+    _rewrite_manifest(p, format_version=B.FORMAT_VERSION)
+    assert B.load_bundle(p).platform == "cpu"
+
+
+def test_from_bundle_runs_the_bundles_planner_and_task_map_kernels(bundle_dir):
+    from get_jax.memory.store import KERNEL_NAMES
+    from get_jax.runtime.loop import SearchRuntime
+    from get_jax.search.strategy import SearchTask
+
+    task = SearchTask(target_class="vehicle", instance_name="vehicle-17", size_m=4.5)
+    with SearchRuntime.from_bundle(bundle_dir, task, warmup=False,
+                                   runtime={"synchronous": True}) as rt:  # fmt: skip
+        agent = rt.agent
+        owner = agent.maps._step_kernels["map_step"].__self__  # the bundle's kernels
+        assert isinstance(owner, B._Kernels)
+        used = {
+            "refine": agent.motion.refiner._refine,
+            "select_local_target": agent.strategy.reasoning.local_target._select,
+            **{n: agent.store.kernels[n] for n in KERNEL_NAMES},
+        }
+        for name, fn in used.items():
+            assert fn.__self__ is owner and fn.__func__ is getattr(B._Kernels, name), name
 
 
 def test_export_is_atomic_and_refuses_to_clobber(cfg, bundle_dir, tmp_path, monkeypatch):

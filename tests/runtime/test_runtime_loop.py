@@ -296,6 +296,10 @@ def test_from_bundle_decides_as_the_in_process_runtime(tmp_path):
     ):
         assert b.agent.maps._octomap_insert is not om.SemanticOctoMap.insert  # exported kernels
         assert "map_step" in b.maps._step_kernels and not b.maps._chain  # the bundle's step
+        owner = b.maps._step_kernels["map_step"].__self__  # the bundle's kernels
+        assert b.agent.motion.refiner._refine.__self__ is owner  # its trajectory refinement,
+        assert b.agent.strategy.reasoning.local_target._select.__self__ is owner  # local target
+        assert all(f.__self__ is owner for f in b.agent.store.kernels.values())  # and GMM kernels
         assert b.status()["warmup"]["pairs"]  # from_bundle compiled every bucket up front
         for _ in range(3):
             ca = a.step(obs)
