@@ -1412,7 +1412,8 @@ def summary(manifest: Mapping[str, Any]) -> str:
             b = [f"{x // 1_000_000}/{x % 1_000_000}" for x in b]
             lines.append(f"  {k}: points/rays buckets {b}")
             continue
-        lines.append(f"  {k}: {'buckets ' + str(b) if b else 'one export'}")
+        one = "one export per platform" if len(bs) > 1 else "one export"  # refine@<platform>
+        lines.append(f"  {k}: {'buckets ' + str(b) if b else one}")
     lines.append(f"manifest sha256 {manifest['manifest_sha256']}")
     return "\n".join(lines)
 
