@@ -1283,6 +1283,28 @@ def plot_rescore(rescore: list[RescoreData]) -> bytes | None:
     return _png(fig)
 
 
+def plot_ladder(rows: list[dict[str, Any]]) -> bytes | None:
+    """Mean path length (with its std as an error bar) against the rung's mean Kendall tau of
+    the Proposer's D to the oracle's ranking, one panel per scene, one labelled point per rung
+    (:func:`table_ladder` rows)."""
+    rows = [r for r in rows if r["tau_proposer_to_oracle"] is not None]
+    if not rows:
+        return None
+    scenes = _scene_order(r["scene"] for r in rows)
+    fig, axes = _figure(1, len(scenes), figsize=(4.2 * len(scenes), 3.4), squeeze=False)
+    for ax, scene in zip(axes[0], scenes, strict=True):
+        for r in (r for r in rows if r["scene"] == scene):
+            x, y = r["tau_proposer_to_oracle"], r["path_length_avg_m"]
+            ax.errorbar(x, y, yerr=r["path_length_std_m"] or 0.0, fmt="o", capsize=3)
+            ax.annotate(r["label"].removeprefix("GET [").removesuffix("]"), (x, y),
+                        textcoords="offset points", xytext=(5, 5), fontsize=7)  # fmt: skip
+        ax.set_title(SCENE_LABELS.get(scene, scene), fontsize=9)
+        ax.set_xlabel("Kendall τ of D to the oracle's ranking (mean over DoUT decisions)")
+        ax.set_ylabel("path length (m), mean ± std")
+        ax.grid(alpha=0.3)
+    return _png(fig)
+
+
 def plot_ablation(rows: list[dict[str, Any]]) -> bytes | None:
     """Heat maps of the weight ablation: one row per weight setting (λ1..λ4 order), one column
     per scene; success rate on a fixed 0..1 scale and mean path length in metres, each with its
@@ -1961,9 +1983,17 @@ def build_results(
                "", _md_table(["Scene", "Rung", "success [Wilson 95 %]", "path (m)",
                               "τ(D, oracle)", "τ(D*, oracle)", "DoUT decisions", "Status"],
                              body) if body else "_No runs._", "",
-               "Paired differences against the simulated proposer:", "",
-               md_comparisons(paired_comparisons(runs, _variant_is("proposer", "simulated"),
+               "Paired differences against the heading-only rung (no model: the Evaluator "
+               "alone):", "",
+               md_comparisons(paired_comparisons(runs, _variant_is("proposer", "heading"),
                                                  "first", n_resamples), "Rung"), ""]  # fmt: skip
+        png = plot_ladder(ladder)
+        if png is not None:
+            files["ladder_path_vs_tau"] = atomic_write_bytes(
+                fig_dir / "ladder_path_vs_tau.png", png
+            )
+            md += [f"![path length against Kendall τ to the oracle]({rel}/ladder_path_vs_tau.png)",
+                   ""]  # fmt: skip
     if have("ablation_additions"):
         runs = data["ablation_additions"][0]
         md += ["## GET's additions (this project)", "",

@@ -371,3 +371,19 @@ def test_results_page_puts_the_papers_numbers_beside_ours(results: Path, tmp_pat
     assert str(root / "module_timing") in missing and str(root / "proposer_ladder") in missing
     for name in ("bars_first_search", "ablation_heatmap", "learning_curves", "calls_per_task"):
         assert res.files[name].read_bytes()[:4] == b"\x89PNG", name
+
+
+def test_ladder_plot_has_a_panel_per_scene_and_skips_rungs_without_tau():
+    from experiments.report import plot_ladder
+
+    row = {"scene": "campus", "label": "GET [proposer=oracle]", "path_length_avg_m": 170.0,
+           "path_length_std_m": 60.0, "tau_proposer_to_oracle": 1.0}  # fmt: skip
+    png = plot_ladder(
+        [
+            row,
+            {**row, "scene": "buildings", "tau_proposer_to_oracle": 0.2},
+            {**row, "label": "GET [proposer=heading]", "tau_proposer_to_oracle": None},
+        ]
+    )
+    assert png is not None and png.startswith(b"\x89PNG")
+    assert plot_ladder([{**row, "tau_proposer_to_oracle": None}]) is None  # nothing to place
