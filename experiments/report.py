@@ -1291,16 +1291,20 @@ def plot_ladder(rows: list[dict[str, Any]]) -> bytes | None:
     if not rows:
         return None
     scenes = _scene_order(r["scene"] for r in rows)
-    fig, axes = _figure(1, len(scenes), figsize=(4.2 * len(scenes), 3.4), squeeze=False)
-    for ax, scene in zip(axes[0], scenes, strict=True):
+    fig, axes = _figure(1, len(scenes), figsize=(4.6 * len(scenes), 3.6), squeeze=False)
+    fig.suptitle("Path length against the rung's mean Kendall τ to the oracle (DoUT decisions)",
+                 fontsize=9)  # fmt: skip
+    for i, (ax, scene) in enumerate(zip(axes[0], scenes, strict=True)):
         for r in (r for r in rows if r["scene"] == scene):
             x, y = r["tau_proposer_to_oracle"], r["path_length_avg_m"]
             ax.errorbar(x, y, yerr=r["path_length_std_m"] or 0.0, fmt="o", capsize=3)
             ax.annotate(r["label"].removeprefix("GET [").removesuffix("]"), (x, y),
                         textcoords="offset points", xytext=(5, 5), fontsize=7)  # fmt: skip
         ax.set_title(SCENE_LABELS.get(scene, scene), fontsize=9)
-        ax.set_xlabel("Kendall τ of D to the oracle's ranking (mean over DoUT decisions)")
-        ax.set_ylabel("path length (m), mean ± std")
+        ax.set_xlabel("Kendall τ(D, oracle)")
+        ax.set_xlim(-0.2, 1.35)  # τ in [-1, 1]; room for the labels at the right
+        if i == 0:
+            ax.set_ylabel("path length (m), mean ± std")
         ax.grid(alpha=0.3)
     return _png(fig)
 
