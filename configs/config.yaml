@@ -46,8 +46,8 @@ planner:
     params:
       robot_radius_m: ${planner.trajectory.params.collision_distance_m}
       v_max_mps: ${sensor.robot.max_speed_mps}
-      # d* = v_max * latency: with the commitment rule (method.additions.commit_distance_m) the robot
-      # decides again only near its local target, so the target sits at the planner's 8 m cap
+      # d* = v_max * latency, capped at the planner's 8 m (max_distance_m): the local target
+      # sits at the cap (the setting the proposer ladder and the additions' ablation measured)
       decision_latency_s: 8.0
   trajectory:
     params:

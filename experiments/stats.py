@@ -21,8 +21,6 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-PAPER_MODES = ("dout", "dout_committed", "experienced", "coverage")  # the paper's three modes
-
 
 @dataclasses.dataclass(frozen=True)
 class Difference:

@@ -19,8 +19,6 @@ each adds and what it measured is in ``configs/method/get.yaml``):
 
 - ``approach_candidates``: an unidentified detection of the target class is driven to first
   (``search.candidates``, the baselines' rule; not while a task-map tour runs);
-- ``commit_distance_m``: the local target is kept until the robot is this close (0 = a DoUT
-  decision every cycle); a cycle that keeps it is recorded as ``dout_committed``;
 - ``stall_no_progress``: reasoning that maps less than ``min_gain_m2_per_m`` new area per metre
   over the last ``window_m`` driven, or keeps driving over its own path, is a stall too
   (:mod:`~get_jax.search.progress`), answered by one coverage leg;
@@ -30,7 +28,7 @@ each adds and what it measured is in ``configs/method/get.yaml``):
   (:mod:`~get_jax.search.checked`; changes its input, not the modes).
 
 Each decision's record names where its goal came from (``goal_source``): ``dout``,
-``dout_committed``, ``experienced``, ``coverage:<trigger>``, ``approach_candidates`` or
+``experienced``, ``coverage:<trigger>``, ``approach_candidates`` or
 ``stall_unchecked``.
 """
 
@@ -54,7 +52,6 @@ from get_jax.search.reasoning import ReasoningSearch
 from get_jax.search.strategy import (
     COVERAGE,
     EXPERIENCED,
-    REASONING,
     Decision,
     SearchTask,
     StepContext,
@@ -95,7 +92,6 @@ class AdditionsConfig:
     """``method.additions``: behaviours beyond the paper, each one switch (module docstring)."""
 
     approach_candidates: bool = False
-    commit_distance_m: float = 2.5  # 0 = off
     stall_no_progress: bool = True
     stall_unchecked: bool = True
     mark_checked: bool = True
@@ -167,7 +163,6 @@ class GetStrategy(StrategyBase):
         self.task = task
         self.prior_map = maps.n_scans > 0  # the octomap holds earlier episodes
         self.stalls = 0
-        self.committed_goal: np.ndarray | None = None
         self.path_xy_m = np.zeros((0, 2))  # the robot's path, a point every 2 m
         self.unchecked_goals: list[np.ndarray] = []  # unchecked regions sent to (done or not)
         self.progress = ExplorationProgress(*self.progress_params)
@@ -196,18 +191,14 @@ class GetStrategy(StrategyBase):
             self.candidates.observe(ctx)
 
     def on_interrupted(self, mode: str) -> None:
-        """The agent drove this cycle for its own reason (recovery, the identified target): the
-        committed local target was chosen from a pose left behind, so the next reasoning cycle
-        decides afresh instead of driving back to it."""
+        """The agent drove this cycle for its own reason (recovery, the identified target)."""
         if self.candidates is not None:
             self.candidates.on_interrupted(mode)
-        self.committed_goal = None
 
     def on_unreachable(self, mode: str) -> None:
         """The motion planner found no path to this mode's goal: skip that target."""
         if self.candidates is not None:
             self.candidates.on_unreachable(mode)
-        self.committed_goal = None
         if mode == EXPERIENCED and self.experienced is not None:
             self.experienced.skip_current()
         elif mode == COVERAGE:
@@ -225,14 +216,6 @@ class GetStrategy(StrategyBase):
         return None if self.reasoning is None else self.reasoning.sequence(class_names, source)
 
     # ------------------------------------------------------------------ the decision
-    def decide(self, ctx: StepContext) -> Decision:
-        d = self._decide(ctx)
-        if d.mode != REASONING:
-            # the committed local target holds only while reasoning drives: after a tour,
-            # coverage leg or approach the next reasoning cycle decides afresh
-            self.committed_goal = None
-        return d
-
     def _tour_running(self, ctx: StepContext) -> bool:
         """A task-map tour is under way (its plan is made on the first cycle)."""
         if self.experienced_done:
@@ -246,7 +229,7 @@ class GetStrategy(StrategyBase):
             return None
         return _sourced(self.coverage.decide(ctx), f"coverage:{trigger}")
 
-    def _decide(self, ctx: StepContext) -> Decision:
+    def decide(self, ctx: StepContext) -> Decision:
         cfg = self.config
         if self.candidates is not None and not self._tour_running(ctx):
             d = self.candidates.decision(ctx)
@@ -273,14 +256,7 @@ class GetStrategy(StrategyBase):
             if d is not None:
                 d.record["explored_fraction"] = frac
                 return d
-        g = self.committed_goal
-        commit = cfg.additions.commit_distance_m
-        if g is not None and commit > 0 and not ctx.blocked_segments:
-            if np.hypot(*(g - ctx.pose_xy_yaw[:2])) > commit:
-                return Decision(mode=REASONING, goal_xy_m=g.copy(),
-                                record={"goal_source": "dout_committed"})  # fmt: skip
         d = _sourced(self.reasoning.decide(ctx), "dout")
-        self.committed_goal = None if d.goal_xy_m is None else np.asarray(d.goal_xy_m).copy()
         self.stalls = 0 if d.goal_xy_m is not None else self.stalls + 1
         wandering = False
         if cfg.additions.stall_no_progress:

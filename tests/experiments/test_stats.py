@@ -42,7 +42,7 @@ def test_paired_difference_is_paired_and_deterministic():
 
 def test_goal_shares_count_the_cycles_before_the_target_is_identified():
     recs = [{"mode": "reasoning", "goal_source": "dout"}] * 3 + [
-        {"mode": "reasoning", "goal_source": "dout_committed"},
+        {"mode": "reasoning", "goal_source": "experienced"},
         {"mode": "recovery"},
         {"mode": "coverage", "goal_source": "coverage:stall:no_local_target"},
         {"mode": "approach", "approach": "identified"},

@@ -114,7 +114,7 @@ def test_a_loop_of_recoveries_on_the_target_approaches_it_from_another_side(setu
     assert agent.last_mode == "approach" and agent.records[-1]["approach"] == "via"
 
 
-def test_approaching_a_candidate_drops_the_strategys_committed_target(monkeypatch):
+def test_with_approach_candidates_the_candidate_rule_comes_first(monkeypatch):
     """With GET's addition approach_candidates the candidate rule comes first."""
     from get_jax.testing import compose_search
 
@@ -122,9 +122,7 @@ def test_approaching_a_candidate_drops_the_strategys_committed_target(monkeypatc
     ep = build_episode(cfg, seed=0)
     agent = build_agent(cfg, ep, None)
     obs = _start(ep, agent)
-    agent.strategy.committed_goal = obs.pose.position_m[:2] + np.array([6.0, 0.0])
     cand = obs.pose.position_m[:2] + np.array([0.0, 8.0])
     monkeypatch.setattr(agent.strategy.candidates, "choose", lambda *a, **k: cand.copy())
     agent.act(obs)
-    assert agent.last_mode == "approach" and agent.strategy.committed_goal is None
-    assert agent.records[-1]["approach"] == "candidate"
+    assert agent.last_mode == "approach" and agent.records[-1]["approach"] == "candidate"

@@ -164,7 +164,6 @@ def test_the_proposer_sees_the_objects_the_agent_checked(monkeypatch):
     monkeypatch.setattr(reasoning_mod.pano_render, "render_for_vlm",
                         lambda rgb, *a: images.append(rgb) or b"")  # fmt: skip
     monkeypatch.setattr(agent.strategy.reasoning, "send_image", True)
-    agent.strategy.committed_goal = None
     agent.act(obs)
     grey = np.all(images[-1] == ck.CHECKED_GREY, axis=-1)
     assert grey.any() and np.all(mask[grey] == cid)

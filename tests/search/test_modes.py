@@ -106,7 +106,6 @@ class StubReasoning:
 
 def gcfg(
     experienced=True,
-    commit=2.5,
     stall_decisions=3,
     coverage_threshold=0.85,
     stall_unchecked=True,
@@ -119,8 +118,7 @@ def gcfg(
         experienced=dataclasses.replace(g.experienced, enabled=experienced),
         coverage=dataclasses.replace(g.coverage, stall_decisions=stall_decisions,
                                      threshold=coverage_threshold),
-        additions=dataclasses.replace(g.additions, commit_distance_m=commit,
-                                      stall_unchecked=stall_unchecked,
+        additions=dataclasses.replace(g.additions, stall_unchecked=stall_unchecked,
                                       stall_no_progress=stall_no_progress),
     )  # fmt: skip
 
@@ -194,47 +192,23 @@ def test_get_switches_experienced_then_reasoning(tmp_path):
     assert d.mode == REASONING and reasoning.calls == 1
 
 
-def test_reasoning_commits_to_its_local_target():
-    reasoning = StubReasoning([(10.0, 0.0), (20.0, 0.0)])
-    g = GetStrategy(gcfg(experienced=False, commit=2.5), reasoning, None, CoverageSearch())
-    maps = StubMaps()
-    g.reset(TASK, maps)
-    d0 = g.decide(ctx(maps))
-    d1 = g.decide(ctx(maps, xy=(3.0, 0.0)))  # still 7 m away: no new model call
-    assert reasoning.calls == 1 and not d1.llm and np.allclose(d1.goal_xy_m, d0.goal_xy_m)
-    g.decide(ctx(maps, xy=(8.0, 0.0)))  # within 2.5 m: decide again
-    assert reasoning.calls == 2
-
-
-def test_an_approach_drops_the_committed_local_target():
-    """After the agent's own motion (the identified target, a recovery) the committed local
-    target lies behind the robot: the next cycle asks the model again instead of driving back."""
-    reasoning = StubReasoning([(10.0, 0.0), (30.0, 20.0)])
-    g = GetStrategy(gcfg(experienced=False, commit=1.0), reasoning, None, CoverageSearch())
-    maps = StubMaps()
-    g.reset(TASK, maps)
-    g.decide(ctx(maps))
-    g.on_interrupted("recovery")  # the robot backed off and turned at (25, 20) ...
-    d = g.decide(ctx(maps, xy=(25.0, 20.0)))
-    assert reasoning.calls == 2 and np.allclose(d.goal_xy_m, (30.0, 20.0))  # ... not (10, 0)
-
-
 def test_every_goal_names_its_source():
     """Records say which mode or addition chose the goal (the shares the issue reports)."""
-    reasoning = StubReasoning([(10.0, 0.0), None, None, None])
-    g = GetStrategy(gcfg(experienced=False, commit=2.5, stall_decisions=3, stall_unchecked=False),
+    reasoning = StubReasoning([(10.0, 0.0), (12.0, 0.0), None, None, None])
+    g = GetStrategy(gcfg(experienced=False, stall_decisions=3, stall_unchecked=False),
                     reasoning, None, CoverageSearch(min_area_m2=1.0))  # fmt: skip
     maps = StubMaps()
     g.reset(TASK, maps)
     srcs = [g.decide(ctx(maps, xy=xy)).record["goal_source"]
             for xy in ((0.0, 0.0), (3.0, 0.0), (9.0, 0.0), (9.0, 0.0), (9.0, 0.0))]  # fmt: skip
-    assert srcs == ["dout", "dout_committed", "dout", "dout", "coverage:stall:no_local_target"]
+    assert srcs == ["dout", "dout", "dout", "dout", "coverage:stall:no_local_target"]
+    assert reasoning.calls == 5  # a DoUT decision every cycle (the paper's flow)
 
 
 def test_stall_triggers_coverage_then_back_to_reasoning():
     reasoning = StubReasoning([None] * 3 + [(1.0, 0.0)] * 5)
     cov = CoverageSearch(TSPConfig(), visit_radius_m=2.0, min_area_m2=1.0)
-    g = GetStrategy(gcfg(experienced=False, stall_decisions=3, commit=0.0), reasoning, None, cov)
+    g = GetStrategy(gcfg(experienced=False, stall_decisions=3), reasoning, None, cov)
     maps = StubMaps()
     g.reset(TASK, maps)
     modes = [g.decide(ctx(maps)).mode for _ in range(3)]
@@ -248,7 +222,7 @@ def test_stall_triggers_coverage_then_back_to_reasoning():
 def test_no_progress_stall_and_explored_threshold_trigger_coverage():
     """Reading progress per metre driven: 1 m²/m over a 3 m window is wandering (< 2 m²/m);
     5 m²/m is exploring, however many decisions it takes."""
-    cfg = gcfg(experienced=False, commit=0.0)
+    cfg = gcfg(experienced=False)
     for gain_m2_per_m, stalls in ((1.0, True), (5.0, False)):
         reasoning = StubReasoning([(1.0, 0.0)] * 20)
         g = GetStrategy(cfg, reasoning, None, CoverageSearch(min_area_m2=1.0))
@@ -319,7 +293,7 @@ def test_after_a_stalls_coverage_leg_reasoning_decides_afresh():
     """The stalled decision's local target is not taken: once the leg ends, the next reasoning
     cycle asks the model again instead of driving back to where the robot stalled (which
     stalled again: buildings seed 1 went back and forth for its last 150 s)."""
-    cfg = gcfg(experienced=False, commit=2.5, stall_unchecked=False)
+    cfg = gcfg(experienced=False, stall_unchecked=False)
     goals = [(float(i) + 2.0, 0.0) for i in range(10)]
     reasoning = StubReasoning(goals)
     cov = CoverageSearch(visit_radius_m=2.0, min_area_m2=1.0)
@@ -333,7 +307,6 @@ def test_after_a_stalls_coverage_leg_reasoning_decides_afresh():
         g.observe(c)
         d = g.decide(c)
         i += 1
-    assert g.committed_goal is None
     calls = reasoning.calls
     leg_end = d.goal_xy_m
     d = g.decide(ctx(maps, xy=leg_end, i=i))  # the leg's region reached: reasoning again
@@ -347,7 +320,7 @@ def test_stall_goes_first_to_an_unchecked_object_of_the_target_class():
     unchecked_visit_m) reasoning goes on, and with none left the coverage leg follows."""
     R = lambda x, y: oq.Region(7, (x, y), 40, 1.6)  # noqa: E731
     maps = StubMaps(regions=[R(5.0, 0.0), R(30.0, 0.0), R(0.0, 45.0), R(70.0, 0.0)])
-    cfg = gcfg(experienced=False, stall_decisions=1, commit=0.0)
+    cfg = gcfg(experienced=False, stall_decisions=1)
     g = GetStrategy(cfg, StubReasoning([None] * 4), None, CoverageSearch(min_area_m2=1.0))
     g.reset(TASK, maps)
     g.observe(ctx(maps, xy=(0.0, 40.0)))  # the path passed (0, 40): region (0, 45) was seen
