@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.common import ROOT, setup, write_result
+from get_jax.testing import compose_search
 
 _CHILD = r"""
 import json, sys, time
@@ -61,15 +62,10 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("overrides", nargs="*", help="extra Hydra overrides")
     args = ap.parse_args(argv)
     setup()
-    from hydra import compose, initialize_config_dir
-    from omegaconf import OmegaConf
-
     from get_jax.runtime import bundle as B
     from get_jax.sim.runner import build_episode, search_task
 
-    with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=[f"scene={args.scene}", *args.overrides])
-    cfg = OmegaConf.to_container(cfg, resolve=True)
+    cfg = compose_search([f"scene={args.scene}", *args.overrides], fast=False)
     tmp = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="bench_boot_"))
     tmp.mkdir(parents=True, exist_ok=True)
     bdir = tmp / "bundle"

@@ -25,10 +25,9 @@ import argparse
 import time
 
 import numpy as np
-from hydra import compose, initialize_config_dir
-from omegaconf import OmegaConf
 
-from benchmarks.common import ROOT, setup, write_result
+from benchmarks.common import setup, write_result
+from get_jax.testing import compose_search
 
 
 class SlowProposer:
@@ -59,9 +58,7 @@ def main(argv: list[str] | None = None) -> dict:
     from get_jax.sim.episode import LatencySpec
     from get_jax.sim.runner import build_agent, build_episode, search_task, seed_proposer
 
-    with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=[f"scene={args.scene}", *args.overrides])
-    cfg = OmegaConf.to_container(cfg, resolve=True)
+    cfg = compose_search([f"scene={args.scene}", *args.overrides], fast=False)
     ep = build_episode(cfg, args.seed)
     obs = ep.reset(args.seed)
     latency = LatencySpec.from_config(cfg["sensor"]["latency"])

@@ -27,10 +27,9 @@ from pathlib import Path
 
 import jax.monitoring
 import numpy as np
-from hydra import compose, initialize_config_dir
-from omegaconf import OmegaConf
 
-from benchmarks.common import ROOT, setup, write_result
+from benchmarks.common import setup, write_result
+from get_jax.testing import compose_search
 
 _COMPILE_S = [0.0]
 
@@ -52,9 +51,7 @@ def main(argv: list[str] | None = None) -> dict:
     from get_jax.memory.store import TaskMapStore
     from get_jax.sim.runner import build_agent, build_episode, run_episode
 
-    with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=[f"scene={args.scene}", *args.overrides])
-    cfg = OmegaConf.to_container(cfg, resolve=True)
+    cfg = compose_search([f"scene={args.scene}", *args.overrides], fast=False)
     ours_ms, details = [], []
     for seed in args.seeds:
         warm_cfg = {**cfg, "run": {**cfg["run"], "time_budget_s": args.warmup_budget_s}}

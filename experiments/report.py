@@ -1790,6 +1790,15 @@ def _copy_png(src: Path, dst: Path, files: dict[str, Path], name: str) -> str | 
     return name
 
 
+def _put_png(png: bytes | None, fig_dir: Path, name: str, alt: str, files: dict[str, Path]
+             ) -> list[str]:  # fmt: skip
+    """Write ``png`` (if any) as ``fig_dir/<name>.png`` into ``files``; the page's image lines."""
+    if png is None:
+        return []
+    files[name] = atomic_write_bytes(fig_dir / f"{name}.png", png)
+    return [f"![{alt}]({fig_dir.name}/{name}.png)", ""]
+
+
 def build_results(
     root: str | os.PathLike[str],
     results_md: str | os.PathLike[str],
@@ -1854,10 +1863,7 @@ def build_results(
                "Paired differences against GET (negative Δ path: the row's method is shorter):",
                "", md_comparisons(paired_comparisons(runs, lambda m, v: m == "get", "first",
                                                      n_resamples), "Method"), ""]  # fmt: skip
-        png = plot_bars(rows)
-        if png is not None:
-            files["bars_first_search"] = atomic_write_bytes(fig_dir / "bars_first_search.png", png)
-            md += [f"![first-time search]({rel}/bars_first_search.png)", ""]
+        md += _put_png(plot_bars(rows), fig_dir, "bars_first_search", "first-time search", files)
         pics = []
         for r in runs:
             m, sc = _method_of(r), _scene_of(r)
@@ -1917,10 +1923,8 @@ def build_results(
                "convergence are 1 and 1 + critic + summarizer by construction. The comparison "
                "shows that the loops behave as specified, not how a language model learns.",
                ""]  # fmt: skip
-        _, calls_png = plot_learning(learning)
-        if calls_png is not None:
-            files["calls_per_task"] = atomic_write_bytes(fig_dir / "calls_per_task.png", calls_png)
-            md += [f"![calls per task]({rel}/calls_per_task.png)", ""]
+        md += _put_png(plot_learning(learning)[1], fig_dir, "calls_per_task", "calls per task",
+                       files)  # fmt: skip
     if have("proposer_learning"):
         learning = data["proposer_learning"][1]
         md += ["## Proposer learning curves (paper Fig. 6)", "",
@@ -1930,11 +1934,8 @@ def build_results(
                "(`proposer.score_noise` x `proposer.learning_rate`): how fast a curve rises is "
                "set by its learning rate, so the curves show the feedback loop working, not a "
                "model's ability.", ""]  # fmt: skip
-        curves_png, _ = plot_learning(learning)
-        if curves_png is not None:
-            files["learning_curves"] = atomic_write_bytes(fig_dir / "learning_curves.png",
-                                                          curves_png)  # fmt: skip
-            md += [f"![learning curves]({rel}/learning_curves.png)", ""]
+        md += _put_png(plot_learning(learning)[0], fig_dir, "learning_curves", "learning curves",
+                       files)  # fmt: skip
         probe = next((ld for ld in learning if ld.summary.get("probe_first")), None)
         md += ["### D alignment on one panorama (paper Fig. 5)", ""]
         if probe is None:
@@ -1961,10 +1962,8 @@ def build_results(
                "Paired differences against the paper's weights:", "",
                md_comparisons(paired_comparisons(runs, lambda m, v: _is_paper_variant(v),
                                                  "first", n_resamples), "Weights"), ""]  # fmt: skip
-        png = plot_ablation(rows)
-        if png is not None:
-            files["ablation_heatmap"] = atomic_write_bytes(fig_dir / "ablation_heatmap.png", png)
-            md += [f"![ablation heat map]({rel}/ablation_heatmap.png)", ""]
+        md += _put_png(plot_ablation(rows), fig_dir, "ablation_heatmap", "ablation heat map",
+                       files)  # fmt: skip
     if have("gmm_fading"):
         runs = data["gmm_fading"][0]
         md += ["## Task-map fading (this project)", "",
@@ -1991,13 +1990,8 @@ def build_results(
                "alone):", "",
                md_comparisons(paired_comparisons(runs, _variant_is("proposer", "heading"),
                                                  "first", n_resamples), "Rung"), ""]  # fmt: skip
-        png = plot_ladder(ladder)
-        if png is not None:
-            files["ladder_path_vs_tau"] = atomic_write_bytes(
-                fig_dir / "ladder_path_vs_tau.png", png
-            )
-            md += [f"![path length against Kendall τ to the oracle]({rel}/ladder_path_vs_tau.png)",
-                   ""]  # fmt: skip
+        md += _put_png(plot_ladder(ladder), fig_dir, "ladder_path_vs_tau",
+                       "path length against Kendall τ to the oracle", files)  # fmt: skip
     if have("ablation_additions"):
         runs = data["ablation_additions"][0]
         md += ["## GET's additions (this project)", "",
