@@ -173,11 +173,7 @@ class ExportConfig:
     platforms: tuple[Platform, ...] = DEFAULT_PLATFORMS  # lowering platforms (distinct)
     world: str | None = None  # world JSON (check_world); null: the scene's rectangle
     task_maps: str | None = None  # a task-map store (task_maps.json) to copy into the bundle
-    overwrite: bool = False  # replace an existing bundle folder
-
-    def __post_init__(self) -> None:
-        if not self.platforms or len(set(self.platforms)) != len(self.platforms):
-            raise ValueError(f"platforms={list(self.platforms)}: must be distinct and non-empty")
+    overwrite: bool = False  # replace an existing bundle folder (export_bundle checks the rest)
 
 
 class BundleError(RuntimeError):
