@@ -60,8 +60,9 @@ DEFAULT_ROOT = Path("outputs/paper")
 DONE = ".paper_done.json"
 PRIMARY = {"search": "config", "dout_learning": "dout_learning"}
 # the paper's tables and figures first, then this project's experiments (alphabetically)
-ORDER = ("first_search", "repeated_search_same", "repeated_search_changed", "module_timing",
-         "dout_vs_dot", "proposer_learning")  # fmt: skip
+ORDER = ("first_search", "first_search_heldout", "repeated_search_same",
+         "repeated_search_changed", "module_timing", "dout_vs_dot",
+         "proposer_learning")  # fmt: skip
 log = logging.getLogger("experiments.paper")
 
 

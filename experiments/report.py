@@ -1629,6 +1629,7 @@ REAL_MODULES = ("label_points_ms", "segment_stats_ms", "octomap_ms", "roadmap_ms
 # experiment -> (heading, what the paper has)
 RESULT_SECTIONS = {
     "first_search": "Table 1",
+    "first_search_heldout": "Table 1 (held-out seeds)",
     "repeated_search_same": "Table 2 (same task)",
     "repeated_search_changed": "Table 2 (changed task)",
     "module_timing": "Table 3",
@@ -1856,21 +1857,28 @@ def build_results(
     def have(name: str) -> bool:
         return name in names
 
-    if have("first_search"):
-        runs = data["first_search"][0]
+    for name, title in (
+        ("first_search", "## Table 1: first-time search"),
+        ("first_search_heldout", "## Table 1 on held-out seeds (100-129)"),
+    ):
+        if not have(name):
+            continue
+        runs = data[name][0]
         rows = table_first_search(runs)
-        md += ["## Table 1: first-time search", "", _md_vs_paper(rows, PAPER_TABLE1), "",
+        md += [title, "", _md_vs_paper(rows, PAPER_TABLE1), "",
                "Paired differences against GET (negative Δ path: the row's method is shorter):",
                "", md_comparisons(paired_comparisons(runs, lambda m, v: m == "get", "first",
                                                      n_resamples), "Method"), ""]  # fmt: skip
-        md += _put_png(plot_bars(rows), fig_dir, "bars_first_search", "first-time search", files)
+        md += _put_png(plot_bars(rows), fig_dir, f"bars_{name}", "first-time search", files)
+        if name == "first_search_heldout":
+            continue
         pics = []
         for r in runs:
             m, sc = _method_of(r), _scene_of(r)
             if m in ("get", "frontier_tsp"):
-                name = f"trajectory_first_{sc}_{m}"
-                if _copy_png(r.path / "episode_0_0.png", fig_dir / f"{name}.png", files, name):
-                    pics.append(f"![{sc} {m} seed 0]({rel}/{name}.png)")
+                pic = f"trajectory_first_{sc}_{m}"
+                if _copy_png(r.path / "episode_0_0.png", fig_dir / f"{pic}.png", files, pic):
+                    pics.append(f"![{sc} {m} seed 0]({rel}/{pic}.png)")
         md += ["Search trajectories (paper Fig. 3 a, b; seed 0):", "", *(pics or ["_none_"]), ""]
     for name, part in (("repeated_search_same", "same"), ("repeated_search_changed", "changed")):
         if not have(name):

@@ -1,6 +1,8 @@
 # @package _global_
-# Paper Table 1 (first-time search): every method in both scenes over 10 seeds, one episode per
-# seed (no task map yet). Full run (10 sweep points, up to n_jobs at a time):
+# Paper Table 1 (first-time search): every method in both scenes over seeds 0-29, one episode
+# per seed (no task map yet); design choices are made on these seeds, the table is reported
+# again on first_search_heldout (seeds 100-129). Full run (10 sweep points, up to n_jobs at a
+# time):
 #   python -m experiments.search -m +experiment=first_search
 # Small version: ... -m +experiment=first_search run.seeds=[0,1] hydra.launcher.n_jobs=2
 # Writes outputs/experiments/first_search/<date_time>/<job>/ (one job per method x scene):
@@ -19,6 +21,7 @@ hydra:
     dir: outputs/experiments/first_search/${now:%Y-%m-%d_%H-%M-%S}
 
 run:
-  seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
+  seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23,
+          24, 25, 26, 27, 28, 29]
   episodes: 1
   change_task: false

@@ -26,6 +26,7 @@ FAST = list(FAST_SEARCH_OVERRIDES)
 METHODS = ["get", "frontier_nearest", "frontier_tsp", "hierarchical_coverage", "semantic_frontier"]
 SEARCH = {  # experiment -> (primary config, module)
     "first_search": ("config", "experiments.search"),
+    "first_search_heldout": ("config", "experiments.search"),
     "repeated_search_same": ("config", "experiments.search"),
     "repeated_search_changed": ("config", "experiments.search"),
     "module_timing": ("config", "experiments.search"),
@@ -65,7 +66,10 @@ def test_experiment_holds_only_overrides_and_documents_its_command(name: str) ->
     with initialize_config_dir(str(CONFIGS), version_base="1.3"):
         base = compose(primary)
     assert set(body) - {"defaults", "hydra"} <= set(base), "a key the primary config lacks"
-    for entry in body.get("defaults", []):  # only overrides of the primary's groups
+    for entry in body.get("defaults", []):  # overrides of the primary's groups, or another
+        if isinstance(entry, str):  # experiment this one extends
+            assert (CONFIGS / "experiment" / f"{entry}.yaml").is_file(), entry
+            continue
         ((key, _),) = entry.items()
         assert key.startswith("override /"), entry
 
@@ -73,7 +77,11 @@ def test_experiment_holds_only_overrides_and_documents_its_command(name: str) ->
 def test_table_experiments_compose() -> None:
     cfg = _compose("first_search")
     assert _sweep(cfg) == {"method": METHODS, "scene": ["campus", "buildings"]}
-    assert list(cfg.run.seeds) == list(range(10)) and cfg.run.episodes == 1
+    assert list(cfg.run.seeds) == list(range(30)) and cfg.run.episodes == 1
+    held = _compose("first_search_heldout")  # the same table on seeds no choice was made on
+    assert _sweep(held) == _sweep(cfg) and list(held.run.seeds) == list(range(100, 130))
+    assert held.run.episodes == 1 and not held.run.change_task
+    assert "first_search_heldout" in str(held.hydra.sweep.dir)
     for name, change in (("repeated_search_same", False), ("repeated_search_changed", True)):
         cfg = _compose(name)
         assert _sweep(cfg) == {"method": METHODS, "scene": ["campus", "buildings"]}

@@ -18,7 +18,8 @@ from get_jax.testing import FAST_SEARCH_OVERRIDES
 ROOT = Path(__file__).resolve().parents[2]
 
 SIZES = {  # experiment -> jobs at the documented size (the product of its sweep)
-    "first_search": 10, "repeated_search_same": 10, "repeated_search_changed": 10,
+    "first_search": 10, "first_search_heldout": 10, "repeated_search_same": 10,
+    "repeated_search_changed": 10,
     "module_timing": 2, "dout_vs_dot": 2, "proposer_learning": 6, "ablation_weights": 32,
     "gmm_fading": 4, "proposer_ladder": 8, "ablation_additions": 14,
 }  # fmt: skip
@@ -27,8 +28,8 @@ SIZES = {  # experiment -> jobs at the documented size (the product of its sweep
 def test_every_experiment_is_planned_at_its_documented_size(tmp_path: Path) -> None:
     known = paper.experiments()
     assert set(known) == set(SIZES)
-    assert list(known)[:4] == ["first_search", "repeated_search_same", "repeated_search_changed",
-                               "module_timing"]  # the paper's tables first  # fmt: skip
+    assert list(known)[:5] == ["first_search", "first_search_heldout", "repeated_search_same",
+                               "repeated_search_changed", "module_timing"]  # fmt: skip
     assert known["dout_vs_dot"] == "dout_learning" and known["first_search"] == "search"
     for name, module in known.items():
         jobs, multirun = paper.plan(name, module, tmp_path)
