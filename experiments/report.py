@@ -2003,9 +2003,11 @@ def build_results(
     if have("ablation_additions"):
         runs = data["ablation_additions"][0]
         md += ["## GET's additions (this project)", "",
-               "Each addition beyond the paper switched off in turn (`+ablate=<name>`) against "
-               "GET as configured (`none`). An addition stays if switching it off lengthens the "
-               "mean path with an interval that excludes 0 on at least one scene.", "",
+               "Each addition beyond the paper toggled in turn (`+ablate=<name>`, "
+               "`configs/ablate/`: an addition that is on switched off, one that is off "
+               "switched on) against GET as configured (`none`). An addition stays if it "
+               "shortens the mean path with an interval that excludes 0 on at least one scene.",
+               "",
                md_comparisons(paired_comparisons(runs, _variant_is("ablate", "none"), "first",
                                                  n_resamples), "Switched off"), ""]  # fmt: skip
     md += ["## Missing / partial", ""]
