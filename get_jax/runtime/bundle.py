@@ -1065,18 +1065,8 @@ class _Kernels:
         aux = dict(zip(OCTOMAP_AUX, out[self._n_state :], strict=True))
         err = int(new_state.error)
         if err:
-            reasons = []
-            if err & om.ERR_CAPACITY:
-                reasons.append(
-                    f"block pool exhausted ({spec.capacity_blocks} blocks): raise capacity_blocks"
-                )
-            if err & om.ERR_BLOCKS_PER_SCAN:
-                reasons.append(
-                    f"scan touched {int(aux['n_touched_blocks'])} blocks, more than "
-                    f"max_blocks_per_scan={spec.max_blocks_per_scan}"
-                )
             octomap.state = new_state
-            exc = om.OctoMapError("scan not integrated: " + "; ".join(reasons))
+            exc = om.OctoMapError(om.error_message(spec, err, int(aux["n_touched_blocks"])))
             exc.state = new_state
             raise exc
         octomap.state = new_state
