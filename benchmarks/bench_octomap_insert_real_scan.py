@@ -6,9 +6,11 @@ The real 88,206-point scan (``../shared/data/octomap_scan.dat.bz2``, sensor at t
 included) made taller (-2..14 m) because the scan reaches 10 m. Reference: pyoctomap's
 ``insertPointCloud`` into a fresh OcTree, same points and parameters, in the same process.
 Also reports whether the result is exact (occupied set, known set, log-odds) and the bytes per
-known voxel: ours in use (blocks in use + the dense index) and allocated (the whole pool of
-``capacity_blocks``), OctoMap's by its own ``memoryUsage()`` (node bytes) and measured (the
-growth of glibc's heap in use while a fresh tree takes the scan: its nodes as allocated).
+known voxel: ours in use (blocks in use + the index: its dense top index over superblocks and
+its pages in use) and allocated (the whole state: the pools of ``capacity_blocks`` blocks and
+``pool_pages`` pages included), OctoMap's by its own ``memoryUsage()`` (node bytes) and
+measured (the growth of glibc's heap in use while a fresh tree takes the scan: its nodes as
+allocated).
 
     .venv/bin/python -m benchmarks.bench_octomap_insert_real_scan
 """
@@ -139,7 +141,10 @@ def _case(pts, max_range):
     occ_diff = len(np.setxor1d(ours_codes[lo > 0], ref_codes[ref_lo > 0]))
     free_diff = len(np.setxor1d(ours_codes[lo <= 0], ref_codes[ref_lo <= 0]))
     n_blocks = spec.capacity_blocks - int(state.n_free)
-    index_bytes = int(np.prod(spec.n_blocks)) * 4
+    n_pages = int(state.n_pages)
+    top_index_bytes = int(np.asarray(state.top_index).nbytes)
+    page_bytes = n_pages * spec.bytes_per_page
+    index_bytes = top_index_bytes + page_bytes
     used_bytes = n_blocks * spec.bytes_per_block + index_bytes
     allocated = sum(int(np.asarray(v).nbytes) for v in vars(state).values())
     heap = _octomap_heap_bytes(params, spec.resolution_m, pts, origin, max_range)
@@ -158,6 +163,10 @@ def _case(pts, max_range):
         "ours_bytes_per_known_voxel": used_bytes / n_known,
         "ours_block_bytes_per_known_voxel": n_blocks * spec.bytes_per_block / n_known,
         "ours_index_bytes_per_known_voxel": index_bytes / n_known,
+        "ours_index_bytes": index_bytes,
+        "ours_top_index_bytes": top_index_bytes,
+        "ours_page_bytes": page_bytes,
+        "ours_pages_in_use": n_pages,
         "ours_bytes_allocated": allocated,
         "ours_allocated_bytes_per_known_voxel": allocated / n_known,
         "octomap_memory_usage_bytes": int(tree.memoryUsage()),

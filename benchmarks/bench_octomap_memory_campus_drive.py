@@ -5,7 +5,8 @@ The robot drives 1 km along the roads of the generated campus (``configs/scene/c
 points per scan), one scan every ``STEP_M`` metres, labelled with the scene's ground-truth
 classes. Map: ``configs/octomap/campus.yaml`` (0.1 m, K = 10, max range 30 m). Reference:
 pyoctomap fed the same scans (same sensor model and max range). Reports the state's total bytes
-(bar: <= 2 GB), the bytes of the blocks in use, known voxels, bytes per known voxel beside
+(bar: <= 2 GB), the bytes in use (the blocks in use + the index: its top index and its pages in
+use), known voxels, bytes per known voxel beside
 OctoMap's ``memoryUsage()`` per known voxel, and per-scan insert times (ratio ours / OctoMap).
 Rays leaving the map are clipped at its border (their free space inside is integrated, as
 OctoMap's edgeless tree does); OctoMap's known voxels are counted in all and inside the map.
@@ -107,9 +108,12 @@ def main() -> None:
             )
     known = int(q.known_voxel_count(spec, params, m.state))
     n_blocks = spec.capacity_blocks - int(m.state.n_free)
-    n_pruned = int(np.sum(np.asarray(m.state.index) == om.PRUNED_BLOCK))
+    n_pruned = int(np.sum(np.asarray(m.state.pages) == om.PRUNED_BLOCK))
     state_bytes = sum(int(np.asarray(v).nbytes) for v in vars(m.state).values())
-    used_bytes = n_blocks * spec.bytes_per_block + int(np.prod(spec.n_blocks)) * 4
+    n_pages = int(m.state.n_pages)
+    top_index_bytes = int(np.asarray(m.state.top_index).nbytes)
+    page_bytes = n_pages * spec.bytes_per_page
+    used_bytes = n_blocks * spec.bytes_per_block + top_index_bytes + page_bytes
     t0 = time.perf_counter()
     ref_known, ref_known_inside = 0, 0
     res = spec.resolution_m
@@ -145,6 +149,10 @@ def main() -> None:
         blocks_pruned=n_pruned,
         state_bytes_total=state_bytes,
         bytes_in_use=used_bytes,
+        top_index_bytes=top_index_bytes,
+        page_bytes_in_use=page_bytes,
+        pages_in_use=n_pages,
+        pool_pages=spec.pool_pages,
         known_voxels=known,
         ours_bytes_per_known_voxel_in_use=used_bytes / max(known, 1),
         ours_bytes_per_known_voxel_total=state_bytes / max(known, 1),

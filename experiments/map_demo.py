@@ -73,7 +73,6 @@ def build_map(cfg: DictConfig) -> tuple[om.SemanticOctoMap, dict]:
     keys, lo, h = q.export_voxels(spec, params, m.state)
     occ = lo > 0
     labels = np.argmax(h, axis=1)
-    index = np.asarray(m.state.index)
     stats = {
         "scene": d.scene,
         "class_names": list(scene.class_names),
@@ -88,7 +87,7 @@ def build_map(cfg: DictConfig) -> tuple[om.SemanticOctoMap, dict]:
             name: int(np.sum(occ & (labels == k))) for k, name in enumerate(scene.class_names)
         },
         "blocks_allocated": int(spec.capacity_blocks - int(m.state.n_free)),
-        "blocks_pruned": int(np.sum(index == om.PRUNED_BLOCK)),
+        "blocks_pruned": int(np.sum(np.asarray(m.state.pages) == om.PRUNED_BLOCK)),
         "capacity_blocks": spec.capacity_blocks,
         "pool_bytes": int(spec.capacity_blocks * spec.bytes_per_block),
         "insert_ms": times,

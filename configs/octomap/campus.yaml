@@ -1,5 +1,6 @@
 # Semantic octomap at campus scale: 320 m x 210 m x 8 m at 0.1 m (configs/scene/campus.yaml).
-# Dense index 400 x 263 x 12 blocks (5 MB); pool 256k blocks x 512 x (4 + 10) B = 1.84 GB
+# Index: top 50 x 33 x 2 superblocks of 8^3 blocks (13 kB) + 2 KiB per page in use (one per
+# observed superblock, at most 3,300: 6.8 MB); pool 256k blocks x 512 x (4 + 10) B = 1.84 GB
 # (a 1 km drive at max range 20 m used 225k: benchmarks/bench_octomap_memory_campus_drive).
 defaults:
   - schema  # get_jax.schemas: keys, types, ranges and the defaults

@@ -15,18 +15,25 @@ with label k does ``h_k += class_hit_step`` and ``h_j -= class_other_step`` (j !
 ``softmax(h * class_unit_logodds)`` (they sum to 1). When several points of one scan end in one
 voxel the voxel takes the largest label among them (labelled points win over unlabelled ones).
 
-Storage (two-level sparse): a dense int32 coarse index over blocks of 8x8x8 voxels and a
-fixed-capacity pool of blocks. Per voxel: 4 bytes (float32 occupancy log-odds, NaN = unknown)
-plus K bytes (int8 class log-odds), i.e. ``512 * (4 + K)`` bytes per allocated block, plus 4 bytes
-of index per block of the extent. Blocks are allocated inside jit from a free-slot stack; a
-block whose every voxel is clamped free (``L == L_min`` and every ``h == class_min``) is pruned:
-its slot goes back to the stack and its index entry becomes ``PRUNED``; every query answers for
-it exactly as for the stored block (lossless, like OctoMap's pruning).
+Storage (sparse): a fixed-capacity pool of blocks of 8x8x8 voxels, found through a two-level
+index. Per voxel: 4 bytes (float32 occupancy log-odds, NaN = unknown) plus K bytes (int8 class
+log-odds), i.e. ``512 * (4 + K)`` bytes per allocated block (:attr:`OctoMapSpec.bytes_per_block`,
+its key and free-stack entry included). The index: a dense int32 top index over *superblocks*
+of 8x8x8 blocks (4 bytes per superblock of the extent, -1 = no page) and a fixed-capacity pool
+of *pages*, one per superblock holding an observed block, each the 512 int32 entries of its
+blocks: pool slot, ``UNKNOWN`` or ``PRUNED`` (:attr:`OctoMapSpec.bytes_per_page` = 2 KiB).
+Index memory in use therefore grows with the observed region, not with the extent
+(:func:`block_slots` reads both levels). Pages are allocated inside jit, bump-style, and never
+freed; blocks are allocated from a free-slot stack; a block whose every voxel is clamped free
+(``L == L_min`` and every ``h == class_min``) is pruned: its slot goes back to the stack and its
+index entry becomes ``PRUNED``; every query answers for it exactly as for the stored block
+(lossless, like OctoMap's pruning).
 
 Voxel keys: map voxel ``k = floor(p / resolution) - origin_key`` with the floor taken in float64
 exactly as OctoMap's ``coordToKey``; the map grid is OctoMap's grid shifted by whole voxels, so
 ``origin_m`` must be a multiple of the resolution. Voxel ``(vx, vy, vz)`` of a block sits at
-offset ``vx * 64 + vy * 8 + vz`` in the block's 512 values.
+offset ``vx * 64 + vy * 8 + vz`` in the block's 512 values; block ``(bx, by, bz)`` of a
+superblock at the same offset in its page (coordinates modulo 8).
 
 Layout of the work per scan: the host (:func:`prepare_scan`, NumPy) validates the points,
 computes keys and OctoMap's ray set-up in IEEE float64 (XLA on the CPU contracts ``a*b+c`` into
@@ -57,13 +64,17 @@ from get_jax.pytree import pytree_dataclass, spec_dataclass
 
 BLOCK = 8  # voxels per block edge
 BLOCK_VOXELS = BLOCK**3
+SUPER = 8  # blocks per superblock edge (one page of the index per superblock)
+PAGE_BLOCKS = SUPER**3
 UNKNOWN_BLOCK = -1  # index value: block never observed
 PRUNED_BLOCK = -2  # index value: every voxel clamped free (pruned, no pool slot)
+NO_PAGE = -1  # top index value: no block of the superblock observed (no page)
 OCTOMAP_KEY_OFFSET = 32768  # OctoMap's tree_max_val at depth 16
 
 ERR_CAPACITY = 1  # the block pool ran out of free slots: nothing of the scan was applied
 ERR_BLOCKS_PER_SCAN = 2  # the scan touched more than max_blocks_per_scan blocks: not applied
 ERR_TRAVERSAL = 4  # internal: a ray outran its step bound (never expected): not applied
+ERR_PAGES = 8  # the index's page pool ran out of pages: nothing of the scan was applied
 
 _DBL_MAX = float(np.finfo(np.float64).max)
 
@@ -77,6 +88,10 @@ class OctoMapSpec:
     extent_m: tuple[float, float, float] = (320.0, 210.0, 8.0)  # size covered (rounded up)
     n_classes: int = 8  # K, number of semantic classes
     capacity_blocks: int = 65536  # block pool size (each 512 * (4 + K) bytes)
+    # Index page pool size (each 512 * 4 bytes), used up to one page per superblock of the
+    # extent (pool_pages): 4096 pages (8 MiB) index 2M blocks, any map up to 4096 superblocks
+    # (the campus at 0.1 m has 3,300) whole.
+    capacity_pages: int = 4096
     window_blocks: tuple[int, int, int] = (48, 48, 16)  # per-scan window (blocks per axis)
     max_blocks_per_scan: int = 32768  # most blocks one scan may touch
     buckets: tuple[int, ...] = (4096, 16384, 65536, 131072)  # scan sizes padded to (ascending)
@@ -119,8 +134,24 @@ class OctoMapSpec:
         return tuple(n * BLOCK for n in self.n_blocks)
 
     @property
+    def n_superblocks(self) -> tuple[int, int, int]:
+        """Superblocks per axis of the top index (the last ones reach past the extent)."""
+        return tuple(-(-n // SUPER) for n in self.n_blocks)
+
+    @property
+    def pool_pages(self) -> int:
+        """Pages in the index's page pool: ``capacity_pages``, at most one per superblock."""
+        return min(self.capacity_pages, math.prod(self.n_superblocks))
+
+    @property
     def bytes_per_block(self) -> int:
+        """Bytes of one pool block: voxels, block key, free-stack entry."""
         return BLOCK_VOXELS * (4 + self.n_classes) + 3 * 4 + 4
+
+    @property
+    def bytes_per_page(self) -> int:
+        """Bytes of one index page (int32 entries of a superblock's blocks)."""
+        return PAGE_BLOCKS * 4
 
 
 @pytree_dataclass
@@ -157,9 +188,13 @@ def occupancy_logodds(params: OctoMapParams) -> dict[str, np.float32]:
 
 @pytree_dataclass
 class OctoMapState:
-    """The map. ``C`` = capacity_blocks, ``K`` = n_classes, ``(BX, BY, BZ)`` = n_blocks."""
+    """The map. ``C`` = capacity_blocks, ``K`` = n_classes, ``(SX, SY, SZ)`` = n_superblocks,
+    ``Q`` = pool_pages. Read the index through :func:`block_slots`."""
 
-    index: jax.Array  # (BX, BY, BZ) int32, pool slot of each block, UNKNOWN_BLOCK or PRUNED_BLOCK
+    top_index: jax.Array  # (SX, SY, SZ) int32, page of each superblock, NO_PAGE = none
+    pages: jax.Array  # (Q, 512) int32, pool slot of each block, UNKNOWN_BLOCK or PRUNED_BLOCK;
+    # entries [n_pages, Q) unused (all UNKNOWN_BLOCK)
+    n_pages: jax.Array  # () int32, pages in use (allocated bump-style, never freed)
     log_odds: jax.Array  # (C, 512) float32, occupancy log-odds per voxel, NaN = unknown
     class_logodds: jax.Array  # (C, 512, K) int8, class log-odds vs free, class_unit_logodds units
     block_key: jax.Array  # (C, 3) int32, block coordinates held by each slot, -1 for a free slot
@@ -227,11 +262,13 @@ def prepared_rays_shapes(bucket: int) -> list[tuple[tuple[int, ...], Any]]:
 
 
 def init_state(spec: OctoMapSpec, params: OctoMapParams | None = None) -> OctoMapState:
-    """An empty map (every block unknown, every slot free)."""
+    """An empty map (every block unknown, every slot and page free)."""
     c, k = spec.capacity_blocks, spec.n_classes
     params = params if params is not None else OctoMapParams()
     return OctoMapState(
-        index=jnp.full(spec.n_blocks, UNKNOWN_BLOCK, jnp.int32),
+        top_index=jnp.full(spec.n_superblocks, NO_PAGE, jnp.int32),
+        pages=jnp.full((spec.pool_pages, PAGE_BLOCKS), UNKNOWN_BLOCK, jnp.int32),
+        n_pages=jnp.asarray(0, jnp.int32),
         log_odds=jnp.full((c, BLOCK_VOXELS), jnp.nan, jnp.float32),
         class_logodds=jnp.zeros((c, BLOCK_VOXELS, k), jnp.int8),
         block_key=jnp.full((c, 3), -1, jnp.int32),
@@ -241,6 +278,39 @@ def init_state(spec: OctoMapSpec, params: OctoMapParams | None = None) -> OctoMa
         n_scans=jnp.asarray(0, jnp.int32),
         pruned_log_odds=jnp.asarray(logodds_f32(params.clamp_min), jnp.float32),
     )
+
+
+def page_entries(top_index: jax.Array, block_keys: jax.Array) -> jax.Array:
+    """(...,) int32 position in ``pages.reshape(-1)`` of the index entry of each block of
+    ``block_keys`` (..., 3) int32 map block coordinates; -1 where its superblock has no page
+    (never observed, or outside the map)."""
+    b = jnp.asarray(block_keys, jnp.int32)
+    sb, e = b // SUPER, b % SUPER
+    inside = jnp.all((sb >= 0) & (sb < jnp.asarray(top_index.shape, jnp.int32)), axis=-1)
+    sb = jnp.where(inside[..., None], sb, 0)
+    page = jnp.where(inside, top_index[sb[..., 0], sb[..., 1], sb[..., 2]], NO_PAGE)
+    off = (e[..., 0] * SUPER + e[..., 1]) * SUPER + e[..., 2]
+    return jnp.where(page >= 0, page * PAGE_BLOCKS + off, -1)
+
+
+def block_slots(state: OctoMapState, block_keys: jax.Array) -> jax.Array:
+    """(...,) int32 index value of each block of ``block_keys`` (..., 3) int32 map block
+    coordinates, through both levels: pool slot, UNKNOWN_BLOCK (also outside the map) or
+    PRUNED_BLOCK."""
+    e = page_entries(state.top_index, block_keys)
+    return jnp.where(e >= 0, state.pages.reshape(-1)[jnp.maximum(e, 0)], UNKNOWN_BLOCK)
+
+
+def page_blocks(top_index: Any, pages: Any) -> tuple[np.ndarray, np.ndarray]:
+    """*Host*: every entry of every page in use, page by page: ``(block_keys (n, 3) int64 map
+    block coordinates, entries (n,) int32)``, ``n = 512 * pages in use``; ``pages`` may hold
+    just the pages in use. Blocks past the extent (in the last superblocks) are included."""
+    top = np.asarray(top_index)
+    sb = np.argwhere(top >= 0)
+    ids = top[tuple(sb.T)]
+    g = np.stack(np.unravel_index(np.arange(PAGE_BLOCKS), (SUPER,) * 3), -1)
+    keys = (sb[:, None, :] * SUPER + g[None]).reshape(-1, 3)
+    return keys, np.asarray(pages)[ids].reshape(-1)
 
 
 def config_to_spec_params(cfg: Any) -> tuple[OctoMapSpec, OctoMapParams]:
@@ -625,11 +695,12 @@ def insert_rays_kernel(
     """Integrate one prepared scan (pure; jit it under ``jax.enable_x64(True)``).
 
     Implements OctoMap's once-per-scan update (hit over miss, clamped log-odds) and the
-    semantic class update of the module docstring. If the pool lacks free slots or the scan
-    touches more than ``max_blocks_per_scan`` blocks, nothing is applied and ``state.error``
-    carries ``ERR_CAPACITY`` / ``ERR_BLOCKS_PER_SCAN`` (``ERR_TRAVERSAL`` flags a ray that
-    outran its step bound, an internal error never seen). Returns ``(state, aux)`` with aux
-    ``n_touched_blocks``, ``n_new_blocks``, ``n_pruned_blocks`` (int32 scalars).
+    semantic class update of the module docstring. If the pool lacks free slots, the index
+    lacks free pages or the scan touches more than ``max_blocks_per_scan`` blocks, nothing is
+    applied and ``state.error`` carries ``ERR_CAPACITY`` / ``ERR_PAGES`` /
+    ``ERR_BLOCKS_PER_SCAN`` (``ERR_TRAVERSAL`` flags a ray that outran its step bound, an
+    internal error never seen). Returns ``(state, aux)`` with aux ``n_touched_blocks``,
+    ``n_new_blocks``, ``n_pruned_blocks`` (int32 scalars).
     """
     if not jax.config.jax_enable_x64:
         raise RuntimeError("insert_rays_kernel needs float64: trace it under jax.enable_x64(True)")
@@ -653,12 +724,39 @@ def insert_rays_kernel(
         [tidx // (wb[1] * wb[2]), (tidx // wb[2]) % wb[1], tidx % wb[2]], axis=1
     )
     tvalid &= jnp.all((bkey >= 0) & (bkey < nb), axis=1)
-    bflat = (bkey[:, 0] * nb[1] + bkey[:, 1]) * nb[2] + bkey[:, 2]
-    index_flat = state.index.reshape(-1)
-    slot0 = jnp.where(tvalid, index_flat[jnp.clip(bflat, 0, index_flat.shape[0] - 1)], 0)
+    slot0 = jnp.where(tvalid, block_slots(state, bkey), 0)
     need = tvalid & (slot0 < 0)
     n_new = jnp.sum(need, dtype=jnp.int32)
-    ok = (n_touched <= t_cap) & (n_new <= state.n_free) & ~unfinished
+
+    # A page for each superblock with touched blocks but none: touched blocks lie in the
+    # window, so their superblocks lie in a static box of ws from sb0; new pages are numbered
+    # on from n_pages in the box's order.
+    ws = tuple(-(-(w + SUPER - 1) // SUPER) for w in wb)
+    sb0 = rays.window_block0 // SUPER
+    rel = bkey // SUPER - sb0
+    rel_flat = (rel[:, 0] * ws[1] + rel[:, 1]) * ws[2] + rel[:, 2]
+    n_ws = ws[0] * ws[1] * ws[2]
+    has = jnp.zeros((n_ws,), jnp.bool_).at[jnp.where(tvalid, rel_flat, n_ws)].set(True, mode="drop")
+    j = jnp.arange(n_ws, dtype=jnp.int32)
+    sb = sb0 + jnp.stack([j // (ws[1] * ws[2]), (j // ws[2]) % ws[1], j % ws[2]], axis=1)
+    n_sb = jnp.asarray(spec.n_superblocks, jnp.int32)
+    sb_flat = (sb[:, 0] * n_sb[1] + sb[:, 1]) * n_sb[2] + sb[:, 2]
+    top_flat = state.top_index.reshape(-1)
+    new_page = has & (top_flat[jnp.clip(sb_flat, 0, top_flat.shape[0] - 1)] == NO_PAGE)
+    n_new_pages = jnp.sum(new_page, dtype=jnp.int32)
+    ok = (
+        (n_touched <= t_cap)
+        & (n_new <= state.n_free)
+        & (n_new_pages <= spec.pool_pages - state.n_pages)
+        & ~unfinished
+    )
+    page_id = state.n_pages + jnp.cumsum(new_page, dtype=jnp.int32) - 1
+    top_flat = top_flat.at[jnp.where(new_page & ok, sb_flat, top_flat.shape[0])].set(
+        page_id, mode="drop"
+    )
+    top_index = top_flat.reshape(state.top_index.shape)
+    entry = page_entries(top_index, bkey)
+
     pos = jnp.cumsum(need, dtype=jnp.int32) - 1
     popped = state.free_slots[jnp.clip(state.n_free - 1 - pos, 0, spec.capacity_blocks - 1)]
     slot = jnp.where(need, popped, slot0)
@@ -668,9 +766,9 @@ def insert_rays_kernel(
     free_base = state.n_free - n_new
 
     def group(i, carry):
-        log_odds, class_lo, block_key, free_slots, index_flat, n_pruned = carry
+        log_odds, class_lo, block_key, free_slots, pages_flat, n_pruned = carry
         sl = lambda a: lax.dynamic_slice_in_dim(a, i * g, g)  # noqa: E731
-        s, s0, on, bk, bf, ti = sl(slot), sl(slot0), sl(apply), sl(bkey), sl(bflat), sl(tidx)
+        s, s0, on, bk, en, ti = sl(slot), sl(slot0), sl(apply), sl(bkey), sl(entry), sl(tidx)
         marks = _block_marks(spec, win, ti)
         l_old = jnp.where(
             (s0 == PRUNED_BLOCK)[:, None],
@@ -697,30 +795,33 @@ def insert_rays_kernel(
         )
         ppos = n_pruned + jnp.cumsum(prune, dtype=jnp.int32) - 1
         free_slots = free_slots.at[jnp.where(prune, free_base + ppos, cap)].set(s, mode="drop")
-        index_flat = index_flat.at[jnp.where(on, bf, index_flat.shape[0])].set(
+        pages_flat = pages_flat.at[jnp.where(on, en, pages_flat.shape[0])].set(
             jnp.where(prune, PRUNED_BLOCK, s), mode="drop"
         )
         n_pruned = n_pruned + jnp.sum(prune, dtype=jnp.int32)
-        return log_odds, class_lo, block_key, free_slots, index_flat, n_pruned
+        return log_odds, class_lo, block_key, free_slots, pages_flat, n_pruned
 
     carry = (
         state.log_odds,
         state.class_logodds,
         state.block_key,
         state.free_slots,
-        index_flat,
+        state.pages.reshape(-1),
         jnp.int32(0),
     )
-    log_odds, class_lo, block_key, free_slots, index_flat, n_pruned = lax.fori_loop(
+    log_odds, class_lo, block_key, free_slots, pages_flat, n_pruned = lax.fori_loop(
         0, n_groups, group, carry
     )
     error = (
         jnp.where(n_touched > t_cap, ERR_BLOCKS_PER_SCAN, 0)
         | jnp.where(n_new > state.n_free, ERR_CAPACITY, 0)
         | jnp.where(unfinished, ERR_TRAVERSAL, 0)
+        | jnp.where(n_new_pages > spec.pool_pages - state.n_pages, ERR_PAGES, 0)
     )
     new_state = OctoMapState(
-        index=index_flat.reshape(state.index.shape),
+        top_index=top_index,
+        pages=pages_flat.reshape(state.pages.shape),
+        n_pages=jnp.where(ok, state.n_pages + n_new_pages, state.n_pages).astype(jnp.int32),
         log_odds=log_odds,
         class_logodds=class_lo,
         block_key=block_key,
@@ -755,7 +856,7 @@ _insert_jit = jax.jit(_insert_impl, static_argnums=0, donate_argnums=2)
 
 
 class OctoMapError(RuntimeError):
-    """The map refused a scan (capacity or per-scan limits); the map is unchanged."""
+    """The map refused a scan (block or page capacity, per-scan limits); the map is unchanged."""
 
 
 def insert_scan(
@@ -770,8 +871,9 @@ def insert_scan(
     """Jitted entry: validate, pad to a bucket, integrate. ``state`` is donated (do not reuse).
 
     Returns ``(new_state, info, aux)``. Raises ValueError for bad input (see
-    :func:`prepare_scan`) and :class:`OctoMapError` when the pool is full or the scan touches
-    too many blocks; in that case nothing was applied and ``exc.state`` holds the unchanged map.
+    :func:`prepare_scan`) and :class:`OctoMapError` when the block or page pool is full or the
+    scan touches too many blocks; in that case nothing was applied and ``exc.state`` holds the
+    unchanged map.
     """
     rays, info = prepare_scan(spec, params, points_world, origin_world, labels, valid)
     params64 = _params_f64(params)
@@ -791,6 +893,11 @@ def error_message(spec: OctoMapSpec, err: int, n_touched_blocks: int) -> str:
     if err & ERR_CAPACITY:
         reasons.append(
             f"block pool exhausted ({spec.capacity_blocks} blocks): raise capacity_blocks"
+        )
+    if err & ERR_PAGES:
+        reasons.append(
+            f"index page pool exhausted ({spec.pool_pages} pages of {PAGE_BLOCKS} blocks): "
+            "raise capacity_pages"
         )
     if err & ERR_BLOCKS_PER_SCAN:
         reasons.append(

@@ -5,11 +5,13 @@ File layout (little-endian)::
     b"GJOCTOMAP\\n"            magic
     uint32 version            FORMAT_VERSION
     uint64 header_len         then the UTF-8 JSON header (spec, params, array table, nbytes)
-    raw arrays                index, the used pool slots only, the free-slot stack, scalars
+    raw arrays                top index, the pages in use, the used pool slots only, the
+                              free-slot stack, scalars
     uint32 crc32              over everything before it
 
-Only pool slots in use are stored; free slots are canonical (NaN log-odds, zero classes, as
-the insert leaves them), so a load rebuilds the state bit for bit.
+Only pool slots and index pages in use are stored; free slots and pages are canonical (NaN
+log-odds, zero classes, all-UNKNOWN pages, as the insert leaves them), so a load rebuilds the
+state bit for bit.
 
 **Loading never returns a corrupted map.** :func:`load` / :func:`decode_map` raise
 :class:`OctoMapFileError`, naming the file and what is wrong, for a missing, truncated, corrupt
@@ -17,15 +19,18 @@ the insert leaves them), so a load rebuilds the state bit for bit.
 the payload even when the checksum is valid (a file written by other code, or edited): the header
 must be JSON with exactly ``spec``, ``params``, ``arrays`` and ``nbytes``; ``spec`` and ``params``
 must build :class:`OctoMapSpec` / :class:`OctoMapParams` with values of the right types; the
-array table must list each array once with the dtype and shape the spec implies (``index``:
-``spec.n_blocks``; ``log_odds``, ``class_logodds``, ``block_key``: one row per entry of
-``used_slots``; ``free_slots``: ``capacity_blocks``; scalars: ``()``), stored back to back from
-offset 0 and filling ``nbytes`` = the payload exactly. The arrays must then agree with each other:
-``used_slots`` strictly increasing slot numbers below ``capacity_blocks``; every used slot's
-``block_key`` a block of the index that points back to it, and no other index entry >= 0; index
-entries otherwise ``UNKNOWN_BLOCK`` or ``PRUNED_BLOCK``; ``n_free`` = ``capacity_blocks`` - the
-used slots, and ``free_slots[:n_free]`` exactly the slots not used; ``n_scans`` >= 0. The error
-text names the field, e.g. ``map.gjo: inconsistent header: arrays[log_odds].shape: [12, 512],
+array table must list each array once with the dtype and shape the spec implies (``top_index``:
+``spec.n_superblocks``; ``pages``: at most ``spec.pool_pages`` rows of 512; ``log_odds``,
+``class_logodds``, ``block_key``: one row per entry of ``used_slots``; ``free_slots``:
+``capacity_blocks``; scalars: ``()``), stored back to back from offset 0 and filling ``nbytes`` =
+the payload exactly. The arrays must then agree with each other: ``n_pages`` = the rows of
+``pages``; ``top_index`` entries ``NO_PAGE`` or a page, each page held by exactly one
+superblock; page entries a pool slot, ``UNKNOWN_BLOCK`` or ``PRUNED_BLOCK``, and
+``UNKNOWN_BLOCK`` for the blocks past the extent; ``used_slots`` strictly increasing slot numbers
+below ``capacity_blocks``; every used slot's ``block_key`` a block whose index entry points back
+to it, and no other entry >= 0; ``n_free`` = ``capacity_blocks`` - the used slots, and
+``free_slots[:n_free]`` exactly the slots not used; ``n_scans`` >= 0. The error text names the
+field, e.g. ``map.gjo: inconsistent header: arrays[log_odds].shape: [12, 512],
 want [458, 512] (one row per used slot)`` or ``map.gjo: inconsistent arrays: n_free: 7, want
 capacity 2048 - 458 used = 1590``.
 
@@ -52,20 +57,26 @@ import numpy as np
 from get_jax.io import atomic_write_bytes
 from get_jax.mapping.octomap import (
     BLOCK_VOXELS,
+    NO_PAGE,
+    PAGE_BLOCKS,
     PRUNED_BLOCK,
     UNKNOWN_BLOCK,
     OctoMapParams,
     OctoMapSpec,
     OctoMapState,
     init_state,
+    page_blocks,
+    page_entries,
 )
 
 MAGIC = b"GJOCTOMAP\n"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: two-level index (top_index, pages, n_pages); 1: dense index
 
 _SLOT_ARRAYS = ("log_odds", "class_logodds", "block_key")  # stored for the used slots only
 _ARRAYS = (
-    "index",
+    "top_index",
+    "pages",
+    "n_pages",
     "used_slots",
     *_SLOT_ARRAYS,
     "free_slots",
@@ -91,7 +102,9 @@ def encode_map(spec: OctoMapSpec, params: OctoMapParams, state: OctoMapState) ->
     block_key = np.asarray(state.block_key)
     used = np.flatnonzero(block_key[:, 0] >= 0).astype(np.int32)
     arrays = {
-        "index": np.asarray(state.index),
+        "top_index": np.asarray(state.top_index),
+        "pages": np.asarray(state.pages)[: int(state.n_pages)],
+        "n_pages": np.asarray(state.n_pages),
         "used_slots": used,
         "log_odds": np.asarray(state.log_odds)[used],
         "class_logodds": np.asarray(state.class_logodds)[used],
@@ -183,12 +196,17 @@ def _build(cls: type, field: str, d: Any) -> Any:
 def _check_spec(spec: OctoMapSpec) -> None:
     if spec.capacity_blocks < 1:
         raise _Bad("spec.capacity_blocks", f"{spec.capacity_blocks} is not >= 1")
+    if spec.capacity_pages < 1:
+        raise _Bad("spec.capacity_pages", f"{spec.capacity_pages} is not >= 1")
     if not all(e > 0 for e in spec.extent_m):
         raise _Bad("spec.extent_m", f"{list(spec.extent_m)} is not positive")
 
 
-def _expected(spec: OctoMapSpec, n_used: int) -> dict[str, tuple[np.dtype, tuple[int, ...]]]:
-    """dtype and shape of each stored array (the state's, the slot arrays cut to ``n_used``)."""
+def _expected(
+    spec: OctoMapSpec, n_used: int, n_pages: int
+) -> dict[str, tuple[np.dtype, tuple[int, ...]]]:
+    """dtype and shape of each stored array (the state's, the slot arrays cut to ``n_used``,
+    the pages to ``n_pages``)."""
     full = jax.eval_shape(lambda: init_state(spec))
     out = {}
     for name in _ARRAYS:
@@ -199,6 +217,8 @@ def _expected(spec: OctoMapSpec, n_used: int) -> dict[str, tuple[np.dtype, tuple
         shape = tuple(s.shape)
         if name in _SLOT_ARRAYS:
             shape = (n_used, *shape[1:])
+        if name == "pages":
+            shape = (n_pages, *shape[1:])
         out[name] = (np.dtype(s.dtype), shape)
     return out
 
@@ -229,7 +249,16 @@ def _array_table(header: dict, spec: OctoMapSpec, payload: bytes) -> dict[str, n
             "arrays[used_slots].shape",
             f"{n_used} used slots, more than spec.capacity_blocks {spec.capacity_blocks}",
         )
-    want = _expected(spec, n_used)
+    pages_shape = by_name["pages"]["shape"]
+    if len(pages_shape) != 2:
+        raise _Bad("arrays[pages].shape", f"{pages_shape}, want [n_pages, {PAGE_BLOCKS}]")
+    n_pages = pages_shape[0]
+    if n_pages > spec.pool_pages:
+        raise _Bad(
+            "arrays[pages].shape",
+            f"{n_pages} pages, more than the pool's {spec.pool_pages} (spec.pool_pages)",
+        )
+    want = _expected(spec, n_used, n_pages)
     offset = 0
     out = {}
     for t in table:
@@ -240,7 +269,8 @@ def _array_table(header: dict, spec: OctoMapSpec, payload: bytes) -> dict[str, n
             raise _Bad(f"arrays[{name}].dtype", f"{t['dtype']!r}, want {stored.str!r}")
         if tuple(t["shape"]) != shape:
             why = {
-                "index": "spec.n_blocks",
+                "top_index": "spec.n_superblocks",
+                "pages": "one row per page in use",
                 "free_slots": "spec.capacity_blocks",
             }.get(name, "one row per used slot" if name in _SLOT_ARRAYS else "a scalar")
             raise _Bad(f"arrays[{name}].shape", f"{t['shape']}, want {list(shape)} ({why})")
@@ -268,20 +298,37 @@ def _check_arrays(spec: OctoMapSpec, a: dict[str, np.ndarray]) -> None:
     used = a["used_slots"].astype(np.int64)
     if used.size and (used[0] < 0 or used[-1] >= c or np.any(np.diff(used) <= 0)):
         raise bad("used_slots", f"not strictly increasing slot numbers in [0, {c - 1}]")
-    index = a["index"].astype(np.int64)
-    wrong = ((index < 0) & (index != UNKNOWN_BLOCK) & (index != PRUNED_BLOCK)) | (index >= c)
+    pages = a["pages"]
+    n_pages = int(a["n_pages"])
+    if n_pages != pages.shape[0]:
+        raise bad("n_pages", f"{n_pages}, but {pages.shape[0]} pages are stored")
+    top = a["top_index"].astype(np.int64)
+    held = np.sort(top[top != NO_PAGE])
+    if not np.array_equal(held, np.arange(n_pages)):
+        raise bad("top_index", f"does not hold each of the {n_pages} pages once (else NO_PAGE)")
+    keys, entries = page_blocks(top, pages)
+    entries = entries.astype(np.int64)
+    wrong = ~(
+        (entries == UNKNOWN_BLOCK) | (entries == PRUNED_BLOCK) | (entries >= 0) & (entries < c)
+    )
     if np.any(wrong):
-        v = int(index[wrong][0])
-        raise bad("index", f"holds {v}: neither a slot in [0, {c - 1}] nor UNKNOWN/PRUNED")
-    n_in_slots = int(np.count_nonzero(index >= 0))
+        v = int(entries[wrong][0])
+        raise bad("pages", f"hold {v}: neither a slot in [0, {c - 1}] nor UNKNOWN/PRUNED")
+    past = np.any(keys >= np.asarray(spec.n_blocks), axis=1) & (entries != UNKNOWN_BLOCK)
+    if np.any(past):
+        raise bad("pages", f"hold a block past the extent {list(spec.n_blocks)} blocks")
+    n_in_slots = int(np.count_nonzero(entries >= 0))
     if n_in_slots != used.size:
-        raise bad("index", f"has {n_in_slots} blocks in pool slots, but {used.size} slots are used")
+        raise bad(
+            "pages", f"hold {n_in_slots} blocks in pool slots, but {used.size} slots are used"
+        )
     key = a["block_key"].astype(np.int64)
     if used.size:
         if np.any(key < 0) or np.any(key >= np.asarray(spec.n_blocks, np.int64)):
             raise bad("block_key", f"a used slot's block lies outside {list(spec.n_blocks)}")
-        if np.any(index[tuple(key.T)] != used):
-            raise bad("index", "does not point back to every used slot's block_key")
+        e = np.asarray(page_entries(top.astype(np.int32), key.astype(np.int32)))
+        if np.any(e < 0) or np.any(pages.reshape(-1)[np.maximum(e, 0)] != used):
+            raise bad("pages", "do not point back to every used slot's block_key")
     n_free = int(a["n_free"])
     if n_free != c - used.size:
         raise bad("n_free", f"{n_free}, want capacity {c} - {used.size} used = {c - used.size}")
@@ -333,6 +380,8 @@ def decode_map(data: bytes, name: str = "<bytes>"):
     except _Bad as bad:
         raise OctoMapFileError(f"{name}: inconsistent {bad.what}: {bad.field}: {bad.why}") from None
     c, k = spec.capacity_blocks, spec.n_classes
+    pages = np.full((spec.pool_pages, PAGE_BLOCKS), UNKNOWN_BLOCK, np.int32)
+    pages[: len(a["pages"])] = a["pages"]
     log_odds = np.full((c, BLOCK_VOXELS), np.nan, np.float32)
     class_lo = np.zeros((c, BLOCK_VOXELS, k), np.int8)
     block_key = np.full((c, 3), -1, np.int32)
@@ -343,7 +392,9 @@ def decode_map(data: bytes, name: str = "<bytes>"):
         a["block_key"],
     )
     state = OctoMapState(
-        index=jnp.asarray(a["index"]),
+        top_index=jnp.asarray(a["top_index"]),
+        pages=jnp.asarray(pages),
+        n_pages=jnp.asarray(a["n_pages"]),
         log_odds=jnp.asarray(log_odds),
         class_logodds=jnp.asarray(class_lo),
         block_key=jnp.asarray(block_key),

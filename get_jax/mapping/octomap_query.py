@@ -26,9 +26,12 @@ from get_jax.mapping.octomap import (
     BLOCK,
     BLOCK_VOXELS,
     PRUNED_BLOCK,
+    UNKNOWN_BLOCK,
     OctoMapParams,
     OctoMapSpec,
     OctoMapState,
+    block_slots,
+    page_blocks,
 )
 
 
@@ -55,8 +58,7 @@ def lookup_keys(
     if inside is None:
         inside = jnp.all((keys >= 0) & (keys < jnp.asarray(spec.n_voxels)), axis=-1)
     b, v = keys >> 3, keys & 7
-    b = jnp.where(inside[..., None], b, 0)
-    slot = jnp.where(inside, state.index[b[..., 0], b[..., 1], b[..., 2]], -1)
+    slot = jnp.where(inside, block_slots(state, b), UNKNOWN_BLOCK)
     off = v[..., 0] * 64 + v[..., 1] * 8 + v[..., 2]
     s = jnp.maximum(slot, 0)
     lo = state.log_odds[s, off]
@@ -186,7 +188,6 @@ def _columns(spec, params, state, band: _Band, cell0, shape_cells, want_labels):
     b0 = cell0 >> 3
     off = cell0 & 7
     wbx, wby = -(-(nx + 7) // BLOCK), -(-(ny + 7) // BLOCK)
-    nbx, nby, _ = state.index.shape
     zv = jnp.arange(zb0 * BLOCK, zb1 * BLOCK)
     in_band = (zv >= band.z0) & (zv < band.z1)
     lo_min = state.pruned_log_odds
@@ -194,11 +195,13 @@ def _columns(spec, params, state, band: _Band, cell0, shape_cells, want_labels):
     k = spec.n_classes
 
     def strip(i):
-        bx = b0[0] + i
-        by = b0[1] + jnp.arange(wby)
-        ok = (bx >= 0) & (bx < nbx) & (by >= 0) & (by < nby)
-        slot = state.index[jnp.clip(bx, 0, nbx - 1), jnp.clip(by, 0, nby - 1)][:, zb0:zb1]
-        slot = jnp.where(ok[:, None], slot, -1)  # (wby, nzb)
+        bkeys = jnp.stack(
+            jnp.broadcast_arrays(
+                b0[0] + i, (b0[1] + jnp.arange(wby))[:, None], jnp.arange(zb0, zb1)[None, :]
+            ),
+            axis=-1,
+        )
+        slot = block_slots(state, bkeys)  # (wby, nzb), UNKNOWN_BLOCK outside the map
         s = jnp.maximum(slot, 0)
         lo = state.log_odds[s]  # (wby, nzb, 512)
         lo = jnp.where(
@@ -372,8 +375,27 @@ def max_logodds_at(spec, params, state, points_world, factor: int) -> jax.Array:
 def known_voxel_count(spec: OctoMapSpec, params: OctoMapParams, state: OctoMapState) -> jax.Array:
     """() int64-safe int32 count of known voxels (pruned blocks count 512 each)."""
     stored = jnp.sum(~jnp.isnan(state.log_odds) & (state.block_key[:, :1] >= 0), dtype=jnp.int32)
-    pruned = jnp.sum(state.index == PRUNED_BLOCK, dtype=jnp.int32) * BLOCK_VOXELS
+    pruned = jnp.sum(state.pages == PRUNED_BLOCK, dtype=jnp.int32) * BLOCK_VOXELS
     return stored + pruned
+
+
+def _index_entries(spec: OctoMapSpec, state: OctoMapState) -> tuple[np.ndarray, np.ndarray]:
+    """*Host*: ``(block_keys (n, 3) int64, entries (n,) int32)`` of every block inside the map
+    that has a page entry, in row-major block order."""
+    keys, entries = page_blocks(state.top_index, state.pages)
+    keep = np.all(keys < np.asarray(spec.n_blocks), axis=1)
+    keys, entries = keys[keep], entries[keep]
+    order = np.lexsort(keys.T[::-1])
+    return keys[order], entries[order]
+
+
+def dense_index(spec: OctoMapSpec, state: OctoMapState) -> np.ndarray:
+    """*Host*: the index as one dense (BX, BY, BZ) int32 array over ``spec.n_blocks`` (pool
+    slot, UNKNOWN_BLOCK or PRUNED_BLOCK per block), for tests and debugging."""
+    keys, entries = _index_entries(spec, state)
+    index = np.full(spec.n_blocks, UNKNOWN_BLOCK, np.int32)
+    index[tuple(keys.T)] = entries
+    return index
 
 
 def export_voxels(
@@ -383,11 +405,10 @@ def export_voxels(
 
     Returns ``(keys (N, 3) int64 map voxel keys, log_odds (N,) float32, h (N, K) int8)``.
     """
-    index = np.asarray(state.index)
     lo_pool, h_pool = np.asarray(state.log_odds), np.asarray(state.class_logodds)
     g = np.stack(np.meshgrid(*[np.arange(BLOCK)] * 3, indexing="ij"), -1).reshape(-1, 3)
-    blocks = np.argwhere(index != -1)
-    slots = index[tuple(blocks.T)]
+    blocks, slots = _index_entries(spec, state)
+    blocks, slots = blocks[slots != UNKNOWN_BLOCK], slots[slots != UNKNOWN_BLOCK]
     n = len(blocks)
     lo = np.empty((n, BLOCK_VOXELS), np.float32)
     h = np.empty((n, BLOCK_VOXELS, spec.n_classes), np.int8)
@@ -402,6 +423,7 @@ def export_voxels(
 
 
 __all__ = [
+    "dense_index",
     "export_voxels",
     "Region",
     "cast_ray",

@@ -130,8 +130,9 @@ from get_jax.search.mapstack import KERNEL_NAMES, OTHER_KERNELS
 
 FORMAT = "get_jax.bundle"
 # the version of the bundle's layout and of its exports' argument lists: load_bundle refuses any
-# other by name (a bundle without refine, select_local_target and the gmm_* kernels is older)
-FORMAT_VERSION = 4
+# other by name (5: the octomap state's two-level index; a bundle without refine,
+# select_local_target and the gmm_* kernels is older than 4)
+FORMAT_VERSION = 5
 MANIFEST = "manifest.json"
 KERNEL_DIR = "kernels"
 # the callables of Bundle.kernels: the map stack's per-cycle kernels, the evaluator's, the

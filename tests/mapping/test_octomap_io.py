@@ -160,6 +160,7 @@ def _inconsistent(saved):
     m, _ = saved
     n_used = int(np.count_nonzero(np.asarray(m.state.block_key)[:, 0] >= 0))
     cap = m.spec.capacity_blocks
+    n_pages = int(m.state.n_pages)
 
     def shape(name, s):
         return lambda h, p: _entry(h, name).__setitem__("shape", s)
@@ -170,15 +171,24 @@ def _inconsistent(saved):
     def first_unused(h, p):
         return int(np.setdiff1d(np.arange(cap), _view(h, p, "used_slots"))[0])
 
+    def page_entry(h, p):  # (page, entry) of the index entry of the first used slot's block
+        e = int(om.page_entries(_view(h, p, "top_index"), _view(h, p, "block_key")[0]))
+        return divmod(e, om.PAGE_BLOCKS)
+
+    def no_page(h, p):  # a superblock without a page
+        return tuple(np.argwhere(_view(h, p, "top_index") == om.NO_PAGE)[0])
+
     return {
         "log_odds rows": ("arrays[log_odds].shape", shape("log_odds", [n_used - 1, 512])),
         "class rows": ("arrays[class_logodds].shape", shape("class_logodds", [n_used, 512, 4])),
         "used count": ("arrays[used_slots].shape", shape("used_slots", [cap + 1])),
-        "index shape": ("arrays[index].shape", shape("index", [30, 25, 5])),
+        "top index shape": ("arrays[top_index].shape", shape("top_index", [4, 4, 2])),
+        "pages rows": ("arrays[pages].shape", shape("pages", [m.spec.pool_pages + 1, 512])),
         "capacity": ("arrays[free_slots].shape", spec("capacity_blocks", cap * 2)),
         "n_classes": ("arrays[class_logodds].shape", spec("n_classes", 6)),
-        "extent": ("arrays[index].shape", spec("extent_m", [48.0, 40.0, 4.8])),
+        "extent": ("arrays[top_index].shape", spec("extent_m", [48.0, 40.0, 19.2])),
         "spec type": ("spec.capacity_blocks", spec("capacity_blocks", "2048")),
+        "page capacity type": ("spec.capacity_pages", spec("capacity_pages", 1.5)),
         "spec key": ("spec", spec("colour", 3)),
         "dtype": ("arrays[log_odds].dtype", lambda h, p: _entry(h, "log_odds").update(dtype="<f8")),
         "offset": (
@@ -193,12 +203,17 @@ def _inconsistent(saved):
             lambda h, p: _set(h, p, "used_slots", -1, cap + 7),
         ),
         "index to unused": (
-            "index",
-            lambda h, p: _set(
-                h, p, "index", tuple(_view(h, p, "block_key")[0]), first_unused(h, p)
-            ),
+            "pages",
+            lambda h, p: _set(h, p, "pages", page_entry(h, p), first_unused(h, p)),
         ),
-        "index bad value": ("index", lambda h, p: _set(h, p, "index", (0, 0, 0), -7)),
+        "index bad value": ("pages", lambda h, p: _set(h, p, "pages", (0, 0), -7)),
+        # entry 7 of a page: block (0, 0, 7) of its superblock, past the extent's 6 z-blocks
+        "index past extent": ("pages", lambda h, p: _set(h, p, "pages", (0, 7), -2)),
+        "page held twice": (
+            "top_index",
+            lambda h, p: _set(h, p, "top_index", no_page(h, p), 0),
+        ),
+        "n_pages": ("n_pages", lambda h, p: _set(h, p, "n_pages", (), n_pages + 1)),
         "n_free": ("n_free", lambda h, p: _set(h, p, "n_free", (), cap - n_used + 1)),
         "free stack": (
             "free_slots",
@@ -211,10 +226,11 @@ def _inconsistent(saved):
 @pytest.mark.parametrize(
     "case",
     [
-        "log_odds rows", "class rows", "used count", "index shape", "capacity", "n_classes",
-        "extent", "spec type", "spec key", "dtype", "offset", "nbytes", "no array", "params",
-        "slot out of range", "index to unused", "index bad value", "n_free", "free stack",
-        "block_key",
+        "log_odds rows", "class rows", "used count", "top index shape", "pages rows", "capacity",
+        "n_classes", "extent", "spec type", "page capacity type", "spec key", "dtype", "offset",
+        "nbytes", "no array", "params", "slot out of range", "index to unused",
+        "index bad value", "index past extent", "page held twice", "n_pages", "n_free",
+        "free stack", "block_key",
     ],
 )  # fmt: skip
 def test_inconsistent_header_with_valid_checksum_names_the_field(tmp_path, saved, case):

@@ -296,7 +296,7 @@ def test_too_many_blocks_per_scan_raises_and_keeps_map():
     with pytest.raises(om.OctoMapError, match="max_blocks_per_scan"):
         m.insert(pts, origin, lab)
     assert int(m.state.n_free) == spec.capacity_blocks
-    assert np.all(np.asarray(m.state.index) == om.UNKNOWN_BLOCK)
+    assert np.all(q.dense_index(spec, m.state) == om.UNKNOWN_BLOCK)
 
 
 def test_window_too_small_is_refused():
@@ -329,7 +329,7 @@ def test_pruning_is_lossless():
             m.insert(pts, origin, lab)
         maps[prune] = (spec, m)
     (sp, mp), (su, mu) = maps[True], maps[False]
-    n_pruned = int(np.sum(np.asarray(mp.state.index) == om.PRUNED_BLOCK))
+    n_pruned = int(np.sum(q.dense_index(sp, mp.state) == om.PRUNED_BLOCK))
     assert n_pruned >= 2
     assert int(mp.state.n_free) > int(mu.state.n_free)
     kp, lp, hp = q.export_voxels(sp, params, mp.state)

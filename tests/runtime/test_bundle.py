@@ -577,8 +577,11 @@ def test_a_bundle_lacking_a_kernel_or_of_an_older_format_is_refused(bundle_dir, 
         _rewrite_manifest(p, kernels=kernels, files=files)
         with pytest.raises(B.BundleError, match=rf"lacks exported functions \['{name}'\]"):
             B.load_bundle(p)
-    _rewrite_manifest(p, **{k: m[k] for k in ("kernels", "files")}, format_version=3)
-    with pytest.raises(B.BundleError, match="format version 3, this get_jax reads 4"):
+    old = B.FORMAT_VERSION - 1  # 4: the octomap state's dense index
+    _rewrite_manifest(p, **{k: m[k] for k in ("kernels", "files")}, format_version=old)
+    with pytest.raises(
+        B.BundleError, match=f"format version {old}, this get_jax reads {B.FORMAT_VERSION}"
+    ):
         B.load_bundle(p)
     _rewrite_manifest(p, format_version=B.FORMAT_VERSION)
     assert B.load_bundle(p).platform == "cpu"
