@@ -120,8 +120,8 @@ POS: dict[str, str] = {
     "DetectorSpec": "identify_range_m detect_range_m min_pixels",
     "RobotSpec": "radius_m height_m max_speed_mps max_reverse_mps max_omega_radps max_accel_mps2"
     " max_alpha_radps2 control_dt_s k_x k_y k_yaw",
-    "OctoMapSpec": "resolution_m capacity_blocks max_blocks_per_scan buckets chunk_rays"
-    " group_blocks window_blocks extent_m",
+    "OctoMapSpec": "resolution_m capacity_blocks capacity_pages max_blocks_per_scan buckets"
+    " chunk_rays group_blocks window_blocks extent_m",
     "EsdfSpec": "size_cells resolution_m",
     "EsdfParams": "max_distance_m",
     "RoadmapSpec": "max_nodes max_edges neighbors max_edge_length_m edge_samples"

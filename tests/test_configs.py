@@ -223,6 +223,7 @@ BAD = [
     ("run.episodes=0", r"run\.episodes=0: must be > 0"),
     ("+search.agent.foo=1", r"unknown key search\.agent\.foo \(valid: \["),
     ("octomap.spec.capacity_blocks=0", r"octomap\.spec\.capacity_blocks=0: must be > 0"),
+    ("octomap.spec.capacity_pages=0", r"octomap\.spec\.capacity_pages=0: must be > 0"),
     ("tsp.restarts=0", r"tsp\.restarts=0: must be > 0"),
     ("sensor.robot.radius_m=-0.1", r"sensor\.robot\.radius_m=-0\.1: must be > 0"),
 ]
