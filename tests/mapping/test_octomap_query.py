@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import collections
+import dataclasses
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from get_jax.mapping import octomap as om
 from get_jax.mapping import octomap_query as q
@@ -227,3 +231,57 @@ def test_max_pool_levels():
                     else FREE
                 )
                 assert lv.values[i, j] == want
+
+
+# ------------------------------------------------------------------ two-level index
+
+
+def _pack_index(dense: np.ndarray, rng) -> tuple[np.ndarray, np.ndarray]:
+    """NumPy reference of the index layout (octomap module docstring): a page per superblock
+    of 8^3 blocks holding a non-unknown block, in random page order, entry
+    ``(bx % 8) * 64 + (by % 8) * 8 + bz % 8``. Returns ``(top_index, pages in use)``."""
+    n_sb = [-(-n // 8) for n in dense.shape]
+    padded = np.full([8 * n for n in n_sb], om.UNKNOWN_BLOCK, np.int32)
+    padded[tuple(slice(0, n) for n in dense.shape)] = dense
+    tiles = padded.reshape(n_sb[0], 8, n_sb[1], 8, n_sb[2], 8).transpose(0, 2, 4, 1, 3, 5)
+    tiles = tiles.reshape(*n_sb, 512)
+    observed = np.argwhere(np.any(tiles != om.UNKNOWN_BLOCK, axis=-1))
+    observed = observed[rng.permutation(len(observed))]
+    top = np.full(n_sb, om.NO_PAGE, np.int32)
+    top[tuple(observed.T)] = np.arange(len(observed))
+    return top, tiles[tuple(observed.T)]
+
+
+@settings(deadline=None, max_examples=10)
+@given(st.integers(0, 2**31 - 1), st.sampled_from([(19, 9, 5), (8, 16, 3), (30, 25, 6)]))
+def test_two_level_lookup_equals_the_dense_view(seed, n_blocks):
+    """A random sparse index (slots, PRUNED, UNKNOWN) packed into pages by a NumPy reference:
+    block_slots answers every block as the dense array (UNKNOWN outside the map), and
+    dense_index rebuilds it."""
+    rng = np.random.default_rng(seed)
+    spec = om.OctoMapSpec(
+        resolution_m=0.2,
+        origin_m=(0.0, 0.0, 0.0),
+        extent_m=tuple(n * 1.6 for n in n_blocks),
+        n_classes=2,
+        capacity_blocks=64,
+    )
+    assert spec.n_blocks == n_blocks
+    dense = np.full(n_blocks, om.UNKNOWN_BLOCK, np.int32)
+    cells = rng.choice(dense.size, size=rng.integers(0, 60), replace=False)
+    vals = rng.permutation(dense.size)[: len(cells)].astype(np.int32)
+    dense.reshape(-1)[cells] = np.where(rng.random(len(cells)) < 0.3, om.PRUNED_BLOCK, vals)
+    top, used = _pack_index(dense, rng)
+    state = om.init_state(spec)
+    pages = np.asarray(state.pages).copy()
+    pages[: len(used)] = used
+    state = dataclasses.replace(
+        state, top_index=jnp.asarray(top), pages=jnp.asarray(pages), n_pages=jnp.int32(len(used))
+    )
+    every = np.argwhere(np.ones(n_blocks, bool))
+    outside = np.array([[-1, 0, 0], [0, -9, 2], [n_blocks[0], 0, 0], [0, 0, n_blocks[2]],
+                        [8 * spec.n_superblocks[0], 0, 0], [4, 3, 99]])  # fmt: skip
+    keys = np.concatenate([every, outside]).astype(np.int32)
+    want = np.concatenate([dense[tuple(every.T)], np.full(len(outside), om.UNKNOWN_BLOCK)])
+    np.testing.assert_array_equal(np.asarray(om.block_slots(state, keys)), want)
+    np.testing.assert_array_equal(q.dense_index(spec, state), dense)

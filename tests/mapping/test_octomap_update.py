@@ -289,6 +289,29 @@ def test_capacity_exhausted_raises_and_keeps_map():
     assert int(m.state.error) == om.ERR_CAPACITY
 
 
+def test_page_pool_exhausted_raises_and_keeps_map():
+    """A pool of index pages just large enough for a first scan refuses a wider one whole."""
+    pts, lab, origin = demo_scan()
+    probe = om.SemanticOctoMap(small_spec())
+    probe.insert(pts[:3], origin, lab[:3])
+    n_first = int(probe.state.n_pages)
+    probe.insert(pts, origin, lab)
+    assert 0 < n_first < int(probe.state.n_pages)
+    spec = small_spec(capacity_pages=n_first)
+    assert spec.pool_pages == n_first
+    m = om.SemanticOctoMap(spec)
+    m.insert(pts[:3], origin, lab[:3])
+    before = state_arrays(m.state)
+    with pytest.raises(om.OctoMapError, match="page pool exhausted") as exc:
+        m.insert(pts, origin, lab)
+    assert int(m.state.error) == om.ERR_PAGES
+    assert exc.value.state is m.state
+    assert_same_state(before, m.state, skip=("error",))
+    # ... and keeps integrating scans that fit.
+    m.insert(pts[:3], origin, lab[:3])
+    assert int(m.state.n_scans) == 2 and int(m.state.n_pages) == n_first
+
+
 def test_too_many_blocks_per_scan_raises_and_keeps_map():
     spec = small_spec(max_blocks_per_scan=64, group_blocks=64)
     m = om.SemanticOctoMap(spec)
