@@ -66,6 +66,7 @@ BLOCK = 8  # voxels per block edge
 BLOCK_VOXELS = BLOCK**3
 SUPER = 8  # blocks per superblock edge (one page of the index per superblock)
 PAGE_BLOCKS = SUPER**3
+_SUPER_BITS = SUPER.bit_length() - 1  # block -> superblock by a shift (SUPER a power of 2)
 UNKNOWN_BLOCK = -1  # index value: block never observed
 PRUNED_BLOCK = -2  # index value: every voxel clamped free (pruned, no pool slot)
 NO_PAGE = -1  # top index value: no block of the superblock observed (no page)
@@ -125,7 +126,7 @@ class OctoMapSpec:
 
     @property
     def n_blocks(self) -> tuple[int, int, int]:
-        """Blocks per axis of the coarse index."""
+        """Blocks per axis of the extent."""
         edge = self.resolution_m * BLOCK
         return tuple(int(math.ceil(e / edge - 1e-9)) for e in self.extent_m)
 
@@ -284,12 +285,19 @@ def page_entries(top_index: jax.Array, block_keys: jax.Array) -> jax.Array:
     """(...,) int32 position in ``pages.reshape(-1)`` of the index entry of each block of
     ``block_keys`` (..., 3) int32 map block coordinates; -1 where its superblock has no page
     (never observed, or outside the map)."""
-    b = jnp.asarray(block_keys, jnp.int32)
-    sb, e = b // SUPER, b % SUPER
-    inside = jnp.all((sb >= 0) & (sb < jnp.asarray(top_index.shape, jnp.int32)), axis=-1)
-    sb = jnp.where(inside[..., None], sb, 0)
-    page = jnp.where(inside, top_index[sb[..., 0], sb[..., 1], sb[..., 2]], NO_PAGE)
-    off = (e[..., 0] * SUPER + e[..., 1]) * SUPER + e[..., 2]
+    # Per axis, on (...,) arrays, flat gathers promised in bounds: XLA's CPU ops over a
+    # length-3 axis, its 3-D gathers and its bounds-checked gathers ran 2-4x slower (200k
+    # look-ups).
+    b, top_index = jnp.asarray(block_keys, jnp.int32), jnp.asarray(top_index)
+    x, y, z = b[..., 0], b[..., 1], b[..., 2]
+    sx, sy, sz = x >> _SUPER_BITS, y >> _SUPER_BITS, z >> _SUPER_BITS  # floor, negatives too
+    n = top_index.shape
+    u = lambda a: a.astype(jnp.uint32)  # noqa: E731  (a negative a is a large unsigned one)
+    inside = (u(sx) < n[0]) & (u(sy) < n[1]) & (u(sz) < n[2])
+    flat = jnp.where(inside, (sx * n[1] + sy) * n[2] + sz, 0)
+    page = jnp.where(inside, top_index.reshape(-1).at[flat].get(mode="promise_in_bounds"), NO_PAGE)
+    r = SUPER - 1
+    off = ((x & r) * SUPER + (y & r)) * SUPER + (z & r)
     return jnp.where(page >= 0, page * PAGE_BLOCKS + off, -1)
 
 
@@ -298,7 +306,8 @@ def block_slots(state: OctoMapState, block_keys: jax.Array) -> jax.Array:
     coordinates, through both levels: pool slot, UNKNOWN_BLOCK (also outside the map) or
     PRUNED_BLOCK."""
     e = page_entries(state.top_index, block_keys)
-    return jnp.where(e >= 0, state.pages.reshape(-1)[jnp.maximum(e, 0)], UNKNOWN_BLOCK)
+    slot = state.pages.reshape(-1).at[jnp.maximum(e, 0)].get(mode="promise_in_bounds")
+    return jnp.where(e >= 0, slot, UNKNOWN_BLOCK)
 
 
 def page_blocks(top_index: Any, pages: Any) -> tuple[np.ndarray, np.ndarray]:

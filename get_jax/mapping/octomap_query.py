@@ -14,6 +14,7 @@ voxels whose centre z lies in ``[z_min_m, z_max_m]``; it is static (it fixes loo
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import jax
@@ -37,11 +38,15 @@ from get_jax.mapping.octomap import (
 
 def world_to_key(spec: OctoMapSpec, points_world: jax.Array) -> tuple[jax.Array, jax.Array]:
     """(N, 3) world points -> ((N, 3) int32 map voxel keys, (N,) bool inside the map)."""
+    # per axis: XLA's CPU ops on a minor axis of 3 made log_odds_at 2x slower (200k points)
     p = jnp.asarray(points_world, jnp.float32)
-    k = jnp.floor((p - jnp.asarray(spec.origin_m, jnp.float32)) / spec.resolution_m)
-    nv = jnp.asarray(spec.n_voxels, jnp.float32)
-    inside = jnp.all((k >= 0) & (k < nv) & jnp.isfinite(p), axis=-1)
-    return jnp.where(inside[..., None], k, 0).astype(jnp.int32), inside
+    o = np.asarray(spec.origin_m, np.float32)
+    k = [jnp.floor((p[..., a] - o[a]) / spec.resolution_m) for a in range(3)]
+    inside = functools.reduce(
+        jnp.logical_and,
+        [(k[a] >= 0) & (k[a] < spec.n_voxels[a]) & jnp.isfinite(p[..., a]) for a in range(3)],
+    )
+    return jnp.stack([jnp.where(inside, ka, 0).astype(jnp.int32) for ka in k], axis=-1), inside
 
 
 def key_to_world(spec: OctoMapSpec, keys: jax.Array) -> jax.Array:
@@ -57,9 +62,11 @@ def lookup_keys(
     keys = jnp.asarray(keys, jnp.int32)
     if inside is None:
         inside = jnp.all((keys >= 0) & (keys < jnp.asarray(spec.n_voxels)), axis=-1)
-    b, v = keys >> 3, keys & 7
-    slot = jnp.where(inside, block_slots(state, b), UNKNOWN_BLOCK)
-    off = v[..., 0] * 64 + v[..., 1] * 8 + v[..., 2]
+    # per axis: XLA's CPU ops on a minor axis of 3 ran 3x slower (200k keys)
+    x, y, z = keys[..., 0], keys[..., 1], keys[..., 2]
+    slot = block_slots(state, jnp.stack([x >> 3, y >> 3, z >> 3], axis=-1))
+    slot = jnp.where(inside, slot, UNKNOWN_BLOCK)
+    off = (x & 7) * 64 + (y & 7) * 8 + (z & 7)
     s = jnp.maximum(slot, 0)
     lo = state.log_odds[s, off]
     h = state.class_logodds[s, off]
