@@ -130,8 +130,9 @@ from get_jax.search.mapstack import KERNEL_NAMES, OTHER_KERNELS
 
 FORMAT = "get_jax.bundle"
 # the version of the bundle's layout and of its exports' argument lists: load_bundle refuses any
-# other by name (a bundle without refine, select_local_target and the gmm_* kernels is older)
-FORMAT_VERSION = 4
+# other by name (5: the octomap state's two-level index; a bundle without refine,
+# select_local_target and the gmm_* kernels is older than 4)
+FORMAT_VERSION = 5
 MANIFEST = "manifest.json"
 KERNEL_DIR = "kernels"
 # the callables of Bundle.kernels: the map stack's per-cycle kernels, the evaluator's, the
@@ -1065,18 +1066,8 @@ class _Kernels:
         aux = dict(zip(OCTOMAP_AUX, out[self._n_state :], strict=True))
         err = int(new_state.error)
         if err:
-            reasons = []
-            if err & om.ERR_CAPACITY:
-                reasons.append(
-                    f"block pool exhausted ({spec.capacity_blocks} blocks): raise capacity_blocks"
-                )
-            if err & om.ERR_BLOCKS_PER_SCAN:
-                reasons.append(
-                    f"scan touched {int(aux['n_touched_blocks'])} blocks, more than "
-                    f"max_blocks_per_scan={spec.max_blocks_per_scan}"
-                )
             octomap.state = new_state
-            exc = om.OctoMapError("scan not integrated: " + "; ".join(reasons))
+            exc = om.OctoMapError(om.error_message(spec, err, int(aux["n_touched_blocks"])))
             exc.state = new_state
             raise exc
         octomap.state = new_state

@@ -289,6 +289,29 @@ def test_capacity_exhausted_raises_and_keeps_map():
     assert int(m.state.error) == om.ERR_CAPACITY
 
 
+def test_page_pool_exhausted_raises_and_keeps_map():
+    """A pool of index pages just large enough for a first scan refuses a wider one whole."""
+    pts, lab, origin = demo_scan()
+    probe = om.SemanticOctoMap(small_spec())
+    probe.insert(pts[:3], origin, lab[:3])
+    n_first = int(probe.state.n_pages)
+    probe.insert(pts, origin, lab)
+    assert 0 < n_first < int(probe.state.n_pages)
+    spec = small_spec(capacity_pages=n_first)
+    assert spec.pool_pages == n_first
+    m = om.SemanticOctoMap(spec)
+    m.insert(pts[:3], origin, lab[:3])
+    before = state_arrays(m.state)
+    with pytest.raises(om.OctoMapError, match="page pool exhausted") as exc:
+        m.insert(pts, origin, lab)
+    assert int(m.state.error) == om.ERR_PAGES
+    assert exc.value.state is m.state
+    assert_same_state(before, m.state, skip=("error",))
+    # ... and keeps integrating scans that fit.
+    m.insert(pts[:3], origin, lab[:3])
+    assert int(m.state.n_scans) == 2 and int(m.state.n_pages) == n_first
+
+
 def test_too_many_blocks_per_scan_raises_and_keeps_map():
     spec = small_spec(max_blocks_per_scan=64, group_blocks=64)
     m = om.SemanticOctoMap(spec)
@@ -296,7 +319,7 @@ def test_too_many_blocks_per_scan_raises_and_keeps_map():
     with pytest.raises(om.OctoMapError, match="max_blocks_per_scan"):
         m.insert(pts, origin, lab)
     assert int(m.state.n_free) == spec.capacity_blocks
-    assert np.all(np.asarray(m.state.index) == om.UNKNOWN_BLOCK)
+    assert np.all(q.dense_index(spec, m.state) == om.UNKNOWN_BLOCK)
 
 
 def test_window_too_small_is_refused():
@@ -329,7 +352,7 @@ def test_pruning_is_lossless():
             m.insert(pts, origin, lab)
         maps[prune] = (spec, m)
     (sp, mp), (su, mu) = maps[True], maps[False]
-    n_pruned = int(np.sum(np.asarray(mp.state.index) == om.PRUNED_BLOCK))
+    n_pruned = int(np.sum(q.dense_index(sp, mp.state) == om.PRUNED_BLOCK))
     assert n_pruned >= 2
     assert int(mp.state.n_free) > int(mu.state.n_free)
     kp, lp, hp = q.export_voxels(sp, params, mp.state)
