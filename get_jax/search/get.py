@@ -19,9 +19,6 @@ each adds and what it measured is in ``configs/method/get.yaml``):
 
 - ``approach_candidates``: an unidentified detection of the target class is driven to first
   (``search.candidates``, the baselines' rule; not while a task-map tour runs);
-- ``stall_no_progress``: reasoning that maps less than ``min_gain_m2_per_m`` new area per metre
-  over the last ``window_m`` driven, or keeps driving over its own path, is a stall too
-  (:mod:`~get_jax.search.progress`), answered by one coverage leg;
 - ``stall_unchecked``: a stall first goes to the nearest region of the semantic map labelled with
   the target class that the path never came near (objects the LiDAR mapped far off);
 - ``mark_checked`` / ``mark_searched_m``: what the Proposer is shown as already looked at
@@ -47,7 +44,6 @@ from get_jax.search.candidates import CandidateApproach, CandidateConfig
 from get_jax.search.coverage import CoverageSearch
 from get_jax.search.experienced import TASK_MAP, ExperiencedSearch
 from get_jax.search.mapstack import MapStack
-from get_jax.search.progress import ExplorationProgress
 from get_jax.search.reasoning import ReasoningSearch
 from get_jax.search.strategy import (
     COVERAGE,
@@ -92,7 +88,6 @@ class AdditionsConfig:
     """``method.additions``: behaviours beyond the paper, each one switch (module docstring)."""
 
     approach_candidates: bool = False
-    stall_no_progress: bool = True
     stall_unchecked: bool = True
     mark_checked: bool = True
     mark_searched_m: float = 20.0  # 0 = off; capped at the detector's identification range
@@ -119,13 +114,8 @@ class GetConfig:
         return GetConfig(**kw)
 
 
-# Parameters of the additions (documented here, not swept): the no-progress stall's window and
-# thresholds (get_jax.search.progress) and the unchecked-object rule's distances.
-PROGRESS_WINDOW_M = 40.0  # driven distance the progress is measured over
-PROGRESS_MIN_GAIN_M2_PER_M = 2.0  # less newly mapped area per metre than this = no progress
-PROGRESS_CELL_M = 5.0  # path cells of the revisit share
-PROGRESS_REVISIT_AFTER_M = 30.0  # a path cell entered again after this much driving = revisit
-PROGRESS_MAX_REVISIT_SHARE = 0.7  # this share of the window over revisited cells = no progress
+# Parameters of the additions (documented here, not swept): the unchecked-object rule's
+# distances.
 UNCHECKED_MIN_CELLS = 10  # labelled regions of the target class smaller than this are noise
 UNCHECKED_SEEN_M = 12.0  # a region the path came this close to was looked at
 UNCHECKED_VISIT_M = 8.0  # ... and counts as visited this close
@@ -134,11 +124,6 @@ CHECKED_MATCH_M = 2.5  # a detection this close to a checked position is that ob
 
 class GetStrategy(StrategyBase):
     """GET's mode logic (module docstring)."""
-
-    # (window_m, min_gain_m2_per_m, cell_m, revisit_after_m, max_revisit_share) of the
-    # no-progress stall's ExplorationProgress (tests shorten the window)
-    progress_params = (PROGRESS_WINDOW_M, PROGRESS_MIN_GAIN_M2_PER_M, PROGRESS_CELL_M,
-                       PROGRESS_REVISIT_AFTER_M, PROGRESS_MAX_REVISIT_SHARE)  # fmt: skip
 
     def __init__(
         self,
@@ -165,7 +150,6 @@ class GetStrategy(StrategyBase):
         self.stalls = 0
         self.path_xy_m = np.zeros((0, 2))  # the robot's path, a point every 2 m
         self.unchecked_goals: list[np.ndarray] = []  # unchecked regions sent to (done or not)
-        self.progress = ExplorationProgress(*self.progress_params)
         self.experienced_done = not (
             self.config.experienced.enabled and self.experienced is not None
         )
@@ -182,7 +166,6 @@ class GetStrategy(StrategyBase):
         """Every cycle, whatever the mode: the path (stall rules), the searched ground, the
         detections checked this cycle."""
         xy = np.asarray(ctx.pose_xy_yaw[:2], np.float64)
-        self.progress.update(xy)
         if len(self.path_xy_m) == 0 or np.hypot(*(self.path_xy_m[-1] - xy)) >= 2.0:
             self.path_xy_m = np.concatenate([self.path_xy_m, xy[None]], 0)
         if self.reasoning is not None:
@@ -258,16 +241,9 @@ class GetStrategy(StrategyBase):
                 return d
         d = _sourced(self.reasoning.decide(ctx), "dout")
         self.stalls = 0 if d.goal_xy_m is not None else self.stalls + 1
-        wandering = False
-        if cfg.additions.stall_no_progress:
-            self.progress.record(ctx.maps.known_area_m2())
-            wandering, measured = self.progress.wandering()
-            d.record.update(measured)
-        if self.stalls >= cfg.coverage.stall_decisions or wandering:
-            trigger = "stall:no_local_target" if self.stalls else "stall:no_progress"
+        if self.stalls >= cfg.coverage.stall_decisions:
             self.stalls = 0
-            self.progress.reset_window()
-            c = self._stall_leg(ctx, trigger)
+            c = self._stall_leg(ctx, "stall:no_local_target")
             if c is not None:
                 c.llm, c.calls, c.retries = d.llm, d.calls, d.retries
                 c.prompt_tokens, c.completion_tokens = d.prompt_tokens, d.completion_tokens

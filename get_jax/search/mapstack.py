@@ -337,7 +337,6 @@ class MapStack:
         self.params = mapstep.step_params(oparams, self.pano_params, rparams, eparams, self._band_z)
         self._step_fns: tuple[Any, Callable, Callable] | None = None
         self._frac_jit = jax.jit(mapstep.explored_fraction)
-        self._known_jit = jax.jit(lambda g: jnp.count_nonzero(g != UNKNOWN))
         self.last_buckets = (0, 0)  # (point bucket, octomap ray bucket) of the last map step
         self.octomap_lock: Any = contextlib.nullcontext()  # held by readers of a shared octomap
         self._is_snapshot = False
@@ -772,15 +771,6 @@ class MapStack:
     def explored_area_m2(self) -> float:
         """Area of the roadmap's explored raster, m²."""
         n = int(np.count_nonzero(np.asarray(self.roadmap.state.explored)))
-        return n * self.global_resolution_m**2
-
-    def known_area_m2(self) -> float:
-        """Area of the global 2-D grid's known (free or occupied) cells, m²: what the LiDAR has
-        mapped so far (driving over mapped ground adds nothing)."""
-        if self._global_host is not None:
-            n = int(np.count_nonzero(self._global_host != UNKNOWN))
-        else:  # on the device: no host copy of the grid for one count
-            n = int(self._known_jit(self._global_dev))
         return n * self.global_resolution_m**2
 
     def unexplored_regions(self, min_area_m2: float = 4.0, max_regions: int = 64) -> dict:

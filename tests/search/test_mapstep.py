@@ -62,12 +62,9 @@ def test_map_step_equals_the_kernel_chain_bit_for_bit(fast_cfg, recorded):
         for x, y in zip(_leaves(step), _leaves(chain), strict=True):
             assert x.dtype == y.dtype and x.shape == y.shape
             np.testing.assert_array_equal(x, y, err_msg=f"scan {i}")
-        assert step._global_host is None  # the known area counted on the device
-        known = step.known_area_m2()
+        assert step._global_host is None  # no host copy of the grid until asked for
         np.testing.assert_array_equal(step.global_values, chain.global_values)
         assert step.global_shape == step.global_values.shape
-        want = np.count_nonzero(step.global_values != UNKNOWN) * step.global_resolution_m**2
-        assert known == step.known_area_m2() == want  # (now from the host copy)
         np.testing.assert_array_equal(step.local.values, chain.local.values)
         np.testing.assert_array_equal(step.local.origin_xy_m, chain.local.origin_xy_m)
         assert step.explored_fraction() == chain.explored_fraction()

@@ -57,9 +57,6 @@ class StubMaps:
     def explored_area_m2(self):
         return self.area
 
-    def known_area_m2(self):
-        return self.area
-
     def unexplored_regions(self, min_area_m2, max_regions):
         labels = np.zeros((50, 50), np.int32)
         labels[40:45, 40:45] = 1
@@ -109,7 +106,6 @@ def gcfg(
     stall_decisions=3,
     coverage_threshold=0.85,
     stall_unchecked=True,
-    stall_no_progress=True,
 ) -> GetConfig:
     """A GetConfig with the nested groups set from flat test arguments."""
     g = GetConfig()
@@ -118,12 +114,8 @@ def gcfg(
         experienced=dataclasses.replace(g.experienced, enabled=experienced),
         coverage=dataclasses.replace(g.coverage, stall_decisions=stall_decisions,
                                      threshold=coverage_threshold),
-        additions=dataclasses.replace(g.additions, stall_unchecked=stall_unchecked,
-                                      stall_no_progress=stall_no_progress),
+        additions=dataclasses.replace(g.additions, stall_unchecked=stall_unchecked),
     )  # fmt: skip
-
-
-SHORT_WINDOW = (3.0, 2.0, 5.0, 30.0, 0.7)  # progress over 3 m instead of 40 m
 
 
 def store_with(tmp_path, points):
@@ -219,28 +211,19 @@ def test_stall_triggers_coverage_then_back_to_reasoning():
     assert d.mode == REASONING
 
 
-def test_no_progress_stall_and_explored_threshold_trigger_coverage():
-    """Reading progress per metre driven: 1 m²/m over a 3 m window is wandering (< 2 m²/m);
-    5 m²/m is exploring, however many decisions it takes."""
-    cfg = gcfg(experienced=False)
-    for gain_m2_per_m, stalls in ((1.0, True), (5.0, False)):
-        reasoning = StubReasoning([(1.0, 0.0)] * 20)
-        g = GetStrategy(cfg, reasoning, None, CoverageSearch(min_area_m2=1.0))
-        g.progress_params = SHORT_WINDOW
-        maps = StubMaps()
-        g.reset(TASK, maps)
-        modes = []
-        for i in range(5):  # 1 m per decision
-            maps.area = gain_m2_per_m * i
-            c = ctx(maps, xy=(float(i), 0.0))
-            g.observe(c)  # the agent calls it every cycle
-            modes.append(g.decide(c).mode)
-        if stalls:
-            assert modes == [REASONING] * 3 + [COVERAGE, COVERAGE]
-            assert g.coverage.trigger == "stall:no_progress" and g.progress.areas == []
-        else:
-            assert modes == [REASONING] * 5 and g.coverage.n_tours == 0
-            assert g.progress.gain_rate_m2_per_m() == 5.0
+def test_reasoning_with_local_targets_never_stalls_and_the_explored_threshold_tours():
+    """DoUT decisions that keep finding local targets go on however long they take (no stall
+    rule beyond the paper's); the explored-fraction trigger tours every region."""
+    reasoning = StubReasoning([(1.0, 0.0)] * 20)
+    g = GetStrategy(gcfg(experienced=False), reasoning, None, CoverageSearch(min_area_m2=1.0))
+    maps = StubMaps()
+    g.reset(TASK, maps)
+    modes = []
+    for i in range(20):  # 1 m per decision over mapped ground
+        c = ctx(maps, xy=(float(i), 0.0))
+        g.observe(c)  # the agent calls it every cycle
+        modes.append(g.decide(c).mode)
+    assert modes == [REASONING] * 20 and g.coverage.n_tours == 0
     g2 = GetStrategy(gcfg(experienced=False, coverage_threshold=0.5), StubReasoning([]), None,
                      CoverageSearch(min_area_m2=1.0))  # fmt: skip
     maps2 = StubMaps(explored_fraction=0.9)
@@ -293,16 +276,15 @@ def test_after_a_stalls_coverage_leg_reasoning_decides_afresh():
     """The stalled decision's local target is not taken: once the leg ends, the next reasoning
     cycle asks the model again instead of driving back to where the robot stalled (which
     stalled again: buildings seed 1 went back and forth for its last 150 s)."""
-    cfg = gcfg(experienced=False, stall_unchecked=False)
-    goals = [(float(i) + 2.0, 0.0) for i in range(10)]
+    cfg = gcfg(experienced=False, stall_unchecked=False, stall_decisions=3)
+    goals = [None] * 3 + [(float(i) + 2.0, 0.0) for i in range(10)]
     reasoning = StubReasoning(goals)
     cov = CoverageSearch(visit_radius_m=2.0, min_area_m2=1.0)
     g = GetStrategy(cfg, reasoning, None, cov)
-    g.progress_params = SHORT_WINDOW
     maps = StubMaps()
     g.reset(TASK, maps)
     i, d = 0, None
-    while d is None or d.mode != COVERAGE:  # 1 m per decision, no new area: a stall
+    while d is None or d.mode != COVERAGE:  # three decisions without a local target: a stall
         c = ctx(maps, xy=(float(i), 0.0), i=i)
         g.observe(c)
         d = g.decide(c)
