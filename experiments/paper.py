@@ -21,7 +21,8 @@ folder that depends only on the experiment and the point's swept values, not on 
     <root>/<experiment>/<k=v,k=v>/.paper_done.json       written when the job finished cleanly
     <root>/<experiment>/<k=v,k=v>/paper_job.out          the job's stdout and stderr
 
-A job is *done* when its ``.paper_done.json`` names the same overrides; done jobs are kept and
+A job is *done* when its ``.paper_done.json`` names the same overrides (the marker also records
+the commit the job ran at, which the results page lists per experiment); done jobs are kept and
 never rerun, so the command can be stopped and started again across sittings. A job folder
 without the marker (a job that was stopped or failed) is cleared and run again. A done job with
 other overrides (a small version run into the same root) is *stale*: it is left alone and
@@ -183,8 +184,11 @@ def _run_job(job: Job, k: int, n: int) -> tuple[int, float]:
                             check=False).returncode  # fmt: skip
     wall = time.monotonic() - t0
     if rc == 0:
+        from experiments.report import git_commit
+
         done = {"overrides": list(job.overrides), "wall_s": round(wall, 1),
-                "finished": time.strftime("%Y-%m-%d %H:%M:%S")}  # fmt: skip
+                "finished": time.strftime("%Y-%m-%d %H:%M:%S"),
+                "commit": git_commit(ROOT)}  # fmt: skip
         (job.folder / DONE).write_text(json.dumps(done, indent=2))
     return rc, wall
 

@@ -13,6 +13,7 @@ from pathlib import Path
 import yaml
 
 from experiments import paper
+from experiments.report import git_commit
 from get_jax.testing import FAST_SEARCH_OVERRIDES
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -82,13 +83,15 @@ def test_tiny_run_resumes_and_ends_with_the_results_page(tmp_path: Path) -> None
             "+experiment=first_search"
         )
         assert (job / "summary.json").is_file()
+    commit = json.loads((get / paper.DONE).read_text())["commit"]  # what the job ran at
+    assert commit == git_commit(ROOT)
     assert "job 1 of 2" in proc.stderr and "remaining" in proc.stderr
     log = (get / "search.log").read_text()  # progress lines are in the job's own log
     assert "[first_search[method=get]] job 1 of 2: episode 1 of 1" in log and "remaining" in log
     results = (tmp_path / "docs" / "results.md").read_text()
     assert "- Commit: `" in results and "- Machine: " in results
     assert "python -m experiments.paper" in results
-    assert "| `first_search` | Table 1 | 2/2 |" in results
+    assert "| `first_search` | Table 1 | 2/2 |" in results and f"| `{commit}` | ok |" in results
     assert "path (m) paper" in results and "Paired differences against GET" in results
     bars = tmp_path / "docs" / "results" / "bars_first_search.png"
     assert bars.read_bytes()[:4] == b"\x89PNG"
