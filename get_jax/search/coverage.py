@@ -12,8 +12,6 @@ the robot comes within ``visit_radius_m`` of its point or the explored raster co
 :meth:`CoverageSearch.decide` returns None when the tour is done (or there is nothing to cover);
 ``legs`` bounds how many regions one activation covers (a stall covers one region, then the
 agent goes back to reasoning search; the explored-fraction trigger tours them all).
-:meth:`CoverageSearch.start_points`
-visits given points instead (GET's stall goes first to unchecked objects of the target class).
 
 A point given up (:meth:`CoverageSearch.skip_current`: no path, or a loop of recoveries there)
 stays given up for the episode: a later tour leaves out the regions whose point lies within
@@ -108,15 +106,6 @@ class CoverageSearch:
         order = np.asarray(tour.order[1:]) - 1
         self._begin(pts[ok][order], self.visit_radius_m, trigger, legs)
         return True
-
-    def start_points(self, points_xy_m: np.ndarray, trigger: str, visit_radius_m: float) -> None:
-        """Visit the given world points (P, 2) in order, each covered within
-        ``visit_radius_m`` (e.g. the semantic map's unchecked objects of the target class)."""
-        pts = np.asarray(points_xy_m, np.float64).reshape(-1, 2)
-        if len(pts) == 0 or not np.all(np.isfinite(pts)) or not visit_radius_m > 0:
-            raise ValueError(f"need finite points and visit_radius_m > 0, got {pts}, "
-                             f"{visit_radius_m}")  # fmt: skip
-        self._begin(pts, visit_radius_m, trigger, None)
 
     def _begin(self, pts: np.ndarray, radius_m: float, trigger: str, legs: int | None) -> None:
         self.points = pts

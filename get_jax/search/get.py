@@ -15,18 +15,15 @@ goal comes from one of the paper's three modes:
    decisions in a row (one leg, then reasoning again),
 
 or from one of the named additions beyond the paper (``method.additions``, each one switch; what
-each adds and what it measured is in ``configs/method/get.yaml``):
+each adds is below, what it measured is in ``docs/experiments.md``, "GET's additions"):
 
 - ``approach_candidates``: an unidentified detection of the target class is driven to first
   (``search.candidates``, the baselines' rule; not while a task-map tour runs);
-- ``stall_unchecked``: a stall first goes to the nearest region of the semantic map labelled with
-  the target class that the path never came near (objects the LiDAR mapped far off);
 - ``mark_checked`` / ``mark_searched_m``: what the Proposer is shown as already looked at
   (:mod:`~get_jax.search.checked`; changes its input, not the modes).
 
 Each decision's record names where its goal came from (``goal_source``): ``dout``,
-``experienced``, ``coverage:<trigger>``, ``approach_candidates`` or
-``stall_unchecked``.
+``experienced``, ``coverage:<trigger>`` or ``approach_candidates``.
 """
 
 from __future__ import annotations
@@ -35,11 +32,8 @@ import dataclasses
 from collections.abc import Callable, Mapping
 from typing import Any
 
-import numpy as np
-
 from get_jax.config import config_dict
 from get_jax.memory.store import TaskMapStore
-from get_jax.search import checked as checked_mod
 from get_jax.search.candidates import CandidateApproach, CandidateConfig
 from get_jax.search.coverage import CoverageSearch
 from get_jax.search.experienced import TASK_MAP, ExperiencedSearch
@@ -88,7 +82,6 @@ class AdditionsConfig:
     """``method.additions``: behaviours beyond the paper, each one switch (module docstring)."""
 
     approach_candidates: bool = False
-    stall_unchecked: bool = True
     mark_checked: bool = True
     mark_searched_m: float = 20.0  # 0 = off; capped at the detector's identification range
 
@@ -114,12 +107,7 @@ class GetConfig:
         return GetConfig(**kw)
 
 
-# Parameters of the additions (documented here, not swept): the unchecked-object rule's
-# distances.
-UNCHECKED_MIN_CELLS = 10  # labelled regions of the target class smaller than this are noise
-UNCHECKED_SEEN_M = 12.0  # a region the path came this close to was looked at
-UNCHECKED_VISIT_M = 8.0  # ... and counts as visited this close
-CHECKED_MATCH_M = 2.5  # a detection this close to a checked position is that object
+CHECKED_MATCH_M = 2.5  # mark_checked: a detection this close to a checked position is that object
 
 
 class GetStrategy(StrategyBase):
@@ -148,8 +136,6 @@ class GetStrategy(StrategyBase):
         self.task = task
         self.prior_map = maps.n_scans > 0  # the octomap holds earlier episodes
         self.stalls = 0
-        self.path_xy_m = np.zeros((0, 2))  # the robot's path, a point every 2 m
-        self.unchecked_goals: list[np.ndarray] = []  # unchecked regions sent to (done or not)
         self.experienced_done = not (
             self.config.experienced.enabled and self.experienced is not None
         )
@@ -163,11 +149,8 @@ class GetStrategy(StrategyBase):
 
     # ------------------------------------------------------------------ hooks
     def observe(self, ctx: StepContext) -> None:
-        """Every cycle, whatever the mode: the path (stall rules), the searched ground, the
-        detections checked this cycle."""
-        xy = np.asarray(ctx.pose_xy_yaw[:2], np.float64)
-        if len(self.path_xy_m) == 0 or np.hypot(*(self.path_xy_m[-1] - xy)) >= 2.0:
-            self.path_xy_m = np.concatenate([self.path_xy_m, xy[None]], 0)
+        """Every cycle, whatever the mode: the searched ground, the detections checked this
+        cycle."""
         if self.reasoning is not None:
             self.reasoning.observe(ctx)
         if self.candidates is not None:
@@ -243,7 +226,7 @@ class GetStrategy(StrategyBase):
         self.stalls = 0 if d.goal_xy_m is not None else self.stalls + 1
         if self.stalls >= cfg.coverage.stall_decisions:
             self.stalls = 0
-            c = self._stall_leg(ctx, "stall:no_local_target")
+            c = self._coverage(ctx, "stall:no_local_target", 1)
             if c is not None:
                 c.llm, c.calls, c.retries = d.llm, d.calls, d.retries
                 c.prompt_tokens, c.completion_tokens = d.prompt_tokens, d.completion_tokens
@@ -251,40 +234,6 @@ class GetStrategy(StrategyBase):
                 c.record["reasoning"] = d.record
                 return c
         return d
-
-    def _stall_leg(self, ctx: StepContext, trigger: str) -> Decision | None:
-        """A stall's answer: the nearest unchecked region of the target class first
-        (``stall_unchecked``), else one coverage leg."""
-        if not self.config.coverage.enabled:
-            return None
-        goal = self._unchecked_goal(ctx) if self.config.additions.stall_unchecked else None
-        if goal is None:
-            return self._coverage(ctx, trigger, 1)
-        self.unchecked_goals.append(goal)
-        why = f"{trigger}:unchecked_{self.task.target_class}"
-        self.coverage.start_points(goal[None], why, UNCHECKED_VISIT_M)
-        return _sourced(self.coverage.decide(ctx), "stall_unchecked")
-
-    def _unchecked_goal(self, ctx: StepContext) -> np.ndarray | None:
-        """The nearest region of the semantic map labelled with the target class that the path
-        never came within ``UNCHECKED_SEEN_M`` of, with no checked object at it, not sent to
-        before (None: none)."""
-        xy = np.asarray(ctx.pose_xy_yaw[:2], np.float64)
-        best, best_d = None, np.inf
-        sent = np.reshape(self.unchecked_goals, (-1, 2))
-        for r in ctx.maps.labelled_regions(self.task.target_class, UNCHECKED_MIN_CELLS):
-            p = np.asarray(r.centroid_xy_m, np.float64)
-            d = float(np.hypot(*(p - xy)))
-            if d >= best_d or d <= UNCHECKED_SEEN_M:
-                continue
-            if (
-                checked_mod.is_checked(p, self.path_xy_m, UNCHECKED_SEEN_M)
-                or checked_mod.is_checked(p, ctx.checked_xy_m, CHECKED_MATCH_M)
-                or checked_mod.is_checked(p, sent, UNCHECKED_VISIT_M)
-            ):
-                continue
-            best, best_d = p, d
-        return best
 
 
 def _sourced(d: Decision | None, source: str) -> Decision | None:

@@ -164,7 +164,7 @@ TINY = {  # experiment -> overrides giving 2 sweep points
     "gmm_fading": ["run.episodes=2", "run.time_budget_s=8"],
     "proposer_ladder": ["proposer=heading,oracle", "scene=small", "run.oracle_tau=true",
                         "run.time_budget_s=8"],
-    "ablation_additions": ["+ablate=none,stall_unchecked", "scene=small", "run.time_budget_s=8"],
+    "ablation_additions": ["+ablate=none,mark_checked", "scene=small", "run.time_budget_s=8"],
     "dout_vs_dot": ["sequence.num_tasks=2", "sequence.decisions_per_task=2"],
     "proposer_learning": ["sequence.num_tasks=2", "sequence.decisions_per_task=2",
                           "proposer.score_noise=0.05,0.3", "proposer.learning_rate=1.0"],
@@ -283,7 +283,7 @@ def test_tiny_ablation_additions(tmp_path: Path) -> None:
     for job in _tiny(tmp_path, "ablation_additions"):
         toggles.add(dict(o.split("=", 1) for o in _overrides(job))["+ablate"])
         assert _episodes(job)[0]["method"] == "get"
-    assert toggles == {"none", "stall_unchecked"}
+    assert toggles == {"none", "mark_checked"}
 
 
 def test_tiny_dout_vs_dot(tmp_path: Path) -> None:

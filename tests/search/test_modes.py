@@ -8,7 +8,6 @@ import types
 
 import numpy as np
 
-from get_jax.mapping import octomap_query as oq
 from get_jax.memory.gmm import GMMParams, GMMSpec
 from get_jax.memory.store import TaskMapStore
 from get_jax.planning.tsp import TSPConfig, experienced_tour
@@ -105,7 +104,6 @@ def gcfg(
     experienced=True,
     stall_decisions=3,
     coverage_threshold=0.85,
-    stall_unchecked=True,
 ) -> GetConfig:
     """A GetConfig with the nested groups set from flat test arguments."""
     g = GetConfig()
@@ -114,7 +112,6 @@ def gcfg(
         experienced=dataclasses.replace(g.experienced, enabled=experienced),
         coverage=dataclasses.replace(g.coverage, stall_decisions=stall_decisions,
                                      threshold=coverage_threshold),
-        additions=dataclasses.replace(g.additions, stall_unchecked=stall_unchecked),
     )  # fmt: skip
 
 
@@ -187,7 +184,7 @@ def test_get_switches_experienced_then_reasoning(tmp_path):
 def test_every_goal_names_its_source():
     """Records say which mode or addition chose the goal (the shares the issue reports)."""
     reasoning = StubReasoning([(10.0, 0.0), (12.0, 0.0), None, None, None])
-    g = GetStrategy(gcfg(experienced=False, stall_decisions=3, stall_unchecked=False),
+    g = GetStrategy(gcfg(experienced=False, stall_decisions=3),
                     reasoning, None, CoverageSearch(min_area_m2=1.0))  # fmt: skip
     maps = StubMaps()
     g.reset(TASK, maps)
@@ -276,7 +273,7 @@ def test_after_a_stalls_coverage_leg_reasoning_decides_afresh():
     """The stalled decision's local target is not taken: once the leg ends, the next reasoning
     cycle asks the model again instead of driving back to where the robot stalled (which
     stalled again: buildings seed 1 went back and forth for its last 150 s)."""
-    cfg = gcfg(experienced=False, stall_unchecked=False, stall_decisions=3)
+    cfg = gcfg(experienced=False, stall_decisions=3)
     goals = [None] * 3 + [(float(i) + 2.0, 0.0) for i in range(10)]
     reasoning = StubReasoning(goals)
     cov = CoverageSearch(visit_radius_m=2.0, min_area_m2=1.0)
@@ -294,26 +291,3 @@ def test_after_a_stalls_coverage_leg_reasoning_decides_afresh():
     d = g.decide(ctx(maps, xy=leg_end, i=i))  # the leg's region reached: reasoning again
     assert d.mode == REASONING and reasoning.calls == calls + 1 and d.llm
     np.testing.assert_allclose(d.goal_xy_m, goals[calls])  # a new target, not the stalled one
-
-
-def test_stall_goes_first_to_an_unchecked_object_of_the_target_class():
-    """Labelled regions of the target class: one beside the robot (seen), one at a checked car,
-    one near the path, one far and unchecked: the stall's goal is the last; once reached (within
-    unchecked_visit_m) reasoning goes on, and with none left the coverage leg follows."""
-    R = lambda x, y: oq.Region(7, (x, y), 40, 1.6)  # noqa: E731
-    maps = StubMaps(regions=[R(5.0, 0.0), R(30.0, 0.0), R(0.0, 45.0), R(70.0, 0.0)])
-    cfg = gcfg(experienced=False, stall_decisions=1)
-    g = GetStrategy(cfg, StubReasoning([None] * 4), None, CoverageSearch(min_area_m2=1.0))
-    g.reset(TASK, maps)
-    g.observe(ctx(maps, xy=(0.0, 40.0)))  # the path passed (0, 40): region (0, 45) was seen
-    g.observe(ctx(maps))
-    c0 = dataclasses.replace(ctx(maps), checked_xy_m=np.array([[29.0, 0.5]]))
-    d = g.decide(c0)
-    assert d.mode == COVERAGE and np.allclose(d.goal_xy_m, [70.0, 0.0])
-    assert g.coverage.trigger == "stall:no_local_target:unchecked_vehicle"
-    assert g.coverage.decide(c0).goal_xy_m.tolist() == [70.0, 0.0]  # on the way
-    # reached within 8 m: reasoning again, which stalls; no unchecked region is left, so the
-    # coverage leg goes to an unexplored region of the map
-    d = g.decide(dataclasses.replace(c0, pose_xy_yaw=np.array([63.0, 0.0, 0.0])))
-    assert d.mode == COVERAGE and g.coverage.trigger == "stall:no_local_target"
-    assert g.unchecked_goals[0].tolist() == [70.0, 0.0] and len(g.unchecked_goals) == 1
