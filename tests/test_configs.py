@@ -216,7 +216,6 @@ BAD = [
     ("evaluator.w_safety=-1", r"evaluator\.w_safety=-1\.0: must be >= 0"),
     ("evaluator.d_safe_m=-1", r"evaluator\.d_safe_m=-1\.0: must be >= 0"),
     ("evaluator.w_turn=nan", r"evaluator\.w_turn=nan: must be finite"),
-    ("method.additions.mark_searched_m=-3", r"additions\.mark_searched_m=-3\.0: must be >="),
     ("search.map.octomap_resolution_m=0", r"search\.map\.octomap_resolution_m=0\.0: must be > 0"),
     ("proposer.max_retries=-1", r"unknown key proposer\.max_retries \(valid: "),
     ("evaluator.w_order=abc", r"evaluator\.w_order=abc: .*could not be converted to Float"),

@@ -7,4 +7,4 @@ name: gpt-4o-mini
 seed: 0
 price_input_per_mtok_usd: 0.15
 price_output_per_mtok_usd: 0.6
-prompt: dout_v3  # v1 + the grey checked objects and the darkened searched ground
+prompt: dout_v2  # v1 + the grey checked objects

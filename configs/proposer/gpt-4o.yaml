@@ -8,4 +8,4 @@ model: gpt-4o
 seed: 0
 price_input_per_mtok_usd: 2.5
 price_output_per_mtok_usd: 10.0
-prompt: dout_v3  # v1 + the grey checked objects and the darkened searched ground
+prompt: dout_v2  # v1 + the grey checked objects

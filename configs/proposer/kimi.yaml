@@ -11,4 +11,4 @@ api_key_env: MOONSHOT_API_KEY
 timeout_s: 30.0
 decision_budget_s: 40.0
 temperature: 0.3
-prompt: dout_v3  # v1 + the grey checked objects and the darkened searched ground
+prompt: dout_v2  # v1 + the grey checked objects

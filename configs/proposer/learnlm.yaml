@@ -13,4 +13,4 @@ api_key_env: GEMINI_API_KEY
 gateway: Gemini API OpenAI-compatible endpoint (or any OpenAI-compatible gateway)
 timeout_s: 30.0
 decision_budget_s: 40.0
-prompt: dout_v3  # v1 + the grey checked objects and the darkened searched ground
+prompt: dout_v2  # v1 + the grey checked objects

@@ -14,4 +14,4 @@ decision_budget_s: 150.0
 seed: 0
 max_backoff_s: 4.0
 image: {width: 768, height: 384, quality: 80}  # a small local model: a smaller image
-prompt: dout_v3  # v1 + the grey checked objects and the darkened searched ground
+prompt: dout_v2  # v1 + the grey checked objects

@@ -13,4 +13,4 @@ max_retries: 1
 decision_budget_s: 90.0
 seed: 0
 max_backoff_s: 4.0
-prompt: dout_v3  # v1 + the grey checked objects and the darkened searched ground
+prompt: dout_v2  # v1 + the grey checked objects

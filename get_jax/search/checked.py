@@ -1,4 +1,4 @@
-"""What the Proposer is shown as already looked at: checked objects and searched ground.
+"""What the Proposer is shown as already looked at: the objects checked from close by.
 
 The detector only names the target; every other object of its class is "a vehicle". An object
 of the target class seen within the checked range and not identified is *not* the target
@@ -22,15 +22,6 @@ hides the farther one; and
 the target-class pixels of the columns claimed by a checked detection are checked
 (:func:`checked_columns`). Elevation is not used: a farther unchecked car seen above a nearer
 checked one in the same columns counts as checked.
-
-Searched ground (``mark_searched_m``). Cars parked on ground the robot passed within the
-identification range were in view there: a person does not walk back along the rows already
-passed. :class:`SearchedArea` rasterises the discs of radius ``mark_searched_m`` around the
-path. Every pixel below the horizon meets the flat ground at one point (:func:`ground_hits`; an
-object's pixel meets it behind the object). The pixels, other than the target class's, whose
-point lies on searched ground move to the histogram class ``searched``
-(:func:`split_searched`, from a sample of every few pixels), and a VLM's image shows them
-darkened (:func:`shade_searched`). The Proposer then ranks directions by what lies beyond.
 """
 
 from __future__ import annotations
@@ -175,125 +166,4 @@ def paint_checked(
     sel = (_at_image_pixels(mask, hw) == class_id) & _at_image_pixels(cols, hw)
     out = rgb.copy()
     out[sel] = CHECKED_GREY
-    return out
-
-
-# ----------------------------------------------------------------------------------------------
-# Searched ground: the ground the robot has already looked at from up close
-
-SEARCHED_CLASS = "searched"  # histogram class of pixels on searched ground
-SEARCHED_SHADE = 0.4  # a VLM's image shows searched ground at this fraction of its brightness
-
-
-class SearchedArea:
-    """The ground within ``radius_m`` of the robot's path so far, on a raster of
-    ``resolution_m`` cells over the world rectangle ``origin_xy_m`` + ``extent_xy_m``.
-
-    Anything of the target class standing there was in view within that range (the
-    identification range): a person searching a car park does not walk back to the rows already
-    passed. :meth:`add` each pose as the robot drives; :meth:`contains` looks points up.
-    """
-
-    def __init__(
-        self,
-        origin_xy_m: np.ndarray,
-        extent_xy_m: np.ndarray,
-        radius_m: float,
-        resolution_m: float = 1.0,
-    ):
-        o, e = np.asarray(origin_xy_m, np.float64), np.asarray(extent_xy_m, np.float64)
-        if o.shape != (2,) or e.shape != (2,) or not (np.all(np.isfinite(o)) and np.all(e > 0)):
-            raise ValueError(f"need a finite (2,) origin and a positive (2,) extent, got {o}, {e}")
-        if not (radius_m > 0 and resolution_m > 0):
-            raise ValueError(
-                f"need radius_m > 0 and resolution_m > 0, got {radius_m}, {resolution_m}"
-            )
-        self.origin_xy_m, self.radius_m, self.resolution_m = o, float(radius_m), float(resolution_m)
-        self.shape = tuple(int(n) for n in np.ceil(e / resolution_m))
-        self.searched = np.zeros(self.shape, bool)  # [ix, iy]
-        r = int(np.ceil(radius_m / resolution_m))
-        di, dj = np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1), indexing="ij")
-        disc = (di * di + dj * dj) * resolution_m**2 <= radius_m**2
-        self._disc = np.stack([di[disc], dj[disc]], 1)  # (D, 2) cell offsets of the disc
-        self._last: np.ndarray | None = None
-
-    def add(self, xy_m: np.ndarray) -> None:
-        """Mark the disc around ``xy_m`` (2,) searched (a no-op within a cell of the last)."""
-        xy = np.asarray(xy_m, np.float64)[:2]
-        if not np.all(np.isfinite(xy)):
-            raise ValueError(f"pose must be finite, got {xy}")
-        if self._last is not None and np.hypot(*(xy - self._last)) < self.resolution_m:
-            return
-        self._last = xy
-        c = np.floor((xy - self.origin_xy_m) / self.resolution_m).astype(np.int64) + self._disc
-        ok = (c >= 0).all(1) & (c < np.asarray(self.shape)).all(1)
-        self.searched[c[ok, 0], c[ok, 1]] = True
-
-    def contains(self, xy_m: np.ndarray) -> np.ndarray:
-        """(M,) bool for points ``(M, 2)``: on searched ground (outside the raster: False)."""
-        c = np.floor((np.asarray(xy_m, np.float64) - self.origin_xy_m) / self.resolution_m)
-        ok = np.all(np.isfinite(c), 1) & (c >= 0).all(1) & (c < np.asarray(self.shape)).all(1)
-        out = np.zeros(len(c), bool)
-        ci = c[ok].astype(np.int64)
-        out[ok] = self.searched[ci[:, 0], ci[:, 1]]
-        return out
-
-
-def ground_hits(
-    rays_camera: np.ndarray, T_world_camera: np.ndarray, ground_z_m: float, max_range_m: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Where pixel rays ``(M, 3)`` (camera frame) meet the flat ground ``z = ground_z_m``:
-    ``(xy_m (M, 2), ok (M,))``; ``ok`` is False for rays at or above the horizon and for hits
-    farther than ``max_range_m`` horizontally. A pixel of an object standing on the ground hits
-    the ground behind it, so its point is at least as far as the object."""
-    T = np.asarray(T_world_camera, np.float64)
-    d = np.asarray(rays_camera, np.float64) @ T[:3, :3].T
-    dz = d[:, 2]
-    below = dz < -1e-6
-    s = np.where(below, (ground_z_m - T[2, 3]) / np.where(below, dz, -1.0), 0.0)
-    xy = T[:2, 3] + s[:, None] * d[:, :2]
-    ok = below & (s > 0) & (s * np.hypot(d[:, 0], d[:, 1]) <= max_range_m)
-    return xy, ok
-
-
-def split_searched(
-    class_histogram: np.ndarray,
-    mask_ids: np.ndarray,
-    pixel_segment: np.ndarray,
-    pixel_searched: np.ndarray,
-    keep_ids: Sequence[int] = (),
-) -> np.ndarray:
-    """(N, K+1): ``class_histogram`` (N, K) with one more column, the share of every class's
-    pixels that lie on searched ground, moved out of that class's column per segment.
-    ``mask_ids``, ``pixel_segment``, ``pixel_searched`` (M,) are a sample of the mask's pixels
-    (class id, segment, searched); classes in ``keep_ids`` (the target class, whose objects are
-    checked one by one) and columns beyond the mask's classes are not moved."""
-    hist = np.asarray(class_histogram, np.float32)
-    n, k = hist.shape
-    ids = np.asarray(mask_ids, np.int64)
-    seg = np.asarray(pixel_segment, np.int64)
-    srch = np.asarray(pixel_searched, bool)
-    if not (ids.shape == seg.shape == srch.shape and ids.ndim == 1):
-        raise ValueError(
-            f"pixel samples must be (M,) alike, got {ids.shape}, {seg.shape}, {srch.shape}"
-        )
-    use = (ids >= 0) & (ids < k) & (seg >= 0) & (seg < n)
-    flat = seg[use] * k + ids[use]
-    total = np.bincount(flat, minlength=n * k).reshape(n, k)
-    done = np.bincount(flat, weights=srch[use], minlength=n * k).reshape(n, k)
-    share = np.where(total > 0, done / np.maximum(total, 1), 0.0).astype(np.float32)
-    for i in keep_ids:
-        if 0 <= i < k:
-            share[:, i] = 0.0
-    moved = hist * share
-    return np.concatenate([hist - moved, moved.sum(1, keepdims=True)], axis=1)
-
-
-def shade_searched(rgb: np.ndarray, searched: np.ndarray) -> np.ndarray:
-    """A copy of ``rgb`` (H', W', 3) uint8 with the pixels on searched ground darkened to
-    ``SEARCHED_SHADE``; ``searched`` (h, w) bool may be coarser (sampled at each pixel)."""
-    rgb = np.asarray(rgb)
-    sel = _at_image_pixels(np.asarray(searched, bool), rgb.shape[:2])
-    out = rgb.copy()
-    out[sel] = (out[sel].astype(np.float32) * SEARCHED_SHADE).astype(np.uint8)
     return out

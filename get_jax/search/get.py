@@ -19,7 +19,7 @@ each adds is below, what it measured is in ``docs/experiments.md``, "GET's addit
 
 - ``approach_candidates``: an unidentified detection of the target class is driven to first
   (``search.candidates``, the baselines' rule; not while a task-map tour runs);
-- ``mark_checked`` / ``mark_searched_m``: what the Proposer is shown as already looked at
+- ``mark_checked``: the Proposer is shown the objects of the target class already checked
   (:mod:`~get_jax.search.checked`; changes its input, not the modes).
 
 Each decision's record names where its goal came from (``goal_source``): ``dout``,
@@ -83,7 +83,6 @@ class AdditionsConfig:
 
     approach_candidates: bool = False
     mark_checked: bool = True
-    mark_searched_m: float = 20.0  # 0 = off; capped at the detector's identification range
 
 
 @dataclasses.dataclass(frozen=True)
@@ -149,10 +148,7 @@ class GetStrategy(StrategyBase):
 
     # ------------------------------------------------------------------ hooks
     def observe(self, ctx: StepContext) -> None:
-        """Every cycle, whatever the mode: the searched ground, the detections checked this
-        cycle."""
-        if self.reasoning is not None:
-            self.reasoning.observe(ctx)
+        """Every cycle, whatever the mode: the candidate rule's detections (when on)."""
         if self.candidates is not None:
             self.candidates.observe(ctx)
 
@@ -266,10 +262,9 @@ def build_get(
 ) -> GetStrategy:
     """GET from the composed root config (``method``, ``proposer``, ``evaluator``, ``planner``,
     ``perception``, ``tsp`` nodes). ``proposer`` (default: built from ``cfg['proposer']``) is
-    used only with ``method.reasoning``; ``identify_range_m`` (the detector's) caps the
-    searched-ground radius ``mark_searched_m``: ground farther than a target can be identified
-    at is not searched. ``kernels["select_local_target"]`` (e.g. a bundle's) replaces the
-    in-process local-target selection."""
+    used only with ``method.reasoning``; ``identify_range_m`` is part of the builders' signature
+    (``search.factory``), GET does not use it. ``kernels["select_local_target"]`` (e.g. a
+    bundle's) replaces the in-process local-target selection."""
     from get_jax.dout.evaluator import Evaluator
     from get_jax.dout.factory import make_proposer
     from get_jax.dout.loop import LoopConfig
@@ -278,10 +273,8 @@ def build_get(
     from get_jax.planning.tsp import TSPConfig
 
     gcfg = GetConfig.from_config(cfg["method"])
+    del identify_range_m
     add = gcfg.additions
-    searched_m = add.mark_searched_m
-    if identify_range_m is not None:
-        searched_m = min(searched_m, float(identify_range_m))
     tsp = TSPConfig(**dict(cfg.get("tsp") or {}))
     reasoning = None
     if gcfg.reasoning:
@@ -300,8 +293,6 @@ def build_get(
             render_cfg=render,
             mark_checked=add.mark_checked,
             checked_match_m=CHECKED_MATCH_M,
-            mark_searched_m=searched_m,
-            searched_max_range_m=perception.params.max_range_m,
         )
     e, c = gcfg.experienced, gcfg.coverage
     experienced = ExperiencedSearch(store, tsp, e.visit_radius_m, e.fade_radius_m,

@@ -12,8 +12,7 @@ Segments that stuck recovery blocks are moved to the end of D*.
 With ``mark_checked`` the Proposer is shown which objects of the target class were already
 checked (seen up close, not the target; ``get_jax.search.checked``): their pixels move to the
 ``checked_<class>`` histogram class, and are painted grey in the image a vision-language model
-gets. With ``mark_searched_m`` the ground within that range of the path so far (``observe``
-adds every pose) moves to the class ``searched`` and is darkened in the image.
+gets.
 
 Every decision's inputs are kept in the ``dout.sequence`` format (:meth:`ReasoningSearch.sequence`)
 so real episodes can be replayed by the DoUT experiments.
@@ -52,9 +51,6 @@ class ReasoningSearch:
       memory_size: Evaluator rankings kept in the feedback memory.
       mark_checked: show the Proposer the checked objects (module docstring).
       checked_match_m: a detection this close to a checked position is that object.
-      mark_searched_m: show the ground within this of the path as searched (0: off).
-      searched_stride_px: the searched share is read from every this-many-th mask pixel.
-      searched_max_range_m: ground farther from the camera than this is never searched.
     """
 
     def __init__(
@@ -68,9 +64,6 @@ class ReasoningSearch:
         memory_size: int = 3,
         mark_checked: bool = True,
         checked_match_m: float = 2.5,
-        mark_searched_m: float = 0.0,
-        searched_stride_px: int = 4,
-        searched_max_range_m: float = 100.0,
     ):
         self.proposer = proposer
         self.evaluator = evaluator
@@ -84,16 +77,6 @@ class ReasoningSearch:
         self.memory_size = int(memory_size)
         self.mark_checked = bool(mark_checked)
         self.checked_match_m = float(checked_match_m)
-        if mark_searched_m < 0 or searched_stride_px < 1 or searched_max_range_m <= 0:
-            raise ValueError(
-                f"need mark_searched_m >= 0, searched_stride_px >= 1, searched_max_range_m > 0;"
-                f" got {mark_searched_m}, {searched_stride_px}, {searched_max_range_m}"
-            )
-        self.mark_searched_m = float(mark_searched_m)
-        self.searched_stride_px = int(searched_stride_px)
-        self.searched_max_range_m = float(searched_max_range_m)
-        self.searched: checked_mod.SearchedArea | None = None  # this episode's searched ground
-        self._rays: tuple[Any, np.ndarray, np.ndarray] | None = None  # (spec, rays, segments)
         self.class_names: tuple[str, ...] | None = None  # the Proposer's (checked class last)
         self.memory = FeedbackMemory(max_evaluations=self.memory_size)
         self.prev_heading_rad: float | None = None
@@ -106,19 +89,6 @@ class ReasoningSearch:
         self.prev_heading_rad = None
         self.rows = []
         self.class_names = None
-        self.searched = None
-
-    def observe(self, ctx: StepContext) -> None:
-        """Every cycle (``GetStrategy.observe``): the robot's pose joins the searched ground."""
-        if self.mark_searched_m <= 0:
-            return
-        if self.searched is None:
-            m = ctx.maps
-            extent = np.asarray(m.global_shape, np.float64) * m.global_resolution_m
-            self.searched = checked_mod.SearchedArea(
-                m.global_origin_xy_m, extent, self.mark_searched_m
-            )
-        self.searched.add(ctx.pose_xy_yaw[:2])
 
     def proposer_task(self) -> ProposerTask:
         t = self.task
@@ -211,7 +181,7 @@ class ReasoningSearch:
     def _marked(self, ctx: StepContext) -> tuple[np.ndarray, tuple[str, ...], np.ndarray, int]:
         """The Proposer's class histogram (N, K + marks), class names, panorama image and the
         number of checked columns: with ``mark_checked`` the checked objects marked (class
-        ``checked_<target>``), with ``mark_searched_m`` the searched ground (class ``searched``)."""
+        ``checked_<target>``)."""
         maps, obs = ctx.maps, ctx.observation
         hist, names, rgb = maps.segments.class_histogram, tuple(maps.class_names), obs.panorama_rgb
         cls = ctx.task.target_class
@@ -231,35 +201,7 @@ class ReasoningSearch:
             if self.send_image:
                 rgb = checked_mod.paint_checked(rgb, mask, cols, cid)
             names, n_checked = names + (checked_mod.checked_class_name(cls),), int(cols.sum())
-        if self.searched is not None:
-            hist, rgb = self._mark_searched(ctx, hist, rgb, cid)
-            names = names + (checked_mod.SEARCHED_CLASS,)
         return hist, names, rgb, n_checked
-
-    def _mark_searched(
-        self, ctx: StepContext, hist: np.ndarray, rgb: np.ndarray, target_id: int
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """The histogram with the searched-ground column and the (shaded) image, from every
-        ``searched_stride_px``-th pixel of the mask: its flat-ground point looked up in the
-        searched area (``get_jax.search.checked``)."""
-        maps, obs = ctx.maps, ctx.observation
-        st = self.searched_stride_px
-        if self._rays is None or self._rays[0] is not maps.pano_spec:
-            rays = np.asarray(pano.pixel_center_rays(maps.pano_spec))[::st, ::st]
-            segs = np.broadcast_to(pano.column_segments(maps.pano_spec)[::st], rays.shape[:2])
-            self._rays = (maps.pano_spec, rays, segs)
-        _, rays, segs = self._rays
-        ids = np.asarray(obs.panorama_mask)[::st, ::st]
-        xy, ok = checked_mod.ground_hits(
-            rays.reshape(-1, 3), maps.T_world_camera, float(obs.pose.position_m[2]),
-            self.searched_max_range_m,
-        )  # fmt: skip
-        srch = ok & self.searched.contains(xy) & (ids.reshape(-1) != target_id)
-        hist = checked_mod.split_searched(hist, ids.reshape(-1), segs.reshape(-1), srch,
-                                          (target_id,))  # fmt: skip
-        if self.send_image:
-            rgb = checked_mod.shade_searched(rgb, srch.reshape(ids.shape))
-        return hist, rgb
 
     def sequence(self, class_names: tuple[str, ...], source: str) -> DecisionSequence | None:
         """This episode's decision inputs in the ``dout.sequence`` format (None if none).

@@ -33,7 +33,7 @@ def test_template_from_config_and_contents():
     assert request_key(p, b"img") != request_key(empty, b"img") != request_key(empty, b"img2")
 
 
-@pytest.mark.parametrize("name", ["dout_v1", "dout_v2", "dout_v3"])
+@pytest.mark.parametrize("name", ["dout_v1", "dout_v2"])
 def test_every_shipped_template_loads_with_its_own_version(name):
     t = PromptTemplate.load(name)
     assert t.version == name.replace("_", "-")
@@ -42,10 +42,9 @@ def test_every_shipped_template_loads_with_its_own_version(name):
 
 
 def test_the_marks_each_prompt_version_explains():
-    """v2 explains the grey checked objects, v3 also the darkened searched ground."""
-    v1, v2, v3 = (PromptTemplate.load(f"dout_v{i}").system for i in (1, 2, 3))
-    assert "grey" not in v1 and "grey" in v2 and "grey" in v3
-    assert "Darkened ground" not in v2 and "Darkened ground" in v3
+    """v2 explains the grey checked objects."""
+    v1, v2 = (PromptTemplate.load(f"dout_v{i}").system for i in (1, 2))
+    assert "grey" not in v1 and "grey" in v2
 
 
 def test_bad_templates_refused():

@@ -132,9 +132,8 @@ def _proposer_inputs(monkeypatch, agent) -> list:
 
 def test_the_proposer_sees_the_objects_the_agent_checked(monkeypatch):
     """An unidentified detection of the target class close by is checked: the next DoUT
-    decision's histogram moves its pixels to ``checked_<class>``; a far one is not checked
-    (the searched ground is off here: the next test)."""
-    _, agent, obs, task = _agent_at_start(["method.additions.mark_searched_m=0"])
+    decision's histogram moves its pixels to ``checked_<class>``; a far one is not checked."""
+    _, agent, obs, task = _agent_at_start([])
     maps = agent.maps
     cls = task.target_class
     cid = maps.class_names.index(cls)
@@ -168,103 +167,6 @@ def test_the_proposer_sees_the_objects_the_agent_checked(monkeypatch):
     grey = np.all(images[-1] == ck.CHECKED_GREY, axis=-1)
     assert grey.any() and np.all(mask[grey] == cid)
     assert not np.all(obs.panorama_rgb == ck.CHECKED_GREY, axis=-1).any()  # a copy was painted
-
-
-# -- searched ground ---------------------------------------------------------------------------
-
-
-def test_searched_area_is_the_union_of_discs_around_the_path():
-    area = ck.SearchedArea(np.array([-50.0, -50.0]), np.array([100.0, 100.0]), 10.0, 0.5)
-    area.add(np.array([0.0, 0.0]))
-    area.add(np.array([20.0, 0.0]))
-    rng = np.random.default_rng(0)
-    pts = rng.uniform(-60.0, 60.0, (4000, 2))
-    d = np.minimum(np.hypot(*pts.T), np.hypot(pts[:, 0] - 20.0, pts[:, 1]))
-    got = area.contains(pts)
-    inside = (np.abs(pts) < 50.0).all(1)
-    # the raster is exact to a cell's diagonal at the disc edges
-    assert np.all(got[d < 10.0 - 0.75]) and not np.any(got[(d > 10.0 + 0.75) | ~inside])
-    assert not area.contains(np.array([[np.nan, 0.0]]))[0]
-    with pytest.raises(ValueError, match="radius_m"):
-        ck.SearchedArea(np.zeros(2), np.ones(2), 0.0)
-    with pytest.raises(ValueError, match="finite"):
-        area.add(np.array([np.inf, 0.0]))
-
-
-def test_ground_hits_meet_the_flat_ground_analytically():
-    T = np.eye(4)
-    T[:3, :3] = [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]  # yaw +90 deg
-    T[:3, 3] = [5.0, 2.0, 1.5]  # camera 1.5 m above ground at z = 0
-    el = np.deg2rad([-45.0, -10.0, 0.0, 20.0, -1.0])
-    rays = np.stack([np.cos(el), np.zeros(5), np.sin(el)], 1)  # straight ahead in the camera
-    xy, ok = ck.ground_hits(rays, T, 0.0, 50.0)
-    np.testing.assert_array_equal(ok, [True, True, False, False, False])  # -1 deg: 86 m away
-    r = 1.5 / np.tan(-el[:2])
-    np.testing.assert_allclose(xy[:2], np.stack([np.full(2, 5.0), 2.0 + r], 1), atol=1e-9)
-
-
-def test_split_searched_moves_each_class_share_and_keeps_the_target_class():
-    rng = np.random.default_rng(1)
-    n, k, m = 4, 3, 500
-    ids = rng.integers(-1, k, m)
-    seg = rng.integers(0, n, m)
-    srch = rng.random(m) < 0.4
-    hist = rng.random((n, k + 1)).astype(np.float32)  # the last column: checked objects
-    out = ck.split_searched(hist, ids, seg, srch, keep_ids=(1,))
-    assert out.shape == (n, k + 2)
-    for i in range(n):
-        moved = 0.0
-        for c in range(k):
-            sel = (seg == i) & (ids == c)
-            share = srch[sel].mean() if sel.any() and c != 1 else 0.0
-            np.testing.assert_allclose(out[i, c], hist[i, c] * (1 - share), rtol=1e-5)
-            moved += hist[i, c] * share
-        np.testing.assert_allclose(out[i, -1], moved, rtol=1e-5)
-    np.testing.assert_allclose(out[:, k], hist[:, k])  # the checked column is not moved
-    np.testing.assert_allclose(out.sum(1), hist.sum(1), rtol=1e-5)
-    with pytest.raises(ValueError, match="alike"):
-        ck.split_searched(hist, ids, seg[:-1], srch)
-
-
-def test_shade_searched_darkens_only_the_searched_pixels_of_a_finer_image():
-    rgb = np.full((8, 16, 3), 200, np.uint8)
-    s = np.zeros((2, 4), bool)
-    s[1, 0] = True  # bottom-left quarter of the mask cell grid
-    out = ck.shade_searched(rgb, s)
-    dark = out[..., 0] < 200
-    assert dark[4:, :4].all() and dark.sum() == 16
-    assert out[5, 1, 0] == int(200 * ck.SEARCHED_SHADE) and rgb[5, 1, 0] == 200  # a copy
-
-
-def test_the_proposer_sees_the_ground_already_searched(monkeypatch):
-    """With ``mark_searched_m`` the ground pixels around the robot's path move to the class
-    ``searched`` (the target class's do not), and a VLM's image has them darkened."""
-    _, agent, obs, task = _agent_at_start(["method.additions.mark_searched_m=6.0"])
-    maps = agent.maps
-    cid = maps.class_names.index(task.target_class)
-    seen, images = _proposer_inputs(monkeypatch, agent), []
-    monkeypatch.setattr(reasoning_mod.pano_render, "render_for_vlm",
-                        lambda rgb, *a: images.append(rgb) or b"")  # fmt: skip
-    monkeypatch.setattr(agent.strategy.reasoning, "send_image", True)
-    agent.act(obs)
-    assert seen[-1].class_names == (*maps.class_names, "checked_" + task.target_class, "searched")
-    hist = np.asarray(seen[-1].class_histogram)
-    base = np.asarray(maps.segments.class_histogram)
-    assert hist[:, -1].sum() > 0  # the ground at the start is searched ...
-    np.testing.assert_allclose(hist[:, cid] + hist[:, -2], base[:, cid], atol=1e-6)  # not cars
-    np.testing.assert_allclose(hist.sum(1), base.sum(1), rtol=1e-5)
-    # ... and only ground near the robot: the searched pixels are below the horizon and their
-    # flat-ground points lie within 6 m (+ a raster cell) of the start
-    reasoning = agent.strategy.reasoning
-    st = reasoning.searched_stride_px
-    rays = np.asarray(pano.pixel_center_rays(maps.pano_spec))[::st, ::st].reshape(-1, 3)
-    xy, ok = ck.ground_hits(rays, maps.T_world_camera, float(obs.pose.position_m[2]), 100.0)
-    far = ~ok | (np.hypot(*(xy - obs.pose.position_m[:2]).T) > 6.0 + 1.5)
-    img = images[-1]
-    shaded = np.any(img != obs.panorama_rgb, axis=-1)
-    sub = shaded[::st, ::st].reshape(-1)
-    ids = np.asarray(obs.panorama_mask)[::st, ::st].reshape(-1)
-    assert sub.any() and not np.any(sub & far) and not np.any(sub & (ids == cid))
 
 
 def test_near_mask_is_is_checked_for_many_points():

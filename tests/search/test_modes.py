@@ -89,9 +89,6 @@ class StubReasoning:
     def reset(self, task):
         pass
 
-    def observe(self, c):
-        pass
-
     def decide(self, c):
         self.calls += 1
         g = self.goals.pop(0) if self.goals else None
