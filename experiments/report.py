@@ -2024,7 +2024,7 @@ def build_results(
                "shortens the mean path with an interval that excludes 0 on at least one scene.",
                "",
                md_comparisons(paired_comparisons(runs, _variant_is("ablate", "none"), "first",
-                                                 n_resamples), "Switched off"), ""]  # fmt: skip
+                                                 n_resamples), "Toggled"), ""]  # fmt: skip
     md += ["## Missing / partial", ""]
     md.append(_md_table(["Path", "Kind", "Message"], [[p.path, p.kind, p.message]
                                                       for p in problems])
