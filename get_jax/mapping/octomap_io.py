@@ -202,6 +202,17 @@ def _check_spec(spec: OctoMapSpec) -> None:
         raise _Bad("spec.extent_m", f"{list(spec.extent_m)} is not positive")
 
 
+def _rows(by_name: dict, name: str, ndim: int, want: str, cap: int, what: str) -> int:
+    """The leading size of array ``name``'s stored shape, checked: ``ndim`` dimensions and at
+    most ``cap`` rows."""
+    shape = by_name[name]["shape"]
+    if len(shape) != ndim:
+        raise _Bad(f"arrays[{name}].shape", f"{shape}, want {want}")
+    if shape[0] > cap:
+        raise _Bad(f"arrays[{name}].shape", f"{shape[0]} {what} ({cap})")
+    return shape[0]
+
+
 def _expected(
     spec: OctoMapSpec, n_used: int, n_pages: int
 ) -> dict[str, tuple[np.dtype, tuple[int, ...]]]:
@@ -240,24 +251,10 @@ def _array_table(header: dict, spec: OctoMapSpec, payload: bytes) -> dict[str, n
         shape = t["shape"]
         if not isinstance(shape, list) or not all(_is_int(n) and n >= 0 for n in shape):
             raise _Bad(f"arrays[{t['name']}].shape", f"{shape!r} is not a list of sizes >= 0")
-    used_shape = by_name["used_slots"]["shape"]
-    if len(used_shape) != 1:
-        raise _Bad("arrays[used_slots].shape", f"{used_shape}, want [n_used]")
-    n_used = used_shape[0]
-    if n_used > spec.capacity_blocks:
-        raise _Bad(
-            "arrays[used_slots].shape",
-            f"{n_used} used slots, more than spec.capacity_blocks {spec.capacity_blocks}",
-        )
-    pages_shape = by_name["pages"]["shape"]
-    if len(pages_shape) != 2:
-        raise _Bad("arrays[pages].shape", f"{pages_shape}, want [n_pages, {PAGE_BLOCKS}]")
-    n_pages = pages_shape[0]
-    if n_pages > spec.pool_pages:
-        raise _Bad(
-            "arrays[pages].shape",
-            f"{n_pages} pages, more than the pool's {spec.pool_pages} (spec.pool_pages)",
-        )
+    n_used = _rows(by_name, "used_slots", 1, "[n_used]", spec.capacity_blocks,
+                   "used slots, more than spec.capacity_blocks")  # fmt: skip
+    n_pages = _rows(by_name, "pages", 2, f"[n_pages, {PAGE_BLOCKS}]", spec.pool_pages,
+                    "pages, more than the pool's spec.pool_pages")  # fmt: skip
     want = _expected(spec, n_used, n_pages)
     offset = 0
     out = {}
