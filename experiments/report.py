@@ -1694,6 +1694,16 @@ def machine_info() -> str:
             f"Python {platform.python_version()}, JAX {jax_v}")  # fmt: skip
 
 
+def _under(path: str, root: Path) -> str:
+    """``path`` as the page shows it: relative to the runs' ``root`` (the page is committed;
+    a path of the machine it was made on says nothing elsewhere), else as given."""
+    try:
+        rel = Path(path).resolve().relative_to(root.resolve())
+    except (ValueError, OSError):
+        return path
+    return str(Path(root.name) / rel)
+
+
 def _run_commits(folder: Path) -> str:
     """The commits the jobs under ``folder`` ran at (their ``.paper_done.json``), "–" if none
     says."""
@@ -2026,7 +2036,7 @@ def build_results(
                md_comparisons(paired_comparisons(runs, _variant_is("ablate", "none"), "first",
                                                  n_resamples), "Toggled"), ""]  # fmt: skip
     md += ["## Missing / partial", ""]
-    md.append(_md_table(["Path", "Kind", "Message"], [[p.path, p.kind, p.message]
+    md.append(_md_table(["Path", "Kind", "Message"], [[_under(p.path, root), p.kind, p.message]
                                                       for p in problems])
               if problems else "Nothing missing: every run is complete.")  # fmt: skip
     text = "\n".join(md) + "\n"

@@ -369,6 +369,8 @@ def test_results_page_puts_the_papers_numbers_beside_ours(results: Path, tmp_pat
     assert "(paper)" in md and "λ4 turn=1.5" in md  # ablation: λ labels, paper row marked
     missing = {p.path for p in res.problems if p.kind == "missing"}
     assert str(root / "module_timing") in missing and str(root / "proposer_ladder") in missing
+    assert "| paper/module_timing | missing |" in md  # relative to the root, not a machine path
+    assert str(root / "module_timing") not in md
     for name in ("bars_first_search", "ablation_heatmap", "learning_curves", "calls_per_task"):
         assert res.files[name].read_bytes()[:4] == b"\x89PNG", name
 
