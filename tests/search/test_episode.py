@@ -147,3 +147,29 @@ def test_the_simulated_proposer_is_seeded_per_world():
     a, b, c = (seed_proposer(cfg, s, p0, None) for s in (1, 1, 2))
     assert a is not p0 and b is not p0
     assert a.rng.random(4).tolist() == b.rng.random(4).tolist() != c.rng.random(4).tolist()
+
+
+def test_a_finished_worlds_maps_are_freed_before_the_next_seed(tmp_path, monkeypatch):
+    """The map stack sits in reference cycles (its jitted closures hold it), so only a cyclic
+    collection frees it; the runner collects after each seed. ``gc.get_objects`` lists tracked
+    objects that are garbage but not yet collected, so it sees a world's maps that linger."""
+    import gc
+
+    from get_jax.search.mapstack import MapStack
+    from get_jax.sim import runner
+
+    alive = []
+    real = runner.run_episode
+
+    def counting(*args, **kwargs):
+        alive.append(sum(isinstance(o, MapStack) for o in gc.get_objects()))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(runner, "run_episode", counting)
+    cfg = compose_search(["run.seeds=[0,1,2]", "run.time_budget_s=5", "run.png=false"])
+    gc.disable()  # no collection by allocation counts: only the runner's own
+    try:
+        run_from_config(cfg, tmp_path)
+    finally:
+        gc.enable()
+    assert alive == [1, 1, 1]  # each seed's episode sees its own map stack only
