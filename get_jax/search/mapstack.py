@@ -321,9 +321,14 @@ class MapStack:
         self.n_scans = 0
         self.n_scans_refused = 0  # scans the octomap refused (block pool full): not integrated
         self.timings_ms: dict[str, float] = {}
+        # The jitted closures capture the values they use, not self: a closure holding the map
+        # stack would put it in a reference cycle, freed only by a full cyclic collection (a
+        # 30-seed campus job then grew from 2 to 11 GB resident).
+        map_spec, map_params = self.octomap_spec, self.octomap.params
+        band, local_shape = self.band_m, self.local_shape
         self._obstacle_jit = kernels.get("obstacle_map") or jax.jit(
             lambda state, center: oq.obstacle_map(
-                self.octomap_spec, self.octomap.params, state, self.band_m, center, self.local_shape
+                map_spec, map_params, state, band, center, local_shape
             )
         )
         self._label_full: Any = None
@@ -785,9 +790,8 @@ class MapStack:
         if self._labels_cache is not None and self._labels_cache[0] == self.n_scans:
             return self._labels_cache[1]
         if self._label_full is None:
-            self._label_full = jax.jit(
-                lambda state: oq.label_map(self.octomap_spec, self.octomap.params, state)
-            )
+            spec, params = self.octomap_spec, self.octomap.params  # not self (see __init__)
+            self._label_full = jax.jit(lambda state: oq.label_map(spec, params, state))
         with self.octomap_lock:  # a snapshot reads its live map's octomap
             g = self._label_full(self.octomap.state)
             grid = Grid2D(np.asarray(g.values), np.asarray(g.origin_xy_m, np.float64),

@@ -29,7 +29,6 @@ Outputs in ``output_dir``:
 
 from __future__ import annotations
 
-import gc
 import json
 import math
 import time
@@ -442,11 +441,6 @@ def run_from_config(
                 p = out / f"episode_{seed}_{k}.png"
                 save_png(p, episode_picture(episode, agent, store))
                 files["png"].append(str(p))
-        # The map stack's jitted closures hold it in reference cycles, so a finished world's
-        # maps (GBs on the campus) wait for a full cyclic collection, which allocation counts
-        # rarely trigger: a 30-seed campus job grew from 2 to 11 GB resident. Collect now.
-        del agent, episode
-        gc.collect()
     summary = {
         "method": method,
         "scene": cfg["scene"]["scene"],

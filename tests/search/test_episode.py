@@ -150,9 +150,10 @@ def test_the_simulated_proposer_is_seeded_per_world():
 
 
 def test_a_finished_worlds_maps_are_freed_before_the_next_seed(tmp_path, monkeypatch):
-    """The map stack sits in reference cycles (its jitted closures hold it), so only a cyclic
-    collection frees it; the runner collects after each seed. ``gc.get_objects`` lists tracked
-    objects that are garbage but not yet collected, so it sees a world's maps that linger."""
+    """A finished world's map stack is freed by reference counting, in no reference cycle
+    (its jitted closures do not hold it), so it does not wait for a full cyclic collection.
+    ``gc.get_objects`` lists tracked objects that are garbage but not yet collected, so it sees
+    a world's maps that linger."""
     import gc
 
     from get_jax.search.mapstack import MapStack
@@ -167,7 +168,7 @@ def test_a_finished_worlds_maps_are_freed_before_the_next_seed(tmp_path, monkeyp
 
     monkeypatch.setattr(runner, "run_episode", counting)
     cfg = compose_search(["run.seeds=[0,1,2]", "run.time_budget_s=5", "run.png=false"])
-    gc.disable()  # no collection by allocation counts: only the runner's own
+    gc.disable()  # no cyclic collection at all: only reference counting frees
     try:
         run_from_config(cfg, tmp_path)
     finally:
