@@ -43,8 +43,6 @@ differs from its group's config (logged once at INFO), with the config value and
 - ``octomap.spec.window_blocks`` <- the ray cut ``octomap.params.max_range_m`` (40 m if none);
 - ``octomap.spec.capacity_blocks`` <- ``search.map.octomap_capacity_blocks`` (else the
   group's), capped at the blocks of the extent;
-- ``octomap.spec.capacity_pages`` <- the group's, capped at the superblocks of the extent
-  (``OctoMapSpec.pool_pages``);
 - ``octomap.spec.n_classes`` <- the scene's classes;
 - ``esdf.spec.resolution_m`` / ``size_cells`` <- the octomap resolution and ``local_window_m``
   (the ESDF window is cut from the local grid);
@@ -178,7 +176,6 @@ _WHY = {
     "octomap.spec.extent_m": "the world rectangle + search.map.margin_m / z_range_m",
     "octomap.spec.window_blocks": "the ray cut octomap.params.max_range_m",
     "octomap.spec.capacity_blocks": "search.map.octomap_capacity_blocks, capped at the extent",
-    "octomap.spec.capacity_pages": "capped at the superblocks of the extent",
     "octomap.spec.n_classes": "the scene's classes",
     "esdf.spec.resolution_m": "the octomap resolution (cut from the local grid)",
     "esdf.spec.size_cells": "search.map.local_window_m at the octomap resolution",
@@ -281,7 +278,6 @@ class MapStack:
             capacity_blocks=int(
                 min(c.octomap_capacity_blocks or ospec.capacity_blocks, nb[0] * nb[1] * nb[2])
             ),
-            capacity_pages=spec0.pool_pages,
         )
         self.octomap = om.SemanticOctoMap(self.octomap_spec, oparams)
         self.resolution_m = res
