@@ -47,7 +47,7 @@ planner:
       robot_radius_m: ${planner.trajectory.params.collision_distance_m}
       v_max_mps: ${sensor.robot.max_speed_mps}
       # d* = v_max * latency, capped at the planner's 8 m (max_distance_m): the local target
-      # sits at the cap (the setting the proposer ladder and the additions' ablation measured)
+      # sits at the cap
       decision_latency_s: 8.0
   trajectory:
     params:

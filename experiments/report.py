@@ -1895,16 +1895,16 @@ def build_results(
                "", md_comparisons(paired_comparisons(runs, lambda m, v: m == "get", "first",
                                                      n_resamples), "Method"), ""]  # fmt: skip
         md += _put_png(plot_bars(rows), fig_dir, f"bars_{name}", "first-time search", files)
-        if name == "first_search_heldout":
-            continue
-        pics = []
-        for r in runs:
-            m, sc = _method_of(r), _scene_of(r)
-            if m in ("get", "frontier_tsp"):
-                pic = f"trajectory_first_{sc}_{m}"
-                if _copy_png(r.path / "episode_0_0.png", fig_dir / f"{pic}.png", files, pic):
-                    pics.append(f"![{sc} {m} seed 0]({rel}/{pic}.png)")
-        md += ["Search trajectories (paper Fig. 3 a, b; seed 0):", "", *(pics or ["_none_"]), ""]
+        if name == "first_search":  # the trajectories once, from the design seeds' table
+            pics = []
+            for r in runs:
+                m, sc = _method_of(r), _scene_of(r)
+                if m in ("get", "frontier_tsp"):
+                    pic = f"trajectory_first_{sc}_{m}"
+                    if _copy_png(r.path / "episode_0_0.png", fig_dir / f"{pic}.png", files, pic):
+                        pics.append(f"![{sc} {m} seed 0]({rel}/{pic}.png)")
+            md += ["Search trajectories (paper Fig. 3 a, b; seed 0):", "",
+                   *(pics or ["_none_"]), ""]  # fmt: skip
     for name, part in (("repeated_search_same", "same"), ("repeated_search_changed", "changed")):
         if not have(name):
             continue
