@@ -201,6 +201,25 @@ class Robot:
         ag = self.scene.agents
         return float(np.min(ag.distance_to(t, xy))) if ag.n else np.inf
 
+    def agents_may_reach(self, state: RobotState, t0: float, duration_s: float) -> bool:
+        """Whether any moving agent can come within ``radius_m + CONTACT_RELEASE_M`` of the
+        robot between ``t0`` and ``t0 + duration_s``. A lower bound of each agent's footprint
+        distance over the interval: the centres' distance at ``t0``, less the agent's
+        circumscribed radius (its yaw jumps at loop corners), less how far both can move (the
+        agent's arc length, the robot's speed limit; one tick and a metre of margin). When it is
+        False the dynamic clearance can change no comparison in :meth:`advance` and is skipped.
+        """
+        ag = self.scene.agents
+        if not ag.n:
+            return False
+        sp = self.spec
+        centre = ag.poses(t0)[:, :2]
+        robot_speed = max(sp.max_speed_mps, sp.max_reverse_mps, abs(state.v_mps))
+        reach = (robot_speed + ag.speed_mps) * (duration_s + sp.control_dt_s) + 1.0
+        lower = (np.hypot(*(centre - [state.x_m, state.y_m]).T)
+                 - np.hypot(ag.half_size_m[:, 0], ag.half_size_m[:, 1]) - reach)  # fmt: skip
+        return bool(np.any(lower <= sp.radius_m + CONTACT_RELEASE_M))
+
     def advance(
         self, state: RobotState, cmd: Command | None, t0: float, duration_s: float
     ) -> tuple[RobotState, float, int, list[np.ndarray]]:
@@ -217,13 +236,16 @@ class Robot:
         self.last_static_collisions = 0  # of this call's collisions, contacts with static geometry
         trace = []
         st = dataclasses.replace(state)
+        agents_near = self.agents_may_reach(state, t0, duration_s)
         for k in range(n):
             t = t0 + k * dt
             v, w = control(sp, st, cmd, t)
             v, w = limit(sp, st, v, w, dt)
             yaw_mid = st.yaw_rad + 0.5 * w * dt
             nxt = np.array([st.x_m + v * dt * np.cos(yaw_mid), st.y_m + v * dt * np.sin(yaw_mid)])
-            clear = min(self.static_clearance(nxt), self.dynamic_clearance(nxt, t + dt))
+            clear = self.static_clearance(nxt)
+            if agents_near:
+                clear = min(clear, self.dynamic_clearance(nxt, t + dt))
             if clear >= sp.radius_m:
                 length += abs(v) * dt
                 st.x_m, st.y_m = float(nxt[0]), float(nxt[1])

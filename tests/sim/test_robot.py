@@ -110,6 +110,51 @@ def test_collision_with_a_moving_agent():
     assert robot.static_total == 0  # every contact was with the moving agent
 
 
+class _AlwaysChecksAgents(Robot):
+    def agents_may_reach(self, state, t0, duration_s):
+        return True
+
+
+def test_skipping_far_agents_changes_nothing():
+    """``agents_may_reach`` only skips checks that cannot change a step: driven against a robot
+    that checks every agent every tick, with fast vehicles (yaw jumps at the loop corners) and
+    pedestrians crossing its way, the poses, lengths and collision counts are identical, and
+    both far and near intervals occur."""
+    rng = np.random.default_rng(3)
+    n = 24
+    x0, y0 = rng.uniform(2.0, 20.0, n), rng.uniform(2.0, 30.0, n)
+    kind = (rng.random(n) < 0.5).astype(np.int8)
+    agents = AgentSet(
+        kind=kind,
+        lane_rect_m=np.stack([x0, y0, x0 + rng.uniform(0, 8, n), y0 + rng.uniform(0, 8, n)], -1),
+        clockwise=rng.random(n) < 0.5,
+        s0_m=rng.uniform(0, 20, n),
+        speed_mps=np.where(kind == 1, rng.uniform(3.0, 8.0, n), rng.uniform(0.5, 1.5, n)),
+        half_size_m=np.where(kind[:, None] == 1, [2.2, 0.9], [0.3, 0.3]),
+        height_m=np.full(n, 1.6),
+        class_id=np.where(kind == 1, 2, 3).astype(np.int32),
+        instance_id=np.arange(n, dtype=np.int32),
+    )
+    scene = _scene(agents)
+    fast, full = Robot(RobotSpec(), scene), _AlwaysChecksAgents(RobotSpec(), scene)
+    a = b = RobotState(25.0, 35.0, -2.0)
+    skipped = near = 0
+    for k in range(200):
+        t = 1.3 * k
+        cmd = Command(time_s=t, v_mps=float(rng.uniform(-0.3, 1.0)),
+                      omega_radps=float(rng.uniform(-1.0, 1.0)))  # fmt: skip
+        if fast.agents_may_reach(a, t, 1.3):
+            near += 1
+        else:
+            skipped += 1
+        a, len_a, coll_a, trace_a = fast.advance(a, cmd, t, 1.3)
+        b, len_b, coll_b, trace_b = full.advance(b, cmd, t, 1.3)
+        assert (len_a, coll_a, fast.last_static_collisions) == (
+            len_b, coll_b, full.last_static_collisions)  # fmt: skip
+        np.testing.assert_array_equal(np.array(trace_a), np.array(trace_b))
+    assert skipped > 10 and near > 10
+
+
 @pytest.mark.parametrize(
     "bad", [{"radius_m": -0.1}, {"max_speed_mps": 0.0}, {"k_x": -1.0}, {"wheels": 2}]
 )
