@@ -928,6 +928,40 @@ def table_ablation(runs: list[RunData]) -> list[dict[str, Any]]:
     return rows
 
 
+def table_term_changes(runs: list[RunData], problems: list[Problem]) -> list[dict[str, Any]]:
+    """How often switching each Evaluator term off changes GET's chosen direction, per scene:
+    the DoUT decisions recorded by the complete GET runs among ``runs``, re-scored under the
+    paper's weights and each term off (``experiments.rescore``: the same criteria, no new
+    episodes). A scene whose runs cannot be re-scored (no sequences, several recorded weight
+    vectors) becomes a problem and no row."""
+    from experiments import rescore as rs
+
+    by_scene: dict[str, list[Path]] = {}
+    for r in runs:
+        if _method_of(r) == "get" and r.status == "ok":
+            by_scene.setdefault(_scene_of(r) or "?", []).append(r.path)
+    rows = []
+    for scene in _scene_order(by_scene):
+        paths = by_scene[scene]
+        try:
+            decisions = rs.load_decisions(paths)
+            recorded = [g for g in rs.recorded_weight_groups(decisions)
+                        if g["recorded_weights"] is not None]  # fmt: skip
+            if len(recorded) > 1:
+                raise ValueError(f"recorded under {len(recorded)} weight vectors")
+            weights, kinds = rs.weight_vectors(1 + len(rs.CRITERIA))  # paper + each term off
+            result = rs.rescore(decisions, weights, kinds)
+        except (ValueError, FileNotFoundError) as e:
+            problems.append(Problem(str(paths[0]), "bad file", f"re-scoring {scene}: {e}"))
+            continue
+        named = {k: dict(zip(result.metric_names, result.metrics[i], strict=True))
+                 for i, k in enumerate(kinds)}  # fmt: skip
+        rows.append({"scene": scene, "decisions": decisions.num_decisions,
+                     "agree_recorded": float(named["paper"]["agree_recorded"]),
+                     **{k: float(named[k]["changed_vs_reference"]) for k in kinds[1:]}})  # fmt: skip
+    return rows
+
+
 def _weight_value(v: str) -> float:
     try:
         return float(v)
@@ -1989,9 +2023,24 @@ def build_results(
     if have("ablation_weights"):
         runs = data["ablation_weights"][0]
         rows = table_ablation(runs)
+        changes = table_term_changes(data["first_search"][0] if have("first_search") else [],
+                                     problems)  # fmt: skip
+        labels = weight_labels()
+        body = [[SCENE_LABELS.get(r["scene"], r["scene"]), r["decisions"], r["agree_recorded"],
+                 *[r[k] for k in r if k.startswith("off_")]] for r in changes]  # fmt: skip
+        offs = [k for k in (changes[0] if changes else {}) if k.startswith("off_")]
         md += ["## Ablation of the Evaluator weights (this project)", "",
-               "λ1 order (Order(i)), λ2 safety (C_s), λ3 revisit (C_r), λ4 turn (C_d), each at "
-               "the paper's value or 0; first-time search.", "", _md_ablation(rows), "",
+               "How often each term changes GET's direction: the DoUT decisions of Table 1's "
+               "GET runs, re-scored with the paper's weights and with each term switched off "
+               "(`experiments.rescore`, no new episodes). A column is the fraction of decisions "
+               "whose top direction D*_0 differs from the paper's weights'; 'agree recorded' "
+               "(the paper's weights against the recorded D*_0) checks the re-scoring.", "",
+               _md_table(["Scene", "decisions", "agree recorded",
+                          *[f"{labels.get('w_' + k[4:], k)} off" for k in offs]], body)
+               if body else "_No complete GET runs of Table 1 to re-score._", "",
+               "Episodes with each weight at the paper's value or 0 (λ1 order (Order(i)), λ2 "
+               "safety (C_s), λ3 revisit (C_r), λ4 turn (C_d)); first-time search.", "",
+               _md_ablation(rows), "",
                "Paired differences against the paper's weights:", "",
                md_comparisons(paired_comparisons(runs, lambda m, v: _is_paper_variant(v),
                                                  "first", n_resamples), "Weights"), ""]  # fmt: skip

@@ -375,6 +375,35 @@ def test_results_page_puts_the_papers_numbers_beside_ours(results: Path, tmp_pat
         assert res.files[name].read_bytes()[:4] == b"\x89PNG", name
 
 
+def test_term_changes_re_score_table1s_get_decisions(results: Path, tmp_path: Path) -> None:
+    """The λ section's first table: Table 1's GET decisions re-scored under each term off,
+    equal to experiments.rescore's CLI on the same run; a GET run without its sequences is a
+    named problem, not a row."""
+    from experiments.report import build_results, table_term_changes
+
+    root = tmp_path / "paper"
+    shutil.copytree(results / "single", root / "first_search")
+    res = build_results(root, tmp_path / "docs" / "results.md", "cmd",
+                        experiments=["first_search", "ablation_weights"])  # fmt: skip
+    from experiments.rescore import main as rescore_main
+
+    get = root / "first_search" / "get_same"
+    assert rescore_main([str(get), "--out", str(tmp_path / "rs"), "--weights", "5"]) == 0
+    meta = json.loads((tmp_path / "rs" / "rescore.json").read_text())
+    named = {n["kind"]: n for n in meta["named"]}
+    (row,) = table_term_changes(build_report([root], tmp_path / "o").runs, [])
+    assert row["decisions"] == meta["num_decisions"] > 0
+    assert row["agree_recorded"] == pytest.approx(named["paper"]["agree_recorded"]) == 1.0
+    for k in ("off_order", "off_safety", "off_revisit", "off_turn"):
+        assert row[k] == pytest.approx(named[k]["changed_vs_reference"])
+    assert "λ2 safety off" in res.markdown and "How often each term changes" in res.markdown
+    for f in get.glob("sequence_*.npz"):
+        f.unlink()
+    problems: list = []
+    assert table_term_changes(build_report([root], tmp_path / "o2").runs, problems) == []
+    assert len(problems) == 1 and "re-scoring" in problems[0].message
+
+
 def test_ladder_plot_has_a_panel_per_scene_and_skips_rungs_without_tau():
     from experiments.report import plot_ladder
 
