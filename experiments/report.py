@@ -956,9 +956,10 @@ def table_term_changes(runs: list[RunData], problems: list[Problem]) -> list[dic
             continue
         named = {k: dict(zip(result.metric_names, result.metrics[i], strict=True))
                  for i, k in enumerate(kinds)}  # fmt: skip
+        changed = {k: float(named[k]["changed_vs_reference"]) for k in kinds[1:]}
+        agree = float(named["paper"]["agree_recorded"])
         rows.append({"scene": scene, "decisions": decisions.num_decisions,
-                     "agree_recorded": float(named["paper"]["agree_recorded"]),
-                     **{k: float(named[k]["changed_vs_reference"]) for k in kinds[1:]}})  # fmt: skip
+                     "agree_recorded": agree, **changed})  # fmt: skip
     return rows
 
 
