@@ -118,11 +118,9 @@ class SearchAgent:
     # ------------------------------------------------------------------ episode
     def use_maps(self, maps: Any) -> None:
         """Decide on ``maps`` from now on (the robot runtime hands each decision a snapshot of
-        its live maps): the motion planner and a strategy that keeps its maps follow."""
+        its live maps): the motion planner follows; strategies read ``StepContext.maps``."""
         self.maps = maps
         self.motion.maps = maps
-        if getattr(self.strategy, "maps", None) is not None:
-            self.strategy.maps = maps
 
     def reset(self, task: SearchTask) -> None:
         self.task = task

@@ -136,12 +136,10 @@ class FrontierStrategy(StrategyBase):
             else None
         )  # fmt: skip
         self.task: SearchTask | None = None
-        self.maps: MapStack | None = None
 
     # ------------------------------------------------------------------ episode
     def reset(self, task: SearchTask, maps: MapStack) -> None:
         self.task = task
-        self.maps = maps
         self.blacklist: list[np.ndarray] = []
         self.goal: np.ndarray | None = None
         self.goal_since_s = 0.0
