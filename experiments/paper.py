@@ -31,7 +31,10 @@ progress lines, "job k of N" and the time remaining; this command logs the same 
 
 Then ``python -m experiments.report --paper <root> --results <results>`` writes the results page
 (default ``docs/results.md``); the exit status is non-zero when a job failed or the report found
-missing or partial runs (``--allow-missing`` accepts them).
+missing or partial runs (``--allow-missing`` accepts them). Where the page exists, it is passed as
+``--keep-from``: an experiment left out by ``--only`` or without runs under the root keeps its
+section from the page, which names the page it came from (runs need not outlive a machine; the
+committed page does). ``--no-keep`` builds the page from the root alone.
 """
 
 from __future__ import annotations
@@ -247,6 +250,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--results", default="docs/results.md", help="the results page")
     ap.add_argument("--allow-missing", action="store_true",
                     help="the report exits 0 with missing or partial runs")  # fmt: skip
+    ap.add_argument("--no-keep", action="store_true", help="the page from the runs under ROOT "
+                    "alone (default: experiments without runs there keep their sections from "
+                    "the existing page)")  # fmt: skip
     args = ap.parse_args(argv)
     if not logging.getLogger().handlers:
         logging.basicConfig(level=logging.INFO, format="[%(asctime)s] %(message)s",
@@ -297,6 +303,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         cmd = "python -m experiments.paper " + shlex.join(sys.argv[1:] if argv is None else argv)
         rargs = ["--paper", str(args.root), "--results", args.results, "--command", cmd.strip(),
                  "--experiments", ",".join(names)]  # fmt: skip
+        if not args.no_keep and Path(args.results).is_file():
+            rargs += ["--keep-from", args.results]
         rc = max(rc, report.main(rargs + (["--allow-missing"] if args.allow_missing else [])))
     return rc
 
