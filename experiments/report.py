@@ -1886,15 +1886,18 @@ def build_results(
 
     With ``keep_from`` (an earlier results page, :mod:`experiments.page_sections`), the
     experiments that have no folder under ``root`` or are not in ``experiments`` keep that
-    page's overview row, section, figures and problems, listed with the page they came from."""
+    page's overview row, section, figures and problems, listed with the page they came from;
+    the page then covers every experiment (those neither built nor kept are "not run")."""
     root = Path(root)
     md_path = Path(results_md)
     fig_dir = md_path.parent / "results"
     rel = fig_dir.name
-    names = list(experiments) if experiments is not None else list(RESULT_SECTIONS)
+    selected = list(experiments) if experiments is not None else list(RESULT_SECTIONS)
     kept = {n: k for n, k in (read_page(keep_from) if keep_from else {}).items()
-            if n not in names or not (root / n).is_dir()}  # fmt: skip
-    names = [n for n in names if n not in kept]
+            if n not in selected or not (root / n).is_dir()}  # fmt: skip
+    # with an earlier page the page covers every experiment: built here, kept, or "not run"
+    names = [n for n in dict.fromkeys([*selected, *(RESULT_SECTIONS if keep_from else ())])
+             if n not in kept]  # fmt: skip
     problems: list[Problem] = []
     files: dict[str, Path] = {}
     data: dict[str, tuple[list[RunData], list[LearningData]]] = {}

@@ -69,6 +69,13 @@ def test_a_later_page_keeps_what_it_has_no_runs_for(results: Path, tmp_path: Pat
     assert got["first_search"].command == "cmd-a" and got["dout_vs_dot"].command == "cmd-b"
     assert split_sections(res_c.markdown)["first_search"] == sec_a["first_search"]
     assert "proposer_ladder" not in got  # not run anywhere
+    # a page of one experiment over an earlier page still covers them all
+    res_d = _page(c, tmp_path / "docs_d" / "results.md", "cmd-d", experiments=["gmm_fading"],
+                  keep_from=page_b)  # fmt: skip
+    assert (
+        "| `repeated_search_same` | Table 2 (same task) | 0 | – | – | not run |" in res_d.markdown
+    )
+    assert split_sections(res_d.markdown)["first_search"] == sec_a["first_search"]
 
 
 def test_a_file_that_is_not_a_results_page_is_refused(results: Path, tmp_path: Path,
