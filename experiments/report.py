@@ -971,6 +971,60 @@ def table_term_changes(runs: list[RunData], problems: list[Problem]) -> list[dic
     return rows
 
 
+PAPER_MODES = ("dout", "experienced", "coverage")  # GET's goal sources the paper describes
+
+
+def table_goal_shares(runs: list[RunData], problems: list[Problem]) -> list[dict[str, Any]]:
+    """Where GET's goals came from before the target was identified, per scene: the decision
+    cycles of the first-time episodes of the complete GET runs among ``runs``, counted by
+    :func:`experiments.stats.goal_shares` (``dout``, ``experienced``, ``coverage:<trigger>``, an
+    addition such as ``approach_candidates``, or the shared ``recovery``). ``paper_modes`` is
+    the share of the paper's three modes (issue 19: at least 90 %), pooled over the cycles,
+    and ``min_episode_paper_modes`` its lowest value in one episode. Episodes without a
+    readable decisions file are problems."""
+    from collections import Counter
+
+    from experiments.stats import goal_shares
+
+    by_scene: dict[str, list[tuple[Counter, int]]] = {}
+    for r in runs:
+        if _method_of(r) != "get" or r.status != "ok":
+            continue
+        for e in r.episodes:
+            if int(e["episode"]) != 0:
+                continue
+            recs = _decision_rows(r, e, problems)
+            if recs is None:
+                problems.append(Problem(str(r.path), "missing", f"goal sources: no decisions "
+                                        f"of seed {e.get('seed')}"))  # fmt: skip
+                continue
+            by_scene.setdefault(_scene_of(r) or "?", []).append(goal_shares(recs))
+    rows = []
+    for scene in _scene_order(by_scene):
+        eps = by_scene[scene]
+        total: Counter = sum((c for c, _ in eps), Counter())
+        n = sum(total.values())
+        paper = sum(v for k, v in total.items() if k.split(":")[0] in PAPER_MODES)
+        per_ep = [sum(v for k, v in c.items() if k.split(":")[0] in PAPER_MODES) / m
+                  for c, m in eps if m]  # fmt: skip
+        rows.append({"scene": scene, "episodes": len(eps), "cycles": n,
+                     "paper_modes": paper / n if n else None,
+                     "min_episode_paper_modes": min(per_ep) if per_ep else None,
+                     "shares": {k: v / n for k, v in total.most_common()}})  # fmt: skip
+    return rows
+
+
+def _md_goal_shares(rows: list[dict[str, Any]]) -> str:
+    if not rows:
+        return "_No complete GET runs with decision records._"
+    sources = list(dict.fromkeys(k for r in rows for k in r["shares"]))
+    body = [[SCENE_LABELS.get(r["scene"], r["scene"]), r["episodes"], r["cycles"],
+             _fmt(r["paper_modes"], 3), _fmt(r["min_episode_paper_modes"], 3),
+             *(_fmt(r["shares"].get(k, 0.0), 3) for k in sources)] for r in rows]  # fmt: skip
+    return _md_table(["Scene", "episodes", "cycles", "paper's modes", "lowest episode",
+                      *sources], body)  # fmt: skip
+
+
 def _weight_value(v: str) -> float:
     try:
         return float(v)
@@ -1953,6 +2007,10 @@ def build_results(
                "", md_comparisons(paired_comparisons(runs, lambda m, v: m == "get", "first",
                                                      n_resamples), "Method"), ""]  # fmt: skip
         md += _put_png(plot_bars(rows), fig_dir, f"bars_{name}", "first-time search", files)
+        md += ["GET's decision cycles before the target was identified, by where their goal came "
+               "from (the decision records' `goal_source`; the paper's modes are DoUT, the "
+               "experienced tour and the coverage tour; `recovery` is shared by every method):",
+               "", _md_goal_shares(table_goal_shares(runs, problems)), ""]  # fmt: skip
         if name == "first_search":  # the trajectories once, from the design seeds' table
             pics = []
             for r in runs:

@@ -418,3 +418,38 @@ def test_ladder_plot_has_a_panel_per_scene_and_skips_rungs_without_tau():
     )
     assert png is not None and png.startswith(b"\x89PNG")
     assert plot_ladder([{**row, "tau_proposer_to_oracle": None}]) is None  # nothing to place
+
+
+def test_goal_shares_count_gets_first_time_cycles_by_source(results: Path, tmp_path: Path):
+    """The Table 1 sections' goal-source table: GET's first-time episodes' cycles before the
+    target was identified, counted from the decision files directly; a missing file is a
+    named problem, not a silent zero."""
+    from collections import Counter
+
+    from experiments.report import table_goal_shares
+
+    root = _copy(results, tmp_path)
+    runs = build_report([root / "single"], tmp_path / "o").runs
+    (row,) = table_goal_shares(runs, problems := [])
+    assert problems == []
+    want: Counter = Counter()
+    get = root / "single" / "get_same"
+    for e in _episodes(get):
+        if e["episode"] != 0:
+            continue
+        for line in (get / f"decisions_{e['seed']}_0.jsonl").read_text().splitlines():
+            r = json.loads(line)
+            if r.get("approach") in ("identified", "via"):
+                break
+            want[r.get("goal_source") or r["mode"]] += 1
+    n = sum(want.values())
+    assert row["cycles"] == n > 0 and row["episodes"] == 1
+    assert row["shares"] == pytest.approx({k: v / n for k, v in want.items()})
+    paper = sum(v for k, v in want.items() if k.split(":")[0] in ("dout", "experienced",
+                                                                   "coverage")) / n  # fmt: skip
+    assert row["paper_modes"] == pytest.approx(paper) == row["min_episode_paper_modes"]
+    for f in get.glob("decisions_*_0.jsonl"):
+        f.unlink()
+    runs = build_report([root / "single"], tmp_path / "o2").runs
+    assert table_goal_shares(runs, problems) == []
+    assert len(problems) == 1 and "goal sources: no decisions" in problems[0].message
