@@ -2105,19 +2105,23 @@ def build_results(
     if have("ablation_weights"):
         runs = data["ablation_weights"][0]
         rows = table_ablation(runs)
-        changes = table_term_changes(data["first_search"][0] if have("first_search") else [],
-                                     problems)  # fmt: skip
+        changes = [(seeds, r) for seeds, n in (("design", "first_search"),
+                                               ("held-out", "first_search_heldout"))
+                   if have(n) for r in table_term_changes(data[n][0], problems)]  # fmt: skip
         labels = weight_labels()
-        body = [[SCENE_LABELS.get(r["scene"], r["scene"]), r["decisions"], r["agree_recorded"],
-                 *[r[k] for k in r if k.startswith("off_")]] for r in changes]  # fmt: skip
+        body = [[SCENE_LABELS.get(r["scene"], r["scene"]), seeds, r["decisions"],
+                 r["agree_recorded"], *[r[k] for k in r if k.startswith("off_")]]
+                for seeds, r in changes]  # fmt: skip
+        changes = [r for _, r in changes]
         offs = [k for k in (changes[0] if changes else {}) if k.startswith("off_")]
         md += [SECTION_TITLES["ablation_weights"], "",
                "How often each term changes GET's direction: the DoUT decisions of Table 1's "
-               "GET runs, re-scored with the paper's weights and with each term switched off "
+               "GET runs (design and held-out seeds), re-scored with the paper's weights and "
+               "with each term switched off "
                "(`experiments.rescore`, no new episodes). A column is the fraction of decisions "
                "whose top direction D*_0 differs from the paper's weights'; 'agree recorded' "
                "(the paper's weights against the recorded D*_0) checks the re-scoring.", "",
-               _md_table(["Scene", "decisions", "agree recorded",
+               _md_table(["Scene", "Table 1 seeds", "decisions", "agree recorded",
                           *[f"{labels.get('w_' + k[4:], k)} off" for k in offs]], body)
                if body else "_No complete GET runs of Table 1 to re-score._", "",
                "Episodes with each weight at the paper's value or 0 (λ1 order (Order(i)), λ2 "
