@@ -105,7 +105,7 @@ TIMING_KEYS = {
     # are timed one by one only with search.map.time_stages (the module_timing experiment)
     "map_step_ms": "map step",
     "label_points_ms": "panorama labelling",
-    "segment_stats_ms": "semantic match",
+    "segment_stats_ms": "segment statistics",  # per segment: class histogram, d_i, areas
     "model_ms": "model response",
     "trajectory_ms": "trajectory optimisation",
     "octomap_ms": "octomap",

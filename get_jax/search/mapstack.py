@@ -600,7 +600,7 @@ class MapStack:
         hist, labels = jax.device_get((hist, labels))
         self.segments = SegmentObservation(advisory, np.asarray(hist, np.float32))
         t1 = time.perf_counter()
-        tm["segment_stats_ms"] = (t1 - t_label) * 1e3  # semantic match: histograms, d_i, areas
+        tm["segment_stats_ms"] = (t1 - t_label) * 1e3  # per segment: class histograms, d_i, areas
         tm["perception_ms"] = (t1 - t0) * 1e3
         if self.n_scans % max(1, self.config.scan_stride) == 0 and n > 0:
             origin = self.lidar_origin_world(pos, yaw)
