@@ -55,7 +55,7 @@ import math
 import os
 import re
 import sys
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -974,6 +974,11 @@ def table_term_changes(runs: list[RunData], problems: list[Problem]) -> list[dic
 PAPER_MODES = ("dout", "experienced", "coverage")  # GET's goal sources the paper describes
 
 
+def _paper_mode_cycles(counts: Mapping[str, int]) -> int:
+    """The cycles among ``counts`` (goal source -> cycles) whose goal is one of PAPER_MODES."""
+    return sum(v for k, v in counts.items() if k.split(":")[0] in PAPER_MODES)
+
+
 def table_goal_shares(runs: list[RunData], problems: list[Problem]) -> list[dict[str, Any]]:
     """Where GET's goals came from before the target was identified, per scene: the decision
     cycles of the first-time episodes of the complete GET runs among ``runs``, counted by
@@ -1004,9 +1009,8 @@ def table_goal_shares(runs: list[RunData], problems: list[Problem]) -> list[dict
         eps = by_scene[scene]
         total: Counter = sum((c for c, _ in eps), Counter())
         n = sum(total.values())
-        paper = sum(v for k, v in total.items() if k.split(":")[0] in PAPER_MODES)
-        per_ep = [sum(v for k, v in c.items() if k.split(":")[0] in PAPER_MODES) / m
-                  for c, m in eps if m]  # fmt: skip
+        paper = _paper_mode_cycles(total)
+        per_ep = [_paper_mode_cycles(c) / m for c, m in eps if m]
         rows.append({"scene": scene, "episodes": len(eps), "cycles": n,
                      "paper_modes": paper / n if n else None,
                      "min_episode_paper_modes": min(per_ep) if per_ep else None,
@@ -2105,14 +2109,14 @@ def build_results(
     if have("ablation_weights"):
         runs = data["ablation_weights"][0]
         rows = table_ablation(runs)
-        changes = [(seeds, r) for seeds, n in (("design", "first_search"),
+        term_rows = [(seeds, r) for seeds, n in (("design", "first_search"),
                                                ("held-out", "first_search_heldout"))
                    if have(n) for r in table_term_changes(data[n][0], problems)]  # fmt: skip
         labels = weight_labels()
         body = [[SCENE_LABELS.get(r["scene"], r["scene"]), seeds, r["decisions"],
                  r["agree_recorded"], *[r[k] for k in r if k.startswith("off_")]]
-                for seeds, r in changes]  # fmt: skip
-        changes = [r for _, r in changes]
+                for seeds, r in term_rows]  # fmt: skip
+        changes = [r for _, r in term_rows]
         offs = [k for k in (changes[0] if changes else {}) if k.startswith("off_")]
         md += [SECTION_TITLES["ablation_weights"], "",
                "How often each term changes GET's direction: the DoUT decisions of Table 1's "
