@@ -1219,16 +1219,56 @@ def table_ladder(runs: list[RunData], problems: list[Problem] | None = None) -> 
                                 taus[k].append(float(orc[k]))
         k = sum(bool(e["success"]) for e in eps)
         pm, ps, _ = _stats(e["path_length_m"] for e in eps)
+        tm, ts, _ = _stats(e["time_s"] for e in eps)
         rows.append({
             "scene": scene, "method": method, "variant": variant, "label": _label(method, variant),
+            "rung": _swept_value(variant, "proposer"),
             "episodes": len(eps), "successes": k, "success": success_text(k, len(eps)),
-            "path_length_avg_m": pm, "path_length_std_m": ps,
+            "path_length_avg_m": pm, "path_length_std_m": ps, "time_avg_s": tm, "time_std_s": ts,
+            "spl": _stats(e["spl"] for e in eps)[0],
             "tau_proposer_to_oracle": _stats(taus["tau_proposer"])[0],
             "tau_ranked_to_oracle": _stats(taus["tau_ranked"])[0],
             "dout_decisions": len(taus["tau_ranked"]),
             "status": _cell_status(rs, len(eps), "episodes"),
         })  # fmt: skip
     return rows
+
+
+def _swept_value(variant: str, key: str) -> str:
+    """The value of swept ``key`` (bare name) in ``variant`` ('' if it is not swept)."""
+    pairs = dict(x.split("=", 1) for x in _split_variant(variant))
+    return next((v for k, v in pairs.items() if bare_key(k) == key), "")
+
+
+def ladder_span(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Issue 19's check of the ladder per scene (:func:`table_ladder` rows): the oracle's mean
+    path at most half of ``random``'s, and ``simulated``'s between them. A scene without the
+    three rungs' paths gets ``None`` for both checks."""
+    out = []
+    for scene in dict.fromkeys(r["scene"] for r in rows):
+        path = {r["rung"]: r["path_length_avg_m"] for r in rows if r["scene"] == scene}
+        o, r, s = (path.get(k) for k in ("oracle", "random", "simulated"))
+        have = None not in (o, r, s)
+        out.append({
+            "scene": scene, "oracle_m": o, "random_m": r, "simulated_m": s,
+            "oracle_over_random": o / r if have and r > 0 else None,
+            "oracle_at_most_half": (o <= 0.5 * r) if have else None,
+            "simulated_between": (min(o, r) < s < max(o, r)) if have else None,
+        })  # fmt: skip
+    return out
+
+
+def _md_ladder_span(span: list[dict[str, Any]]) -> list[str]:
+    def yes(v: bool | None) -> str:
+        return "–" if v is None else ("yes" if v else "**no**")
+
+    body = [[SCENE_LABELS.get(x["scene"], x["scene"]), _fmt(x["oracle_m"], 1),
+             _fmt(x["random_m"], 1), _fmt(x["oracle_over_random"], 2),
+             yes(x["oracle_at_most_half"]), _fmt(x["simulated_m"], 1),
+             yes(x["simulated_between"])] for x in span]  # fmt: skip
+    header = ["Scene", "oracle path (m)", "random path (m)", "oracle / random", "≤ 0.5",
+              "simulated path (m)", "simulated between"]  # fmt: skip
+    return [_md_table(header, body)]
 
 
 # ------------------------------------------------------------------------------- plots
@@ -2149,15 +2189,21 @@ def build_results(
         ladder = table_ladder(runs, problems)
         body = [[SCENE_LABELS.get(r["scene"], r["scene"]), r["label"], r["success"],
                  _avg_std(r["path_length_avg_m"], r["path_length_std_m"]),
+                 _avg_std(r["time_avg_s"], r["time_std_s"]), r["spl"],
                  r["tau_proposer_to_oracle"], r["tau_ranked_to_oracle"], r["dout_decisions"],
                  r["status"]] for r in ladder]  # fmt: skip
         md += [SECTION_TITLES["proposer_ladder"], "",
                "GET with each rung as its Proposer (random, heading-only, simulated, oracle = "
                "upper bound from the simulator's ground truth). Kendall τ to the oracle's "
-               "ranking at the same pose, mean over DoUT decisions (each record's `oracle`).",
-               "", _md_table(["Scene", "Rung", "success [Wilson 95 %]", "path (m)",
-                              "τ(D, oracle)", "τ(D*, oracle)", "DoUT decisions", "Status"],
-                             body) if body else "_No runs._", "",
+               "ranking at the same pose, mean over DoUT decisions (each record's `oracle`). "
+               "Path and time are over all episodes: a failed one ends at the scene's "
+               "`time_budget_s`, so a rung that mostly fails has a path set by the budget.",
+               "", _md_table(["Scene", "Rung", "success [Wilson 95 %]", "path (m)", "time (s)",
+                              "SPL", "τ(D, oracle)", "τ(D*, oracle)", "DoUT decisions",
+                              "Status"], body) if body else "_No runs._", "",
+               "The span the ladder must show (issue 19): the oracle's mean path at most half "
+               "of random's, simulated's between them.", "",
+               *_md_ladder_span(ladder_span(ladder)), "",
                "Paired differences against the heading-only rung (no model: the Evaluator "
                "alone):", "",
                md_comparisons(paired_comparisons(runs, _variant_is("proposer", "heading"),

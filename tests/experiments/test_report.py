@@ -420,6 +420,37 @@ def test_ladder_plot_has_a_panel_per_scene_and_skips_rungs_without_tau():
     assert plot_ladder([{**row, "tau_proposer_to_oracle": None}]) is None  # nothing to place
 
 
+def test_ladder_table_and_span_against_a_hand_computed_case(tmp_path: Path) -> None:
+    """Two seeds per rung on the campus: the table's path, time and SPL are the rung's means,
+    and the span check says yes only where oracle <= 0.5 x random and simulated lies between;
+    a scene without the random rung gets no verdict."""
+    from experiments.report import RunData, _md_ladder_span, ladder_span, table_ladder
+
+    def rung(name: str, paths: tuple[float, float], scene: str = "campus") -> RunData:
+        return RunData(
+            path=tmp_path / f"{scene}-{name}",
+            swept={"proposer": name, "scene": scene},
+            episodes=[_ep(s, p, True, scene=scene) for s, p in enumerate(paths)],
+        )
+
+    runs = [rung("oracle", (100.0, 140.0)), rung("random", (500.0, 700.0)),
+            rung("simulated", (300.0, 500.0)), rung("oracle", (90.0, 110.0), "buildings"),
+            rung("simulated", (80.0, 100.0), "buildings")]  # fmt: skip
+    rows = table_ladder(runs)
+    oracle = next(r for r in rows if r["scene"] == "campus" and r["rung"] == "oracle")
+    assert oracle["path_length_avg_m"] == pytest.approx(120.0)
+    assert oracle["time_avg_s"] == pytest.approx(240.0) and oracle["spl"] == pytest.approx(0.5)
+    span = {x["scene"]: x for x in ladder_span(rows)}
+    assert span["campus"]["oracle_over_random"] == pytest.approx(0.2)
+    assert span["campus"]["oracle_at_most_half"] and span["campus"]["simulated_between"]
+    assert span["buildings"]["oracle_at_most_half"] is None  # no random rung
+    # simulated outside the range is a "no"
+    runs[2] = rung("simulated", (800.0, 900.0))
+    (campus,) = [x for x in ladder_span(table_ladder(runs)) if x["scene"] == "campus"]
+    assert campus["oracle_at_most_half"] and campus["simulated_between"] is False
+    assert "**no**" in _md_ladder_span([campus])[0]
+
+
 def test_goal_shares_count_gets_first_time_cycles_by_source(results: Path, tmp_path: Path):
     """The Table 1 sections' goal-source table: GET's first-time episodes' cycles before the
     target was identified, counted from the decision files directly; a missing file is a
