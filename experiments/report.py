@@ -1234,6 +1234,24 @@ def table_ladder(runs: list[RunData], problems: list[Problem] | None = None) -> 
     return rows
 
 
+def remembered_targets(runs: list[RunData]) -> tuple[int, int]:
+    """``(remembered, later)``: of the episodes with index >= 1 (``later``), how many look for
+    a target that an earlier episode of the same run and seed looked for (the only episodes
+    whose own task-map layer can hold a component, so the only ones fading can change)."""
+    remembered = later = 0
+    for r in runs:
+        by_seed: dict[Any, list[dict[str, Any]]] = {}
+        for e in r.episodes:
+            by_seed.setdefault(e.get("seed"), []).append(e)
+        for eps in by_seed.values():
+            eps = sorted(eps, key=lambda e: int(e.get("episode", 0)))
+            for i, e in enumerate(eps):
+                if int(e.get("episode", 0)) >= 1:
+                    later += 1
+                    remembered += any(x.get("task") == e.get("task") for x in eps[:i])
+    return remembered, later
+
+
 def _swept_value(variant: str, key: str) -> str:
     """The value of swept ``key`` (bare name) in ``variant`` ('' if it is not swept)."""
     pairs = dict(x.split("=", 1) for x in _split_variant(variant))
@@ -2178,12 +2196,18 @@ def build_results(
                        files)  # fmt: skip
     if have("gmm_fading"):
         runs = data["gmm_fading"][0]
+        again, later = remembered_targets(runs)
         md += [SECTION_TITLES["gmm_fading"], "",
                "Repeated search with a changed task, episodes k >= 1; fading 0.3 against none "
                "(`memory.params.fade_rate`):", "",
                md_comparisons(paired_comparisons(runs, _variant_is("fade_rate", "0.0"),
                                                  "repeated", n_resamples), "Fade rate"),
-               ""]  # fmt: skip
+               "", f"Episodes k >= 1 whose target an earlier episode of the same seed searched "
+               f"for: {again} of {later}. The task map keeps one layer per target, and fading "
+               "acts only on the layer of the episode's own target, so only these episodes can "
+               "differ between the fade rates"
+               + (": here none can, and the comparison does not measure fading." if later and
+                  not again else "."), ""]  # fmt: skip
     if have("proposer_ladder"):
         runs = data["proposer_ladder"][0]
         ladder = table_ladder(runs, problems)

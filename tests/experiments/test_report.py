@@ -451,6 +451,19 @@ def test_ladder_table_and_span_against_a_hand_computed_case(tmp_path: Path) -> N
     assert "**no**" in _md_ladder_span([campus])[0]
 
 
+def test_remembered_targets_count_episodes_that_fading_can_change(tmp_path: Path) -> None:
+    """Seed 0 looks for a, b, a (the third episode's target was searched for before); seed 1
+    for c, d: 3 episodes with index >= 1, one of them remembered."""
+    from experiments.report import RunData, remembered_targets
+
+    eps = [
+        {**_ep(s, 100.0, True, k=k), "task": t}
+        for s, k, t in ((0, 0, "a"), (0, 1, "b"), (0, 2, "a"), (1, 0, "c"), (1, 1, "d"))
+    ]
+    assert remembered_targets([RunData(path=tmp_path, episodes=eps)]) == (1, 3)
+    assert remembered_targets([RunData(path=tmp_path, episodes=eps[3:])]) == (0, 1)
+
+
 def test_goal_shares_count_gets_first_time_cycles_by_source(results: Path, tmp_path: Path):
     """The Table 1 sections' goal-source table: GET's first-time episodes' cycles before the
     target was identified, counted from the decision files directly; a missing file is a
