@@ -2198,8 +2198,9 @@ def build_results(
         runs = data["gmm_fading"][0]
         again, later = remembered_targets(runs)
         md += [SECTION_TITLES["gmm_fading"], "",
-               "Repeated search with a changed task, episodes k >= 1; fading 0.3 against none "
-               "(`memory.params.fade_rate`):", "",
+               "Repeated search for a target that moves between episodes (`run.move_target`: "
+               "it trades places with another candidate of its tag), episodes k >= 1; fading "
+               "0.3 against none (`memory.params.fade_rate`):", "",
                md_comparisons(paired_comparisons(runs, _variant_is("fade_rate", "0.0"),
                                                  "repeated", n_resamples), "Fade rate"),
                "", f"Episodes k >= 1 whose target an earlier episode of the same seed searched "

@@ -382,6 +382,8 @@ class RunConfig:
     episodes: int = _f(1, gt=0)  # episodes per seed (same world, task and start)
     keep_map: bool = True  # repeated episodes start from the previous episode's octomap
     change_task: bool = False  # true: episodes after the first draw a new start and target
+    move_target: bool = False  # true: episodes after the first keep the task and start, and
+    # the target trades places with another candidate of its tag (Scene.moved_task)
     task: str | None = None  # instance name (e.g. vehicle-3); null: drawn with the seed
     start: tuple[float, float, float] | None = None  # [x, y, yaw]; null: random free start
     time_budget_s: float | None = _f(None, gt=0)  # null: the scene's time_budget_s

@@ -85,7 +85,7 @@ def detect(spec: DetectorSpec, frame, scene, task) -> tuple[tuple[Detection, ...
                 class_name=task.class_name,
                 position_world_m=mean[j],
                 range_m=float(min_rng[j]),
-                instance_id=world.instances[iid].name if ident else None,
+                instance_id=task.instance_name if ident else None,  # a moved target's name
                 half_width_m=float(half_width[j]),
             )
         )

@@ -12,7 +12,10 @@ generates the world, draws (or takes) the task and start, and runs ``run.episode
 the same task and start (repeated search: with ``run.keep_map`` the octomap is kept, and after
 each success the task map learns the target and is saved atomically). With ``run.change_task``
 every episode after the first draws a new start and target from the scene's priors (the paper's
-"changed task"), in the same world and with the same kept maps.
+"changed task"), in the same world and with the same kept maps. With ``run.move_target`` every
+episode after the first looks for the same target from the same start, but the target has moved:
+it trades places with another target candidate of its prior tag
+(:meth:`~get_jax.sim.scene.Scene.moved_task`), so the task map's memory of it is out of date.
 
 Outputs in ``output_dir``:
 
@@ -57,7 +60,7 @@ from get_jax.sim.scene_spec import SceneSpec
 ProgressFn = Callable[[dict[str, Any]], None]
 __all__ = ["build_agent", "build_episode", "run_episode", "run_from_config", "search_task",
            "seed_proposer"]  # fmt: skip
-CHANGED_TASK_SEED_STRIDE = 7919  # run.change_task: episode k draws its task with seed + k * this
+CHANGED_TASK_SEED_STRIDE = 7919  # change_task / move_target: episode k draws with seed + k * this
 
 
 def _plain(cfg: Any) -> dict:
@@ -391,6 +394,10 @@ def run_from_config(
     if change_task and (run.get("task") is not None or run.get("start") is not None):
         raise ValueError("run.change_task draws every episode's task and start: "
                          "leave run.task and run.start null")  # fmt: skip
+    move_target = bool(run.get("move_target", False))
+    if move_target and change_task:
+        raise ValueError("run.move_target keeps the task and moves its target; run.change_task "
+                         "draws a new one: set one of them")  # fmt: skip
     records: list[dict[str, Any]] = []
     files: dict[str, list[str]] = {"png": [], "decisions": [], "sequences": [], "task_maps": []}
     jsonl = out / "episodes.jsonl"
@@ -412,6 +419,10 @@ def run_from_config(
                 agent = build_agent(cfg, episode, store, proposer, seed=int(seed))
             label = f"{cfg['scene']['scene']}/{method}/seed{seed}/ep{k}"
             draw = int(seed) + CHANGED_TASK_SEED_STRIDE * k if change_task else int(seed)
+            if move_target and k > 0:  # the previous episode's target, moved
+                task = episode.scene.moved_task(
+                    episode.info.task, draw + CHANGED_TASK_SEED_STRIDE * k
+                )
             rec = run_episode(
                 episode, agent, int(seed), task, start, progress,
                 int(run.get("progress_every", 10)), label, draw_seed=draw, oracle=oracle,
@@ -420,6 +431,7 @@ def run_from_config(
             rec["scene"] = cfg["scene"]["scene"]
             rec["task"] = episode.info.task.instance_name
             rec["change_task"] = change_task
+            rec["move_target"] = move_target
             if not change_task:  # repeated search: the first episode's task and start
                 task = episode.info.task.instance_name
                 start = episode.info.start_pose.tolist()

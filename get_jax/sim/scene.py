@@ -81,6 +81,26 @@ class Scene:
         ids = [i for i, t in self.target_candidates if t == tag]
         return self.task(self.world.instances[ids[rng.integers(len(ids))]].name)
 
+    def moved_task(self, task: Task, rng: np.random.Generator | int) -> Task:
+        """``task``'s target moved: it trades places with another target candidate of the same
+        prior tag (a vehicle parked elsewhere in its kind of place), drawn uniformly with
+        ``rng``. The name stays the task's; the place, size and instance become the other's
+        (the two objects swap, so the world's geometry is unchanged)."""
+        rng = np.random.default_rng(rng)
+        others = [i for i, t in self.target_candidates if t == task.tag and i != task.instance_id]
+        if not others:
+            raise ValueError(
+                f"target {task.instance_name!r} cannot move: scene {self.spec.scene!r} has no "
+                f"other target candidate with its tag {task.tag!r}"
+            )
+        inst = self.world.instances[others[rng.integers(len(others))]]
+        return dataclasses.replace(
+            task,
+            position_world_m=np.array(inst.position_world_m, np.float64),
+            size_m=inst.size_m,
+            instance_id=inst.instance_id,
+        )
+
     def obstacle_grid(self, height_m: float = 1.2) -> np.ndarray:
         """(nx, ny) bool: static geometry in the robot's height band ``[0.05, height_m]``."""
         cache = self.__dict__.setdefault("_obstacles", {})

@@ -106,7 +106,8 @@ def test_ablation_and_fading_compose() -> None:
     cfg = _compose("gmm_fading")
     assert _sweep(cfg)["memory.params.fade_rate"] == ["0.0", "0.3"]
     assert cfg.memory.params.fade_rate == 0.3  # configs/memory/default.yaml
-    assert cfg.run.change_task and cfg.run.episodes >= 4 and cfg.method.name == "get"
+    assert cfg.run.move_target and not cfg.run.change_task and cfg.run.episodes >= 4
+    assert cfg.method.name == "get" and _sweep(cfg)["scene"] == ["campus"]
 
 
 def test_ladder_and_additions_compose() -> None:
@@ -264,7 +265,10 @@ def test_tiny_gmm_fading(tmp_path: Path) -> None:
         ov = dict(o.split("=", 1) for o in _overrides(job))
         fades.add(float(ov["memory.params.fade_rate"]))
         recs = _episodes(job)
-        assert [r["episode"] for r in recs] == [0, 1] and all(r["change_task"] for r in recs)
+        assert [r["episode"] for r in recs] == [0, 1] and all(r["move_target"] for r in recs)
+        assert (
+            recs[0]["task"] == recs[1]["task"] and recs[0]["target_xy_m"] != recs[1]["target_xy_m"]
+        )
     assert fades == {0.0, 0.3}
 
 

@@ -130,6 +130,18 @@ def test_changed_task_draws_a_new_start_and_target(tmp_path):
     assert (r0["task"], r0["target_xy_m"]) != (r1["task"], r1["target_xy_m"])
 
 
+def test_moved_target_keeps_the_task_and_start_and_moves_the_target(tmp_path):
+    cfg = compose_search(["run.episodes=2", "run.move_target=true", "run.time_budget_s=30"])
+    summary = run_from_config(cfg, tmp_path)
+    r0, r1 = summary["records"]
+    assert r1["move_target"] and not r1["change_task"]
+    assert (r0["task"], r0["start_pose"]) == (r1["task"], r1["start_pose"])
+    assert r0["target_xy_m"] != r1["target_xy_m"]
+    with pytest.raises(ValueError, match="move_target"):
+        run_from_config(compose_search(["run.move_target=true", "run.change_task=true"]),
+                        tmp_path / "both")  # fmt: skip
+
+
 def test_changed_task_refuses_a_fixed_task(tmp_path):
     cfg = compose_search(["run.change_task=true", "run.task=vehicle-0"])
     with pytest.raises(ValueError, match="change_task"):

@@ -101,6 +101,31 @@ def test_oracle_reaches_the_target(small_scene):
     assert summary["success"] and summary["failure_cause"] == ""
 
 
+def test_a_moved_target_is_found_at_its_new_place_under_its_own_name(small_scene):
+    """Scene.moved_task keeps the name and tag, takes another candidate's place; the oracle
+    drive identifies the moved target there, and the detector reports the task's name."""
+    ep = _episode(small_scene)
+    ep.reset(1)  # test_oracle_reaches_the_target's task and start
+    task, start = ep.info.task, ep.info.start_pose
+    moved = small_scene.moved_task(task, 0)
+    assert (moved.instance_name, moved.tag, moved.class_name) == (
+        task.instance_name, task.tag, task.class_name)  # fmt: skip
+    assert moved.instance_id != task.instance_id
+    other = small_scene.world.instances[moved.instance_id]
+    assert other.name != task.instance_name
+    assert np.allclose(moved.position_world_m, other.position_world_m)
+    assert dict(small_scene.target_candidates)[moved.instance_id] == task.tag
+    assert small_scene.moved_task(task, 0).instance_id == moved.instance_id  # seeded
+    obs = ep.reset(1, task=moved, start=start)
+    obs = _drive_to_target(ep, obs, max_steps=120)
+    assert ep.info.success, ep.info.summary()
+    names = {d.instance_id for d in obs.detections if d.instance_id is not None}
+    assert names == {task.instance_name}
+    lone = dataclasses.replace(small_scene, target_candidates=((task.instance_id, task.tag),))
+    with pytest.raises(ValueError, match="cannot move"):
+        lone.moved_task(task, 0)
+
+
 def test_timeout_failure_cause(small_scene):
     spec = dataclasses.replace(small_scene.spec, time_budget_s=5.0)
     scene = dataclasses.replace(small_scene, spec=spec)
