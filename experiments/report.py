@@ -767,19 +767,26 @@ def _is_repeated(run: RunData) -> bool:
     return any(int(e["episode"]) >= 1 for e in run.episodes)
 
 
-def table_repeated_search(runs: list[RunData]) -> list[dict[str, Any]]:
-    """Paper Table 2: episodes with index >= 1, split by ``change_task`` (same / changed)."""
+def table_repeated_search(
+    runs: list[RunData], parts: Sequence[str] = ("same", "changed")
+) -> list[dict[str, Any]]:
+    """Paper Table 2: episodes with index >= 1, split by ``change_task`` (``parts``: same /
+    changed; a cell's status speaks of those parts only). Episodes of a moved target
+    (``move_target``: the fading experiment) are neither."""
     rows = []
     repeated = [r for r in runs if _is_repeated(r)]
     for (scene, method, variant), rs in _cells(repeated).items():
         row: dict[str, Any] = {"scene": scene, "method": method, "variant": variant}
         notes = []
-        for part, changed in (("same", False), ("changed", True)):
+        for part in parts:
+            changed = part == "changed"
             eps = [
                 e
                 for r in rs
                 for e in r.episodes
-                if int(e["episode"]) >= 1 and bool(e.get("change_task", False)) == changed
+                if int(e["episode"]) >= 1
+                and bool(e.get("change_task", False)) == changed
+                and not e.get("move_target", False)
             ]
             pm, ps, _ = _stats(e["path_length_m"] for e in eps)
             tm, ts, _ = _stats(e["time_s"] for e in eps)
@@ -800,7 +807,7 @@ def table_repeated_search(runs: list[RunData]) -> list[dict[str, Any]]:
         st = _cell_status(rs, 1, "")
         if notes:
             st = (
-                ("missing: " if len(notes) == 2 else "partial: ")
+                ("missing: " if len(notes) == len(parts) else "partial: ")
                 + "; ".join(notes)
                 + ("" if st == "ok" else f"; {st.split(': ', 1)[-1]}")
             )
@@ -2087,7 +2094,7 @@ def build_results(
         if not have(name):
             continue
         runs = data[name][0]
-        rows = table_repeated_search(runs)
+        rows = table_repeated_search(runs, (part,))
         md += [SECTION_TITLES[name], "",
                _md_vs_paper(rows, PAPER_TABLE2[part], f"{part}_"), "",
                "Paired differences against GET over the episodes k >= 1:", "",

@@ -464,6 +464,25 @@ def test_remembered_targets_count_episodes_that_fading_can_change(tmp_path: Path
     assert remembered_targets([RunData(path=tmp_path, episodes=eps[3:])]) == (0, 1)
 
 
+def test_table2_parts_speak_of_their_own_episodes_and_leave_moved_targets_out(tmp_path: Path):
+    """A same-task run's row for the same part is "ok" (no word of the changed part); a
+    moved-target run (the fading experiment) gives neither part an episode."""
+    from experiments.report import RunData, table_repeated_search
+
+    same = RunData(path=tmp_path / "s", episodes=[_ep(0, 100.0, True, k=k) for k in (0, 1)])
+    (row,) = table_repeated_search([same], ("same",))
+    assert row["same_episodes"] == 1 and row["status"] == "ok"
+    (row,) = table_repeated_search([same])
+    assert row["status"].startswith("partial") and "changed-task" in row["status"]
+    moved = RunData(
+        path=tmp_path / "m",
+        episodes=[{**_ep(0, 100.0, True, k=k), "move_target": True} for k in (0, 1)],
+    )
+    (row,) = table_repeated_search([moved])
+    assert row["same_episodes"] == row["changed_episodes"] == 0
+    assert row["status"].startswith("missing")
+
+
 def test_goal_shares_count_gets_first_time_cycles_by_source(results: Path, tmp_path: Path):
     """The Table 1 sections' goal-source table: GET's first-time episodes' cycles before the
     target was identified, counted from the decision files directly; a missing file is a
