@@ -1945,8 +1945,7 @@ def _is_paper_variant(variant: str) -> bool:
 
 def _variant_is(key: str, value: str) -> Any:
     def pick(method: str, variant: str) -> bool:
-        pairs = dict(x.split("=", 1) for x in _split_variant(variant))
-        return any(bare_key(k) == key and v == value for k, v in pairs.items())
+        return _swept_value(variant, key) == value
 
     return pick
 

@@ -418,11 +418,10 @@ def run_from_config(
             if agent is None or not keep_map:
                 agent = build_agent(cfg, episode, store, proposer, seed=int(seed))
             label = f"{cfg['scene']['scene']}/{method}/seed{seed}/ep{k}"
-            draw = int(seed) + CHANGED_TASK_SEED_STRIDE * k if change_task else int(seed)
+            draw_k = int(seed) + CHANGED_TASK_SEED_STRIDE * k
+            draw = draw_k if change_task else int(seed)
             if move_target and k > 0:  # the previous episode's target, moved
-                task = episode.scene.moved_task(
-                    episode.info.task, draw + CHANGED_TASK_SEED_STRIDE * k
-                )
+                task = episode.scene.moved_task(episode.info.task, draw_k)
             rec = run_episode(
                 episode, agent, int(seed), task, start, progress,
                 int(run.get("progress_every", 10)), label, draw_seed=draw, oracle=oracle,
