@@ -24,7 +24,10 @@ folder that depends only on the experiment and the point's swept values, not on 
 A job is *done* when its ``.paper_done.json`` names the same overrides (the marker also records
 the commit the job ran at, which the results page lists per experiment); done jobs are kept and
 never rerun, so the command can be stopped and started again across sittings. A job folder
-without the marker (a job that was stopped or failed) is cleared and run again. A done job with
+without the marker (a job that was stopped or failed) is cleared and run again, except a search
+job whose folder's ``.hydra/config.yaml`` reads, with today's schemas, as the job's own config
+(:func:`resumable`): it keeps its finished seeds (``run.resume``, see ``get_jax.sim.runner``)
+and its marker says ``"resumed": true``. A done job with
 other overrides (a small version run into the same root) is *stale*: it is left alone and
 reported, and ``--redo-stale`` runs it again. Each job's log (``<job>/<module>.log``) holds its
 progress lines, "job k of N" and the time remaining; this command logs the same per job.
@@ -169,13 +172,44 @@ def plan(name: str, module: str, root: Path, extra: Sequence[str] = ()) -> tuple
     return jobs, multirun
 
 
-def _run_job(job: Job, k: int, n: int) -> tuple[int, float]:
-    """Run one job in a subprocess (its folder cleared first); ``(exit status, wall s)``."""
-    if job.folder.exists():
+def resumable(job: Job) -> bool:
+    """Whether a partial search job can keep its finished seeds (``run.resume``): its folder
+    holds episode records and the config that wrote them, and that config, read by today's
+    schemas (so a key added since holds its default), equals the job's own group by group."""
+    old_path = job.folder / ".hydra" / "config.yaml"
+    if job.module != "search" or not (job.folder / "episodes.jsonl").is_file():
+        return False
+    if not old_path.is_file():
+        return False
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from get_jax.config import ConfigError
+    from get_jax.schemas import check
+
+    with initialize_config_dir(str(CONFIGS), version_base="1.3"):
+        new = compose(PRIMARY[job.module], overrides=list(job.overrides))
+    try:
+        old = OmegaConf.load(old_path)
+        old.run.resume = False  # the earlier sitting may itself have been a resumed one
+        got, want = check(old), check(new)
+    except (ConfigError, ValueError, AttributeError, yaml.YAMLError) as e:
+        log.info("%s: its earlier config does not read (%s); the job reruns", job.folder, e)
+        return False
+    differ = sorted(g for g in set(got) | set(want) if got.get(g) != want.get(g))
+    if differ:
+        log.info("%s: written with other %s; the job reruns", job.folder, ", ".join(differ))
+    return not differ
+
+
+def _run_job(job: Job, k: int, n: int, resume: bool = False) -> tuple[int, float]:
+    """Run one job in a subprocess; ``(exit status, wall s)``. Its folder is cleared first, or,
+    with ``resume`` (:func:`resumable`), kept for ``run.resume`` to go on from."""
+    if job.folder.exists() and not resume:
         shutil.rmtree(job.folder)
-    job.folder.mkdir(parents=True)
+    job.folder.mkdir(parents=True, exist_ok=True)
     cmd = [sys.executable, "-m", f"experiments.{job.module}", *job.overrides,
-           f"hydra.run.dir='{job.folder}'"]  # fmt: skip
+           *(["run.resume=true"] if resume else []), f"hydra.run.dir='{job.folder}'"]  # fmt: skip
     env = dict(os.environ, GET_JOB=f"{k}/{n}", GET_JOB_LABEL=f"{job.experiment}[{job.label}]",
                GET_JOB_GROUP=job.experiment)  # fmt: skip
     env["PYTHONPATH"] = os.pathsep.join(x for x in (str(ROOT), env.get("PYTHONPATH")) if x)
@@ -191,14 +225,14 @@ def _run_job(job: Job, k: int, n: int) -> tuple[int, float]:
 
         done = {"overrides": list(job.overrides), "wall_s": round(wall, 1),
                 "finished": time.strftime("%Y-%m-%d %H:%M:%S"),
-                "commit": git_commit(ROOT)}  # fmt: skip
+                "commit": git_commit(ROOT), "resumed": resume}  # fmt: skip
         (job.folder / DONE).write_text(json.dumps(done, indent=2))
     return rc, wall
 
 
-def run_jobs(jobs: list[Job], parallel: int) -> list[Job]:
-    """Run ``jobs`` (``parallel`` at a time); logs "job k of N", elapsed and remaining time.
-    Returns the jobs that failed."""
+def run_jobs(jobs: list[Job], parallel: int, resume: frozenset[Path] = frozenset()) -> list[Job]:
+    """Run ``jobs`` (``parallel`` at a time; those whose folder is in ``resume`` go on from their
+    finished seeds); logs "job k of N", elapsed and remaining time. Returns the jobs that failed."""
     n = len(jobs)
     t0 = time.monotonic()
     finished: list[float] = []
@@ -206,8 +240,10 @@ def run_jobs(jobs: list[Job], parallel: int) -> list[Job]:
 
     def one(item: tuple[int, Job]) -> None:
         k, job = item
-        log.info("job %d of %d: %s [%s] started", k, n, job.experiment, job.label)
-        rc, wall = _run_job(job, k, n)
+        again = job.folder in resume
+        log.info("job %d of %d: %s [%s] %s", k, n, job.experiment, job.label,
+                 "resumed from its finished seeds" if again else "started")  # fmt: skip
+        rc, wall = _run_job(job, k, n, again)
         finished.append(wall)
         left = n - len(finished)
         remaining = sum(finished) / len(finished) * left / max(1, parallel)
@@ -294,8 +330,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         order = [j for js in by_exp.values() for j in js]
         # experiments that ask for one job at a time (module_timing) run alone
         serial = {e for e in by_exp if _sweep_params(e, known[e])[1] == 1}
-        failed += run_jobs([j for j in order if j.experiment in serial], 1)
-        failed += run_jobs([j for j in order if j.experiment not in serial], args.jobs)
+        # decided here, not in the pool's threads: Hydra's compose is not thread-safe
+        again = frozenset(j.folder for j in order if j.state() == "partial" and resumable(j))
+        failed += run_jobs([j for j in order if j.experiment in serial], 1, again)
+        failed += run_jobs([j for j in order if j.experiment not in serial], args.jobs, again)
     rc = 1 if failed else 0
     if not args.no_report:
         from experiments import report

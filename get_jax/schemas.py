@@ -392,6 +392,8 @@ class RunConfig:
     task_map_path: str | None = None  # null: <output_dir>/task_maps_seed<seed>.json
     progress_every: int = _f(10, gt=0)  # progress line every this many decisions
     oracle_tau: bool = True  # each DoUT record gets the oracle's ranking and Kendall tau
+    resume: bool = False  # true: keep the seeds whose every episode an earlier, stopped run of
+    # this config wrote to the output folder's episodes.jsonl; run the others from their first
 
     def __post_init__(self) -> None:
         if not self.seeds:

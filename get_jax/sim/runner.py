@@ -28,11 +28,18 @@ Outputs in ``output_dir``:
 - ``decisions_<seed>_<k>.jsonl``: the per-decision records; ``sequence_<seed>_<k>.npz``: the
   reasoning decisions' inputs in the ``dout.sequence`` format;
 - ``task_maps_seed<seed>.json``: the task maps of each world (or ``run.task_map_path``).
+
+With ``run.resume`` a stopped run continues in its own folder: the seeds whose every episode is
+in ``episodes.jsonl`` are kept as they are, and the others run from their first episode (their
+task map file is deleted first). Seeds are independent (:func:`seed_proposer`), so the records
+are those of an uninterrupted run; the caller vouches that the folder was written by the same
+config (``experiments.paper`` compares the folder's ``.hydra/config.yaml`` with the job's).
 """
 
 from __future__ import annotations
 
 import json
+import logging
 import math
 import time
 from collections.abc import Callable, Mapping
@@ -58,6 +65,7 @@ from get_jax.sim.scene import generate
 from get_jax.sim.scene_spec import SceneSpec
 
 ProgressFn = Callable[[dict[str, Any]], None]
+log = logging.getLogger(__name__)
 __all__ = ["build_agent", "build_episode", "run_episode", "run_from_config", "search_task",
            "seed_proposer"]  # fmt: skip
 CHANGED_TASK_SEED_STRIDE = 7919  # change_task / move_target: episode k draws with seed + k * this
@@ -118,6 +126,8 @@ def build_agent(
 
 
 SEEDED_KINDS = ("simulated", "random")  # proposers whose randomness is re-seeded per world
+# proposers under which a seed's episodes do not depend on the seeds run before it (run.resume)
+SEED_INDEPENDENT_KINDS = (*SEEDED_KINDS, "oracle", "heading")
 
 
 def seed_proposer(cfg: Mapping[str, Any], seed: int, proposer: Any, episode: Episode) -> Any:
@@ -364,6 +374,42 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def _finished_seeds(
+    cfg: Mapping[str, Any], jsonl: Path, seeds: list[int], n_eps: int
+) -> dict[int, list[dict[str, Any]]]:
+    """``run.resume``: ``seed -> its n_eps records`` of the seeds in ``jsonl`` with every episode
+    recorded; the task map files of the other seeds are deleted (a stopped seed restarts from an
+    empty memory). ValueError where resuming would not reproduce an uninterrupted run."""
+    run = dict(cfg.get("run") or {})
+    if run.get("task_map_path"):
+        raise ValueError("run.resume: the seeds share run.task_map_path, so a stopped seed's "
+                         "memory cannot be reset; leave it null")  # fmt: skip
+    kind = dict(cfg["proposer"]).get("kind") if uses_proposer(cfg) else None
+    if kind is not None and kind not in SEED_INDEPENDENT_KINDS:
+        raise ValueError(f"run.resume: proposer kind {kind!r} carries over from one seed to the "
+                         f"next; resuming needs one of {list(SEED_INDEPENDENT_KINDS)}")  # fmt: skip
+    method, scene = dict(cfg["method"]).get("name", "get"), cfg["scene"]["scene"]
+    by_seed: dict[int, dict[int, dict[str, Any]]] = {}
+    lines = jsonl.read_text().splitlines() if jsonl.is_file() else []
+    for i, line in enumerate(lines, 1):
+        try:
+            rec = json.loads(line)
+            seed, k = int(rec["seed"]), int(rec["episode"])
+        except (ValueError, KeyError, TypeError) as e:
+            raise ValueError(f"run.resume: {jsonl} line {i} is not an episode record ({e})") from e
+        if (rec.get("method"), rec.get("scene")) != (method, scene):
+            got = f"method {rec.get('method')!r} in scene {rec.get('scene')!r}"
+            raise ValueError(f"run.resume: {jsonl} line {i} is {got}, not {method!r} in {scene!r}")
+        by_seed.setdefault(seed, {})[k] = rec
+    kept = {s: [by_seed[s][k] for k in range(n_eps)] for s in seeds
+            if set(by_seed.get(s, {})) == set(range(n_eps))}  # fmt: skip
+    for s in seeds:
+        if s not in kept:
+            (jsonl.parent / f"task_maps_seed{s}.json").unlink(missing_ok=True)
+    log.info("run.resume: %d of %d seeds kept from %s", len(kept), len(seeds), jsonl)
+    return kept
+
+
 def _jsonable(x: Any) -> Any:
     return json.loads(
         json.dumps(x, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
@@ -401,7 +447,18 @@ def run_from_config(
     records: list[dict[str, Any]] = []
     files: dict[str, list[str]] = {"png": [], "decisions": [], "sequences": [], "task_maps": []}
     jsonl = out / "episodes.jsonl"
+    kept = _finished_seeds(cfg, jsonl, seeds, n_eps) if run.get("resume") else {}
     for seed in seeds:
+        if seed in kept:  # run.resume: this seed's episodes are on disk
+            records.extend(kept[seed])
+            for k in range(n_eps):
+                for kind, name in (("decisions", f"decisions_{seed}_{k}.jsonl"),
+                                   ("sequences", f"sequence_{seed}_{k}.npz"),
+                                   ("png", f"episode_{seed}_{k}.png")):  # fmt: skip
+                    if (out / name).is_file():
+                        files[kind].append(str(out / name))
+            files["task_maps"].append(str(out / f"task_maps_seed{seed}.json"))
+            continue
         episode = build_episode(cfg, int(seed))
         if uses_proposer(cfg):
             proposer = seed_proposer(cfg, int(seed), proposer, episode)

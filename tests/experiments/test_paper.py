@@ -1,5 +1,6 @@
 """experiments/paper.py: every experiment's sweep expanded at its documented size into stable
-job folders, a tiny run that resumes (finished jobs kept, a partial job rerun), the dry run,
+job folders, a tiny run that resumes (finished jobs kept, a partial job's finished seeds kept),
+the dry run, a partial job resumed only with the config that wrote it,
 and the results page it ends with."""
 
 from __future__ import annotations
@@ -98,13 +99,43 @@ def test_tiny_run_resumes_and_ends_with_the_results_page(tmp_path: Path) -> None
     assert "Nothing missing" in results
 
     out_get = (get / "paper_job.out").stat().st_mtime_ns
-    (fn / paper.DONE).unlink()  # as if the job had been stopped
+    fn_episode = (fn / "decisions_0_0.jsonl").stat().st_mtime_ns
+    (fn / paper.DONE).unlink()  # as if the job had been stopped after its last episode
     proc = _paper(tmp_path, "--dry-run")
     assert "2 jobs: 1 done, 1 partial" in proc.stdout and "1 jobs to run" in proc.stdout
     proc = _paper(tmp_path, "--no-report")
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert "job 1 of 1: first_search [method=frontier_nearest]" in proc.stderr
+    assert "job 1 of 1: first_search [method=frontier_nearest] resumed" in proc.stderr
     assert (get / "paper_job.out").stat().st_mtime_ns == out_get  # the finished job was kept
-    assert (fn / paper.DONE).is_file()
+    assert json.loads((fn / paper.DONE).read_text())["resumed"] is True
+    assert (fn / "decisions_0_0.jsonl").stat().st_mtime_ns == fn_episode  # its seed was kept
     multirun = yaml.safe_load((sweep / "multirun.yaml").read_text())
     assert multirun["hydra"]["sweeper"]["params"]["method"] == "get,frontier_nearest"
+
+
+def test_a_partial_job_resumes_only_with_the_config_that_wrote_it(tmp_path: Path) -> None:
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    (job,) = [j for j in paper.plan("repeated_search_same", "search", tmp_path)[0]
+              if j.label == "method=get,scene=campus"]  # fmt: skip
+    assert not paper.resumable(job)  # no folder
+    job.folder.mkdir(parents=True)
+    (job.folder / "episodes.jsonl").write_text("")
+    assert not paper.resumable(job)  # no config that wrote it
+    with initialize_config_dir(str(paper.CONFIGS), version_base="1.3"):
+        cfg = compose("config", overrides=list(job.overrides))
+    (job.folder / ".hydra").mkdir()
+    old = job.folder / ".hydra" / "config.yaml"
+    cfg = OmegaConf.create(OmegaConf.to_container(cfg))  # as written: plain, untyped
+    del cfg.run["move_target"]  # a key added to the schema since, at its default
+    OmegaConf.save(cfg, old)
+    assert paper.resumable(job)
+    cfg.run.resume = True  # an earlier sitting that itself resumed
+    OmegaConf.save(cfg, old)
+    assert paper.resumable(job)
+    cfg.run.time_budget_s = 60.0
+    OmegaConf.save(cfg, old)
+    assert not paper.resumable(job)
+    old.write_text("run: [")
+    assert not paper.resumable(job)

@@ -186,3 +186,47 @@ def test_a_finished_worlds_maps_are_freed_before_the_next_seed(tmp_path, monkeyp
     finally:
         gc.enable()
     assert alive == [1, 1, 1]  # each seed's episode sees its own map stack only
+
+
+_SAME_RUN_KEYS = ("seed", "episode", "task", "success", "failure_cause", "path_length_m",
+                  "time_s", "decisions", "target_xy_m", "start_pose")  # fmt: skip
+
+
+def test_resume_keeps_finished_seeds_and_reproduces_an_uninterrupted_run(tmp_path):
+    import shutil
+
+    over = ["run.seeds=[0,1]", "run.episodes=2", "run.time_budget_s=30", "run.png=false"]
+    full = run_from_config(compose_search(over), tmp_path / "full")["records"]
+    stopped = tmp_path / "stopped"  # as if stopped during seed 1's second episode
+    shutil.copytree(tmp_path / "full", stopped)
+    lines = (stopped / "episodes.jsonl").read_text().splitlines()
+    (stopped / "episodes.jsonl").write_text("\n".join(lines[:3]) + "\n")
+    (stopped / "task_maps_seed1.json").write_text("{not a task map")  # a stopped seed's memory
+    seed0 = (stopped / "decisions_0_1.jsonl").stat().st_mtime_ns
+    resumed = run_from_config(compose_search([*over, "run.resume=true"]), stopped)["records"]
+    assert (stopped / "decisions_0_1.jsonl").stat().st_mtime_ns == seed0  # seed 0 not rerun
+    assert [[r[k] for k in _SAME_RUN_KEYS] for r in resumed] == [
+        [r[k] for k in _SAME_RUN_KEYS] for r in full
+    ]
+    assert len((stopped / "episodes.jsonl").read_text().splitlines()) == 4
+
+
+def test_resume_refuses_what_it_cannot_reproduce(tmp_path):
+    from get_jax.sim.runner import _finished_seeds
+
+    cfg = compose_search(["run.resume=true"])
+    jsonl = tmp_path / "episodes.jsonl"
+    jsonl.write_text(json.dumps({"seed": 0, "episode": 0, "method": "frontier_nearest",
+                                 "scene": cfg["scene"]["scene"]}) + "\n")  # fmt: skip
+    with pytest.raises(ValueError, match="line 1 is method 'frontier_nearest'"):
+        run_from_config(cfg, tmp_path)
+    jsonl.write_text('{"seed": 0, "episode"\n')
+    with pytest.raises(ValueError, match="line 1 is not an episode record"):
+        run_from_config(cfg, tmp_path)
+    shared = {**cfg, "run": {**cfg["run"], "task_map_path": str(tmp_path / "tm.json")}}
+    with pytest.raises(ValueError, match="task_map_path"):
+        _finished_seeds(shared, jsonl, [0], 1)
+    real = {**cfg, "proposer": {**cfg["proposer"], "kind": "openai"}}
+    with pytest.raises(ValueError, match="proposer kind 'openai'"):
+        _finished_seeds(real, jsonl, [0], 1)
+    assert jsonl.read_text() == '{"seed": 0, "episode"\n'  # nothing was overwritten
