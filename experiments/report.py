@@ -1259,6 +1259,46 @@ def remembered_targets(runs: list[RunData]) -> tuple[int, int]:
     return remembered, later
 
 
+def tours_against(runs: list[RunData], is_reference: Any) -> list[dict[str, Any]]:
+    """Per cell against its scene's reference cell, over the episodes k >= 1 both have: how
+    many tours of experienced search differ (``experienced.targets_xy_m``, the targets in
+    visiting order, to 1 cm) and how many tour targets each side faded. Fading can change an
+    episode only through the next tours' order, so equal tours mean equal episodes."""
+    keep = _pick("repeated")
+    cells = _cells(runs)
+
+    def tour(e: dict[str, Any]) -> list[tuple[float, ...]]:
+        xy = (e.get("experienced") or {}).get("targets_xy_m") or []
+        return [tuple(round(float(c), 2) for c in p) for p in xy]
+
+    def faded(eps: dict[Any, dict[str, Any]], pairs: list[Any]) -> int:
+        return sum(len((eps[x].get("experienced") or {}).get("faded_xy_m") or []) for x in pairs)
+
+    rows = []
+    for scene in dict.fromkeys(s for s, _, _ in cells):
+        ref = [(m, v) for s, m, v in cells if s == scene and is_reference(m, v)]
+        if not ref:
+            continue
+        ref_eps = _cell_episodes(cells[(scene, *ref[0])], keep)
+        for (s, m, v), rs in cells.items():
+            if s != scene or (m, v) == ref[0]:
+                continue
+            eps = _cell_episodes(rs, keep)
+            pairs = sorted(set(eps) & set(ref_eps), key=str)
+            rows.append(
+                {
+                    "scene": scene,
+                    "label": _label(m, v),
+                    "reference": _label(*ref[0]),
+                    "pairs": len(pairs),
+                    "tours_differ": sum(tour(eps[x]) != tour(ref_eps[x]) for x in pairs),
+                    "faded": faded(eps, pairs),
+                    "faded_reference": faded(ref_eps, pairs),
+                }
+            )
+    return rows
+
+
 def _swept_value(variant: str, key: str) -> str:
     """The value of swept ``key`` (bare name) in ``variant`` ('' if it is not swept)."""
     pairs = dict(x.split("=", 1) for x in _split_variant(variant))
@@ -2203,12 +2243,20 @@ def build_results(
     if have("gmm_fading"):
         runs = data["gmm_fading"][0]
         again, later = remembered_targets(runs)
+        tours = [[r["label"], r["pairs"], r["tours_differ"],
+                  f"{r['faded']} / {r['faded_reference']}"]
+                 for r in tours_against(runs, _variant_is("fade_rate", "0.0"))]  # fmt: skip
         md += [SECTION_TITLES["gmm_fading"], "",
                "Repeated search for a target that moves between episodes (`run.move_target`: "
-               "it trades places with another candidate of its tag), episodes k >= 1; fading "
-               "0.3 against none (`memory.params.fade_rate`):", "",
+               "it trades places with another candidate of its tag), episodes k >= 1; each "
+               "fade rate against none (`memory.params.fade_rate`):", "",
                md_comparisons(paired_comparisons(runs, _variant_is("fade_rate", "0.0"),
                                                  "repeated", n_resamples), "Fade rate"),
+               "", "Tours of experienced search against no fading, episodes k >= 1 (a faded "
+               "component loses weight, and is dropped below `memory.params.prune_weight`, so "
+               "fading changes an episode only through a later tour's targets or order):", "",
+               _md_table(["Fade rate", "pairs", "tours that differ",
+                          "tour targets faded (this / none)"], tours) if tours else "_No pairs._",
                "", f"Episodes k >= 1 whose target an earlier episode of the same seed searched "
                f"for: {again} of {later}. The task map keeps one layer per target, and fading "
                "acts only on the layer of the episode's own target, so only these episodes can "

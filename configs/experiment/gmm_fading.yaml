@@ -4,8 +4,8 @@
 # vehicle from the same start, and the vehicle has traded places with another of its tag:
 # Scene.moved_task), octomap and task map kept, 5 episodes per seed, 5 seeds,
 # memory.params.fade_rate 0.0 (no fading: a searched-and-empty component keeps its weight) vs
-# 0.3 (configs/memory/default.yaml). The report compares path length and time over the
-# episodes k>=1. Campus only: the buildings scene's targets are classrooms, which do not move.
+# 0.3 (configs/memory/default.yaml) and 0.9 (a strong fade: does fading act at any rate?). The
+# report compares path length and time over the episodes k>=1, and whether the tours differ. Campus only: the buildings scene's targets are classrooms, which do not move.
 #   python -m experiments.search -m +experiment=gmm_fading
 # Small version: ... -m +experiment=gmm_fading run.seeds=[0] run.episodes=2
 # Writes outputs/experiments/gmm_fading/<date_time>/<job>/ (one job per fade_rate): the files
@@ -17,7 +17,7 @@ defaults:
 hydra:
   sweeper:
     params:
-      memory.params.fade_rate: 0.0,0.3
+      memory.params.fade_rate: 0.0,0.3,0.9
       scene: campus
   sweep:
     dir: outputs/experiments/gmm_fading/${now:%Y-%m-%d_%H-%M-%S}

@@ -104,7 +104,7 @@ def test_ablation_and_fading_compose() -> None:
         assert float(OmegaConf.select(cfg, key)) == float(value)  # unswept: the paper's
     assert cfg.method.name == "get" and cfg.run.episodes == 1
     cfg = _compose("gmm_fading")
-    assert _sweep(cfg)["memory.params.fade_rate"] == ["0.0", "0.3"]
+    assert _sweep(cfg)["memory.params.fade_rate"] == ["0.0", "0.3", "0.9"]
     assert cfg.memory.params.fade_rate == 0.3  # configs/memory/default.yaml
     assert cfg.run.move_target and not cfg.run.change_task and cfg.run.episodes >= 4
     assert cfg.method.name == "get" and _sweep(cfg)["scene"] == ["campus"]
@@ -162,7 +162,7 @@ TINY = {  # experiment -> overrides giving 2 sweep points
     "ablation_weights": ["evaluator.w_order=2.5", "evaluator.w_safety=10.0,0.0",
                          "evaluator.w_revisit=3.0", "evaluator.w_turn=1.5",
                          "run.time_budget_s=8"],
-    "gmm_fading": ["run.episodes=2", "run.time_budget_s=8"],
+    "gmm_fading": ["run.episodes=2", "memory.params.fade_rate=0.0,0.9", "run.time_budget_s=8"],
     "proposer_ladder": ["proposer=heading,oracle", "scene=small", "run.oracle_tau=true",
                         "run.time_budget_s=8"],
     "ablation_additions": ["+ablate=none,mark_checked", "scene=small", "run.time_budget_s=8"],
@@ -269,7 +269,7 @@ def test_tiny_gmm_fading(tmp_path: Path) -> None:
         assert (
             recs[0]["task"] == recs[1]["task"] and recs[0]["target_xy_m"] != recs[1]["target_xy_m"]
         )
-    assert fades == {0.0, 0.3}
+    assert fades == {0.0, 0.9}
 
 
 def test_tiny_proposer_ladder(tmp_path: Path) -> None:

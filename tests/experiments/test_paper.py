@@ -23,7 +23,7 @@ SIZES = {  # experiment -> jobs at the documented size (the product of its sweep
     "first_search": 10, "first_search_heldout": 10, "repeated_search_same": 10,
     "repeated_search_changed": 10,
     "module_timing": 2, "dout_vs_dot": 2, "proposer_learning": 6, "ablation_weights": 32,
-    "gmm_fading": 2, "proposer_ladder": 8, "ablation_additions": 8,
+    "gmm_fading": 3, "proposer_ladder": 8, "ablation_additions": 8,
 }  # fmt: skip
 
 

@@ -464,6 +464,28 @@ def test_remembered_targets_count_episodes_that_fading_can_change(tmp_path: Path
     assert remembered_targets([RunData(path=tmp_path, episodes=eps[3:])]) == (0, 1)
 
 
+def test_tours_against_no_fading_count_reordered_tours_of_later_episodes(tmp_path: Path):
+    """Fade 0.3 against 0.0 on seed 0: episode 0 (no tour; left out even where it differs),
+    episode 1 the same tour up to float noise, episode 2 the same targets in another order:
+    2 pairs, 1 tour that differs; the faded tour targets are counted on each side."""
+    from experiments.report import RunData, _variant_is, tours_against
+
+    def run(fade: str, tours: list[list[list[float]]], faded: list[int]) -> RunData:
+        eps = [{**_ep(0, 100.0, True, k=k),
+                "experienced": {"targets_xy_m": t, "faded_xy_m": [[0.0, 0.0]] * f}}
+               for k, (t, f) in enumerate(zip(tours, faded, strict=True))]  # fmt: skip
+        return RunData(path=tmp_path / fade, episodes=eps,
+                       swept={"memory.params.fade_rate": fade})  # fmt: skip
+
+    a, b = [1.0, 2.0], [30.0, 4.0]
+    none = run("0.0", [[a], [a, b], [a, b]], [0, 1, 2])
+    some = run("0.3", [[b], [[1.001, 2.0], b], [b, a]], [0, 1, 1])
+    (row,) = tours_against([none, some], _variant_is("fade_rate", "0.0"))
+    assert (row["pairs"], row["tours_differ"]) == (2, 1)
+    assert (row["faded"], row["faded_reference"]) == (2, 3)
+    assert tours_against([some], _variant_is("fade_rate", "0.0")) == []  # no reference cell
+
+
 def test_table2_parts_speak_of_their_own_episodes_and_leave_moved_targets_out(tmp_path: Path):
     """A same-task run's row for the same part is "ok" (no word of the changed part); a
     moved-target run (the fading experiment) gives neither part an episode."""
