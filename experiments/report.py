@@ -1262,8 +1262,11 @@ def remembered_targets(runs: list[RunData]) -> tuple[int, int]:
 def tours_against(runs: list[RunData], is_reference: Any) -> list[dict[str, Any]]:
     """Per cell against its scene's reference cell, over the episodes k >= 1 both have: how
     many tours of experienced search differ (``experienced.targets_xy_m``, the targets in
-    visiting order, to 1 cm) and how many tour targets each side faded. Fading can change an
-    episode only through the next tours' order, so equal tours mean equal episodes."""
+    visiting order, to 1 cm), how many tour targets each side faded, and in how many of the
+    cell's episodes the tour faded part of its targets, not all, with a later episode of the
+    seed to follow. Task-map weights are relative, so fading every target of a tour alike
+    changes nothing: only such a partial fade can change a later tour, and equal tours mean
+    equal episodes."""
     keep = _pick("repeated")
     cells = _cells(runs)
 
@@ -1273,6 +1276,14 @@ def tours_against(runs: list[RunData], is_reference: Any) -> list[dict[str, Any]
 
     def faded(eps: dict[Any, dict[str, Any]], pairs: list[Any]) -> int:
         return sum(len((eps[x].get("experienced") or {}).get("faded_xy_m") or []) for x in pairs)
+
+    def partial(eps: dict[Any, dict[str, Any]]) -> int:
+        n = 0
+        for (seed, k), e in eps.items():
+            ex = e.get("experienced") or {}
+            f, t = len(ex.get("faded_xy_m") or []), len(ex.get("targets_xy_m") or [])
+            n += 0 < f < t and (seed, k + 1) in eps
+        return n
 
     rows = []
     for scene in dict.fromkeys(s for s, _, _ in cells):
@@ -1294,6 +1305,7 @@ def tours_against(runs: list[RunData], is_reference: Any) -> list[dict[str, Any]
                     "tours_differ": sum(tour(eps[x]) != tour(ref_eps[x]) for x in pairs),
                     "faded": faded(eps, pairs),
                     "faded_reference": faded(ref_eps, pairs),
+                    "partial_fades": partial(eps),
                 }
             )
     return rows
@@ -2244,7 +2256,7 @@ def build_results(
         runs = data["gmm_fading"][0]
         again, later = remembered_targets(runs)
         tours = [[r["label"], r["pairs"], r["tours_differ"],
-                  f"{r['faded']} / {r['faded_reference']}"]
+                  f"{r['faded']} / {r['faded_reference']}", r["partial_fades"]]
                  for r in tours_against(runs, _variant_is("fade_rate", "0.0"))]  # fmt: skip
         md += [SECTION_TITLES["gmm_fading"], "",
                "Repeated search for a target that moves between episodes (`run.move_target`: "
@@ -2252,11 +2264,16 @@ def build_results(
                "fade rate against none (`memory.params.fade_rate`):", "",
                md_comparisons(paired_comparisons(runs, _variant_is("fade_rate", "0.0"),
                                                  "repeated", n_resamples), "Fade rate"),
-               "", "Tours of experienced search against no fading, episodes k >= 1 (a faded "
-               "component loses weight, and is dropped below `memory.params.prune_weight`, so "
-               "fading changes an episode only through a later tour's targets or order):", "",
+               "", "Tours of experienced search against no fading, episodes k >= 1. A faded "
+               "component loses weight (and is dropped below `memory.params.prune_weight`), so "
+               "fading changes an episode only through a later tour's targets or order. The "
+               "weights are relative: a tour that searches every remembered place without "
+               "finding the target fades them all alike and changes nothing, and only a tour "
+               "that fades part of its targets can change the next episode.", "",
                _md_table(["Fade rate", "pairs", "tours that differ",
-                          "tour targets faded (this / none)"], tours) if tours else "_No pairs._",
+                          "tour targets faded (this / none)",
+                          "partial fades before a later episode"], tours)
+               if tours else "_No pairs._",
                "", f"Episodes k >= 1 whose target an earlier episode of the same seed searched "
                f"for: {again} of {later}. The task map keeps one layer per target, and fading "
                "acts only on the layer of the episode's own target, so only these episodes can "

@@ -467,7 +467,9 @@ def test_remembered_targets_count_episodes_that_fading_can_change(tmp_path: Path
 def test_tours_against_no_fading_count_reordered_tours_of_later_episodes(tmp_path: Path):
     """Fade 0.3 against 0.0 on seed 0: episode 0 (no tour; left out even where it differs),
     episode 1 the same tour up to float noise, episode 2 the same targets in another order:
-    2 pairs, 1 tour that differs; the faded tour targets are counted on each side."""
+    2 pairs, 1 tour that differs; the faded tour targets are counted on each side; fade 0.3's
+    episode 1 faded 1 of its 2 targets with episode 2 to follow (a partial fade), episode 2 (1
+    of 2) is the seed's last."""
     from experiments.report import RunData, _variant_is, tours_against
 
     def run(fade: str, tours: list[list[list[float]]], faded: list[int]) -> RunData:
@@ -483,6 +485,7 @@ def test_tours_against_no_fading_count_reordered_tours_of_later_episodes(tmp_pat
     (row,) = tours_against([none, some], _variant_is("fade_rate", "0.0"))
     assert (row["pairs"], row["tours_differ"]) == (2, 1)
     assert (row["faded"], row["faded_reference"]) == (2, 3)
+    assert row["partial_fades"] == 1
     assert tours_against([some], _variant_is("fade_rate", "0.0")) == []  # no reference cell
 
 
