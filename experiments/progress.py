@@ -101,6 +101,7 @@ class Progress:
         self.total = int(total)
         self.unit = unit
         self.done = 0
+        self.kept = 0  # units an earlier sitting finished (a resumed job): counted, not timed
         self.t0 = time.perf_counter()
         self.log = logger or log
         pos = job_position()
@@ -111,17 +112,21 @@ class Progress:
     def elapsed_s(self) -> float:
         return time.perf_counter() - self.t0
 
+    def keep(self, n: int) -> None:
+        """``n`` units were finished by an earlier sitting (a resumed job)."""
+        self.kept = max(0, min(int(n), self.total))
+
     def remaining_s(self) -> float | None:
-        """Mean time per finished unit times the units left (None before the first)."""
+        """Mean time per unit finished here times the units left (None before the first)."""
         if self.done == 0:
             return None
-        return self.elapsed_s() / self.done * max(0, self.total - self.done)
+        return self.elapsed_s() / self.done * max(0, self.total - self.kept - self.done)
 
     def line(self, what: str = "", finished: bool = False) -> str:
         """The progress line; ``finished`` counts one more unit first."""
         if finished:
             self.done += 1
-        i = min(self.done + (0 if finished else 1), self.total)
+        i = min(self.kept + self.done + (0 if finished else 1), self.total)
         head = f"{self.prefix}: " if self.prefix else ""
         text = (f"{head}{self.unit} {i} of {self.total}" + (f", {what}" if what else "")
                 + f"; elapsed {format_duration(self.elapsed_s())}")  # fmt: skip

@@ -40,6 +40,11 @@ def _progress_logger(total_episodes: int) -> Any:
     prog = Progress(total_episodes, "episode", logging.getLogger("experiments.search"))
 
     def progress(info: dict[str, Any]) -> None:
+        if "kept_episodes" in info:  # run.resume: an earlier sitting's episodes
+            prog.keep(info["kept_episodes"])
+            prog.log.info("%s %d episodes kept from an earlier sitting", prog.prefix,
+                          info["kept_episodes"])  # fmt: skip
+            return
         fields = [str(info.get("label", "episode"))]
         for key, fmt in (
             ("time_s", "sim {:.0f} s"),

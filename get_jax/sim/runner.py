@@ -448,6 +448,8 @@ def run_from_config(
     files: dict[str, list[str]] = {"png": [], "decisions": [], "sequences": [], "task_maps": []}
     jsonl = out / "episodes.jsonl"
     kept = _finished_seeds(cfg, jsonl, seeds, n_eps) if run.get("resume") else {}
+    if kept and progress is not None:
+        progress({"kept_episodes": n_eps * len(kept)})
     for seed in seeds:
         if seed in kept:  # run.resume: this seed's episodes are on disk
             records.extend(kept[seed])

@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import yaml
 
 from experiments import paper
@@ -109,6 +110,7 @@ def test_tiny_run_resumes_and_ends_with_the_results_page(tmp_path: Path) -> None
     assert (get / "paper_job.out").stat().st_mtime_ns == out_get  # the finished job was kept
     assert json.loads((fn / paper.DONE).read_text())["resumed"] is True
     assert (fn / "decisions_0_0.jsonl").stat().st_mtime_ns == fn_episode  # its seed was kept
+    assert "1 episodes kept from an earlier sitting" in (fn / "search.log").read_text()
     multirun = yaml.safe_load((sweep / "multirun.yaml").read_text())
     assert multirun["hydra"]["sweeper"]["params"]["method"] == "get,frontier_nearest"
 
@@ -139,3 +141,16 @@ def test_a_partial_job_resumes_only_with_the_config_that_wrote_it(tmp_path: Path
     assert not paper.resumable(job)
     old.write_text("run: [")
     assert not paper.resumable(job)
+
+
+def test_progress_of_a_resumed_job_counts_the_kept_episodes() -> None:
+    """28 of 40 episodes kept: the next finished one is episode 29 of 40, and the time left is
+    the time per episode run here times the 11 still to run."""
+    from experiments.progress import Progress
+
+    prog = Progress(40)
+    prog.keep(28)
+    prog.t0 -= 60.0  # one episode took a minute
+    line = prog.line("seed 7", finished=True)
+    assert "episode 29 of 40, seed 7" in line
+    assert prog.remaining_s() == pytest.approx(60.0 * 11, rel=0.01)
