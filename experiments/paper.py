@@ -214,7 +214,7 @@ def _run_job(job: Job, k: int, n: int, resume: bool = False) -> tuple[int, float
                GET_JOB_GROUP=job.experiment)  # fmt: skip
     env["PYTHONPATH"] = os.pathsep.join(x for x in (str(ROOT), env.get("PYTHONPATH")) if x)
     t0 = time.monotonic()
-    with (job.folder / "paper_job.out").open("w") as out:
+    with (job.folder / "paper_job.out").open("a" if resume else "w") as out:  # keep its past
         out.write("$ " + shlex.join(cmd) + "\n")
         out.flush()
         rc = subprocess.run(cmd, cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT,

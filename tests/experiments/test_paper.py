@@ -111,6 +111,9 @@ def test_tiny_run_resumes_and_ends_with_the_results_page(tmp_path: Path) -> None
     assert json.loads((fn / paper.DONE).read_text())["resumed"] is True
     assert (fn / "decisions_0_0.jsonl").stat().st_mtime_ns == fn_episode  # its seed was kept
     assert "1 episodes kept from an earlier sitting" in (fn / "search.log").read_text()
+    sittings = [x for x in (fn / "paper_job.out").read_text().splitlines() if x.startswith("$ ")]
+    assert len(sittings) == 2  # both sittings' output kept
+    assert "run.resume=true" in sittings[1] and "run.resume" not in sittings[0]
     multirun = yaml.safe_load((sweep / "multirun.yaml").read_text())
     assert multirun["hydra"]["sweeper"]["params"]["method"] == "get,frontier_nearest"
 
