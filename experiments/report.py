@@ -1311,6 +1311,23 @@ def tours_against(runs: list[RunData], is_reference: Any) -> list[dict[str, Any]
     return rows
 
 
+def _md_fading_tours(rows: list[dict[str, Any]]) -> list[str]:
+    """The :func:`tours_against` table, and what it allows: with no partial fade before a later
+    episode in any cell, fading cannot change an episode in these runs, whatever its rate."""
+    if not rows:
+        return ["_No pairs._"]
+    body = [[r["label"], r["pairs"], r["tours_differ"], f"{r['faded']} / {r['faded_reference']}",
+             r["partial_fades"]] for r in rows]  # fmt: skip
+    out = [_md_table(["Fade rate", "pairs", "tours that differ",
+                      "tour targets faded (this / none)",
+                      "partial fades before a later episode"], body)]  # fmt: skip
+    if not any(r["partial_fades"] for r in rows):
+        out += ["", "No tour faded part of its targets before a later episode, so in these runs "
+                "fading cannot change an episode, whatever its rate: the experiment does not "
+                "measure fading."]  # fmt: skip
+    return out
+
+
 def _swept_value(variant: str, key: str) -> str:
     """The value of swept ``key`` (bare name) in ``variant`` ('' if it is not swept)."""
     pairs = dict(x.split("=", 1) for x in _split_variant(variant))
@@ -2255,9 +2272,6 @@ def build_results(
     if have("gmm_fading"):
         runs = data["gmm_fading"][0]
         again, later = remembered_targets(runs)
-        tours = [[r["label"], r["pairs"], r["tours_differ"],
-                  f"{r['faded']} / {r['faded_reference']}", r["partial_fades"]]
-                 for r in tours_against(runs, _variant_is("fade_rate", "0.0"))]  # fmt: skip
         md += [SECTION_TITLES["gmm_fading"], "",
                "Repeated search for a target that moves between episodes (`run.move_target`: "
                "it trades places with another candidate of its tag), episodes k >= 1; each "
@@ -2270,10 +2284,7 @@ def build_results(
                "weights are relative: a tour that searches every remembered place without "
                "finding the target fades them all alike and changes nothing, and only a tour "
                "that fades part of its targets can change the next episode.", "",
-               _md_table(["Fade rate", "pairs", "tours that differ",
-                          "tour targets faded (this / none)",
-                          "partial fades before a later episode"], tours)
-               if tours else "_No pairs._",
+               *_md_fading_tours(tours_against(runs, _variant_is("fade_rate", "0.0"))),
                "", f"Episodes k >= 1 whose target an earlier episode of the same seed searched "
                f"for: {again} of {later}. The task map keeps one layer per target, and fading "
                "acts only on the layer of the episode's own target, so only these episodes can "

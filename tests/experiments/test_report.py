@@ -470,7 +470,7 @@ def test_tours_against_no_fading_count_reordered_tours_of_later_episodes(tmp_pat
     2 pairs, 1 tour that differs; the faded tour targets are counted on each side; fade 0.3's
     episode 1 faded 1 of its 2 targets with episode 2 to follow (a partial fade), episode 2 (1
     of 2) is the seed's last."""
-    from experiments.report import RunData, _variant_is, tours_against
+    from experiments.report import RunData, _md_fading_tours, _variant_is, tours_against
 
     def run(fade: str, tours: list[list[list[float]]], faded: list[int]) -> RunData:
         eps = [{**_ep(0, 100.0, True, k=k),
@@ -486,6 +486,8 @@ def test_tours_against_no_fading_count_reordered_tours_of_later_episodes(tmp_pat
     assert (row["pairs"], row["tours_differ"]) == (2, 1)
     assert (row["faded"], row["faded_reference"]) == (2, 3)
     assert row["partial_fades"] == 1
+    assert "does not measure fading" not in "\n".join(_md_fading_tours([row]))
+    assert "does not measure fading" in "\n".join(_md_fading_tours([{**row, "partial_fades": 0}]))
     assert tours_against([some], _variant_is("fade_rate", "0.0")) == []  # no reference cell
 
 
