@@ -20,6 +20,7 @@ folder that depends only on the experiment and the point's swept values, not on 
     <root>/<experiment>/<k=v,k=v>/                       one job: its Hydra files and results
     <root>/<experiment>/<k=v,k=v>/.paper_done.json       written when the job finished cleanly
     <root>/<experiment>/<k=v,k=v>/paper_job.out          the job's stdout and stderr
+    <root>/<experiment>/<k=v,k=v>/paper_sittings.jsonl   the commit each sitting ran at
 
 A job is *done* when its ``.paper_done.json`` names the same overrides (the marker also records
 the commit the job ran at, which the results page lists per experiment); done jobs are kept and
@@ -27,10 +28,11 @@ never rerun, so the command can be stopped and started again across sittings. A 
 without the marker (a job that was stopped or failed) is cleared and run again, except a search
 job whose folder's ``.hydra/config.yaml`` reads, with today's schemas, as the job's own config
 (:func:`resumable`): it keeps its finished seeds (``run.resume``, see ``get_jax.sim.runner``)
-and its marker says ``"resumed": true``. A done job with
-other overrides (a small version run into the same root) is *stale*: it is left alone and
-reported, and ``--redo-stale`` runs it again. Each job's log (``<job>/<module>.log``) holds its
-progress lines, "job k of N" and the time remaining; this command logs the same per job.
+and its marker says ``"resumed": true`` and lists every sitting's commit (``"commits"``). A
+done job with other overrides (a small version run into the same root) is *stale*: it is left
+alone and reported, and ``--redo-stale`` runs it again. Each job's log (``<job>/<module>.log``)
+holds its progress lines, "job k of N" and the time remaining; this command logs the same per
+job.
 
 Then ``python -m experiments.report --paper <root> --results <results>`` writes the results page
 (default ``docs/results.md``); the exit status is non-zero when a job failed or the report found
@@ -65,6 +67,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
 DEFAULT_ROOT = Path("outputs/paper")
 DONE = ".paper_done.json"
+SITTINGS = "paper_sittings.jsonl"  # one line per sitting of a job: its commit, start, resumed
 PRIMARY = {"search": "config", "dout_learning": "dout_learning"}
 # the paper's tables and figures first, then this project's experiments (alphabetically)
 ORDER = ("first_search", "first_search_heldout", "repeated_search_same",
@@ -202,6 +205,20 @@ def resumable(job: Job) -> bool:
     return not differ
 
 
+def _sitting_commits(folder: Path) -> list[str]:
+    """The commits of the sittings recorded in ``folder``'s :data:`SITTINGS`, oldest first."""
+    out: list[str] = []
+    path = folder / SITTINGS
+    for line in path.read_text().splitlines() if path.is_file() else []:
+        try:
+            c = json.loads(line).get("commit")
+        except (json.JSONDecodeError, AttributeError):
+            continue
+        if c and c not in out:
+            out.append(c)
+    return out
+
+
 def _run_job(job: Job, k: int, n: int, resume: bool = False) -> tuple[int, float]:
     """Run one job in a subprocess; ``(exit status, wall s)``. Its folder is cleared first, or,
     with ``resume`` (:func:`resumable`), kept for ``run.resume`` to go on from."""
@@ -213,6 +230,12 @@ def _run_job(job: Job, k: int, n: int, resume: bool = False) -> tuple[int, float
     env = dict(os.environ, GET_JOB=f"{k}/{n}", GET_JOB_LABEL=f"{job.experiment}[{job.label}]",
                GET_JOB_GROUP=job.experiment)  # fmt: skip
     env["PYTHONPATH"] = os.pathsep.join(x for x in (str(ROOT), env.get("PYTHONPATH")) if x)
+    from experiments.report import git_commit
+
+    sitting = {"commit": git_commit(ROOT), "started": time.strftime("%Y-%m-%d %H:%M:%S"),
+               "resumed": resume}  # fmt: skip
+    with (job.folder / SITTINGS).open("a") as f:
+        f.write(json.dumps(sitting) + "\n")
     t0 = time.monotonic()
     with (job.folder / "paper_job.out").open("a" if resume else "w") as out:  # keep its past
         out.write("$ " + shlex.join(cmd) + "\n")
@@ -221,11 +244,10 @@ def _run_job(job: Job, k: int, n: int, resume: bool = False) -> tuple[int, float
                             check=False).returncode  # fmt: skip
     wall = time.monotonic() - t0
     if rc == 0:
-        from experiments.report import git_commit
-
         done = {"overrides": list(job.overrides), "wall_s": round(wall, 1),
                 "finished": time.strftime("%Y-%m-%d %H:%M:%S"),
-                "commit": git_commit(ROOT), "resumed": resume}  # fmt: skip
+                "commit": sitting["commit"], "resumed": resume,
+                "commits": _sitting_commits(job.folder)}  # fmt: skip
         (job.folder / DONE).write_text(json.dumps(done, indent=2))
     return rc, wall
 

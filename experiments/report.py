@@ -1942,13 +1942,14 @@ def _under(path: str, root: Path) -> str:
 
 
 def _run_commits(folder: Path) -> str:
-    """The commits the jobs under ``folder`` ran at (their ``.paper_done.json``), "–" if none
-    says."""
+    """The commits the jobs under ``folder`` ran at (their ``.paper_done.json``: every sitting's
+    of a resumed job), "–" if none says."""
     commits = set()
     for marker in folder.glob("*/.paper_done.json"):
         try:
-            commits.add(json.loads(marker.read_text()).get("commit"))
-        except (OSError, json.JSONDecodeError, AttributeError):
+            done = json.loads(marker.read_text())
+            commits.update(done.get("commits") or [done.get("commit")])
+        except (OSError, json.JSONDecodeError, AttributeError, TypeError):
             continue
     commits.discard(None)
     return ", ".join(f"`{c}`" for c in sorted(commits)) or "–"

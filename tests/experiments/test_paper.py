@@ -108,7 +108,9 @@ def test_tiny_run_resumes_and_ends_with_the_results_page(tmp_path: Path) -> None
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "job 1 of 1: first_search [method=frontier_nearest] resumed" in proc.stderr
     assert (get / "paper_job.out").stat().st_mtime_ns == out_get  # the finished job was kept
-    assert json.loads((fn / paper.DONE).read_text())["resumed"] is True
+    done = json.loads((fn / paper.DONE).read_text())
+    assert done["resumed"] is True and done["commits"] == [git_commit(ROOT)]
+    assert len((fn / paper.SITTINGS).read_text().splitlines()) == 2
     assert (fn / "decisions_0_0.jsonl").stat().st_mtime_ns == fn_episode  # its seed was kept
     assert "1 episodes kept from an earlier sitting" in (fn / "search.log").read_text()
     sittings = [x for x in (fn / "paper_job.out").read_text().splitlines() if x.startswith("$ ")]
@@ -157,3 +159,13 @@ def test_progress_of_a_resumed_job_counts_the_kept_episodes() -> None:
     line = prog.line("seed 7", finished=True)
     assert "episode 29 of 40, seed 7" in line
     assert prog.remaining_s() == pytest.approx(60.0 * 11, rel=0.01)
+
+
+def test_the_page_lists_every_sitting_s_commit(tmp_path: Path) -> None:
+    """A job run in one sitting at `a`, and one resumed at `c` after a sitting at `b`."""
+    from experiments.report import _run_commits
+
+    for job, done in (("j1", {"commit": "a"}), ("j2", {"commit": "c", "commits": ["b", "c"]})):
+        (tmp_path / job).mkdir()
+        (tmp_path / job / paper.DONE).write_text(json.dumps(done))
+    assert _run_commits(tmp_path) == "`a`, `b`, `c`"
