@@ -182,7 +182,7 @@ def resumable(job: Job) -> bool:
     old_path = job.folder / ".hydra" / "config.yaml"
     if job.module != "search" or not (job.folder / "episodes.jsonl").is_file():
         return False
-    if not old_path.is_file():
+    if not old_path.is_file():  # nothing says which config wrote the episodes
         return False
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf

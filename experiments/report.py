@@ -55,7 +55,7 @@ import math
 import os
 import re
 import sys
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -1136,6 +1136,36 @@ def success_text(k: int, n: int) -> str:
     return f"{k}/{n} [{lo:.2f}, {hi:.2f}]"
 
 
+@dataclass(frozen=True)
+class _Against:
+    """One cell set against its scene's reference cell (:func:`_against_reference`)."""
+
+    cell: tuple[str, str, str]  # (scene, method, variant)
+    reference: tuple[str, str] | None  # the reference's (method, variant); None: the scene has none
+    runs: list[RunData]
+    ref_runs: list[RunData]
+    eps: dict[tuple[Any, int], dict[str, Any]]  # the cell's kept episodes by (seed, index)
+    ref_eps: dict[tuple[Any, int], dict[str, Any]]
+    pairs: list[tuple[Any, int]]  # the (seed, index) both have, sorted
+
+
+def _against_reference(runs: list[RunData], is_reference: Any, keep: Any) -> Iterator[_Against]:
+    """Every (scene, method, variant) cell other than its scene's reference cell (the first for
+    which ``is_reference(method, variant)`` holds), with both sides' episodes that ``keep``
+    accepts and the (seed, episode index) pairs they share: the same world, start and target."""
+    cells = _cells(runs)
+    for scene in dict.fromkeys(s for s, _, _ in cells):
+        ref = next(((m, v) for s, m, v in cells if s == scene and is_reference(m, v)), None)
+        ref_runs = cells[(scene, *ref)] if ref else []
+        ref_eps = _cell_episodes(ref_runs, keep)
+        for (s, m, v), rs in cells.items():
+            if s != scene or (m, v) == ref:
+                continue
+            eps = _cell_episodes(rs, keep)
+            pairs = sorted(set(eps) & set(ref_eps), key=str)
+            yield _Against((s, m, v), ref, rs, ref_runs, eps, ref_eps, pairs)
+
+
 def paired_comparisons(
     runs: list[RunData], is_reference: Any, episodes: str = "first", n_resamples: int = 10_000
 ) -> list[dict[str, Any]]:
@@ -1147,41 +1177,33 @@ def paired_comparisons(
     (:func:`experiments.stats.paired_difference`, 95 %, BCa, fixed seed)."""
     from experiments.stats import paired_difference
 
-    keep = _pick(episodes)
-    cells = _cells(runs)
     rows = []
-    for scene in dict.fromkeys(s for s, _, _ in cells):
-        ref = [(m, v) for s, m, v in cells if s == scene and is_reference(m, v)]
-        ref_eps = _cell_episodes(cells[(scene, *ref[0])], keep) if ref else {}
-        for (s, m, v), rs in cells.items():
-            if s != scene or (ref and (m, v) == ref[0]):
-                continue
-            eps = _cell_episodes(rs, keep)
-            k = sum(bool(e["success"]) for e in eps.values())
-            row: dict[str, Any] = {
-                "scene": scene, "method": m, "variant": v, "label": _label(m, v),
-                "reference": _label(*ref[0]) if ref else None,
-                "episodes": len(eps), "successes": k, "success": success_text(k, len(eps)),
-            }  # fmt: skip
-            pairs = sorted(set(eps) & set(ref_eps), key=str)
-            row["pairs"] = len(pairs)
-            for key, name in (("path_length_m", "path"), ("time_s", "time"),
-                              ("success", "success")):  # fmt: skip
-                a = [float(eps[x][key]) for x in pairs]
-                b = [float(ref_eps[x][key]) for x in pairs]
-                d = paired_difference(a, b, n_resamples=n_resamples) if pairs else None
-                ci = d is not None and d.n >= 2  # one pair: a difference, no interval
-                row[f"{name}_diff"] = None if d is None else d.mean
-                row[f"{name}_low"] = d.low if ci else None
-                row[f"{name}_high"] = d.high if ci else None
-                row[f"{name}_excludes_zero"] = d.excludes_zero if ci else None
-            if not ref:
-                row["status"] = "missing: no reference cell in this scene"
-            elif not pairs:
-                row["status"] = "missing: no episodes on the reference's seeds"
-            else:
-                row["status"] = _cell_status(rs + cells[(scene, *ref[0])], len(pairs), "pairs")
-            rows.append(row)
+    for c in _against_reference(runs, is_reference, _pick(episodes)):
+        (scene, m, v), ref, eps, ref_eps, pairs = c.cell, c.reference, c.eps, c.ref_eps, c.pairs
+        k = sum(bool(e["success"]) for e in eps.values())
+        row: dict[str, Any] = {
+            "scene": scene, "method": m, "variant": v, "label": _label(m, v),
+            "reference": _label(*ref) if ref else None,
+            "episodes": len(eps), "successes": k, "success": success_text(k, len(eps)),
+        }  # fmt: skip
+        row["pairs"] = len(pairs)
+        for key, name in (("path_length_m", "path"), ("time_s", "time"),
+                          ("success", "success")):  # fmt: skip
+            a = [float(eps[x][key]) for x in pairs]
+            b = [float(ref_eps[x][key]) for x in pairs]
+            d = paired_difference(a, b, n_resamples=n_resamples) if pairs else None
+            ci = d is not None and d.n >= 2  # one pair: a difference, no interval
+            row[f"{name}_diff"] = None if d is None else d.mean
+            row[f"{name}_low"] = d.low if ci else None
+            row[f"{name}_high"] = d.high if ci else None
+            row[f"{name}_excludes_zero"] = d.excludes_zero if ci else None
+        if not ref:
+            row["status"] = "missing: no reference cell in this scene"
+        elif not pairs:
+            row["status"] = "missing: no episodes on the reference's seeds"
+        else:
+            row["status"] = _cell_status(c.runs + c.ref_runs, len(pairs), "pairs")
+        rows.append(row)
     return rows
 
 
@@ -1267,8 +1289,6 @@ def tours_against(runs: list[RunData], is_reference: Any) -> list[dict[str, Any]
     seed to follow. Task-map weights are relative, so fading every target of a tour alike
     changes nothing: only such a partial fade can change a later tour, and equal tours mean
     equal episodes."""
-    keep = _pick("repeated")
-    cells = _cells(runs)
 
     def tour(e: dict[str, Any]) -> list[tuple[float, ...]]:
         xy = (e.get("experienced") or {}).get("targets_xy_m") or []
@@ -1286,21 +1306,14 @@ def tours_against(runs: list[RunData], is_reference: Any) -> list[dict[str, Any]
         return n
 
     rows = []
-    for scene in dict.fromkeys(s for s, _, _ in cells):
-        ref = [(m, v) for s, m, v in cells if s == scene and is_reference(m, v)]
-        if not ref:
-            continue
-        ref_eps = _cell_episodes(cells[(scene, *ref[0])], keep)
-        for (s, m, v), rs in cells.items():
-            if s != scene or (m, v) == ref[0]:
-                continue
-            eps = _cell_episodes(rs, keep)
-            pairs = sorted(set(eps) & set(ref_eps), key=str)
+    for c in _against_reference(runs, is_reference, _pick("repeated")):
+        (scene, m, v), ref, eps, ref_eps, pairs = c.cell, c.reference, c.eps, c.ref_eps, c.pairs
+        if ref is not None:
             rows.append(
                 {
                     "scene": scene,
                     "label": _label(m, v),
-                    "reference": _label(*ref[0]),
+                    "reference": _label(*ref),
                     "pairs": len(pairs),
                     "tours_differ": sum(tour(eps[x]) != tour(ref_eps[x]) for x in pairs),
                     "faded": faded(eps, pairs),

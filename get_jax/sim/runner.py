@@ -374,6 +374,11 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def _task_map_file(out: Path, seed: int) -> Path:
+    """A seed's own task map file in the output folder (without ``run.task_map_path``)."""
+    return out / f"task_maps_seed{seed}.json"
+
+
 def _finished_seeds(
     cfg: Mapping[str, Any], jsonl: Path, seeds: list[int], n_eps: int
 ) -> dict[int, list[dict[str, Any]]]:
@@ -405,7 +410,7 @@ def _finished_seeds(
             if set(by_seed.get(s, {})) == set(range(n_eps))}  # fmt: skip
     for s in seeds:
         if s not in kept:
-            (jsonl.parent / f"task_maps_seed{s}.json").unlink(missing_ok=True)
+            _task_map_file(jsonl.parent, s).unlink(missing_ok=True)
     log.info("run.resume: %d of %d seeds kept from %s", len(kept), len(seeds), jsonl)
     return kept
 
@@ -459,7 +464,7 @@ def run_from_config(
                                    ("png", f"episode_{seed}_{k}.png")):  # fmt: skip
                     if (out / name).is_file():
                         files[kind].append(str(out / name))
-            files["task_maps"].append(str(out / f"task_maps_seed{seed}.json"))
+            files["task_maps"].append(str(_task_map_file(out, seed)))
             continue
         episode = build_episode(cfg, int(seed))
         if uses_proposer(cfg):
@@ -467,7 +472,7 @@ def run_from_config(
         oracle = (
             OracleProposer(episode) if run.get("oracle_tau", True) and uses_proposer(cfg) else None
         )
-        tm_path = run.get("task_map_path") or out / f"task_maps_seed{seed}.json"
+        tm_path = run.get("task_map_path") or _task_map_file(out, seed)
         mcfg = dict(cfg["memory"])
         store = TaskMapStore.from_config({**mcfg, "path": str(tm_path)})
         files["task_maps"].append(str(tm_path))
