@@ -1108,11 +1108,14 @@ def table_rescore(rescore: list[RescoreData]) -> list[dict[str, Any]]:
 
 
 def _pick(rule: str) -> Any:
-    """Episodes a comparison uses: ``first`` (index 0), ``repeated`` (index >= 1), ``all``."""
+    """Episodes a comparison uses: ``first`` (index 0), ``repeated`` (index >= 1), ``moved``
+    (those that search for a moved target, ``target_moved``: the fading experiment), ``all``."""
     if rule == "first":
         return lambda e: int(e["episode"]) == 0
     if rule == "repeated":
         return lambda e: int(e["episode"]) >= 1
+    if rule == "moved":
+        return lambda e: bool(e.get("target_moved", False))
     return lambda e: True
 
 
@@ -1263,26 +1266,30 @@ def table_ladder(runs: list[RunData], problems: list[Problem] | None = None) -> 
     return rows
 
 
-def remembered_targets(runs: list[RunData]) -> tuple[int, int]:
-    """``(remembered, later)``: of the episodes with index >= 1 (``later``), how many look for
-    a target that an earlier episode of the same run and seed looked for (the only episodes
-    whose own task-map layer can hold a component, so the only ones fading can change)."""
-    remembered = later = 0
+def remembered_old_places(runs: list[RunData]) -> tuple[int, int]:
+    """``(remembered, seeds)``: of the runs' seeds whose target moves (``target_moved``), how
+    many found it at its old place in an episode before the move, so that the task map holds
+    that place. Only these seeds' tours can visit the old place, and fading acts only on a
+    remembered place searched and found empty."""
+    remembered = seeds = 0
     for r in runs:
         by_seed: dict[Any, list[dict[str, Any]]] = {}
         for e in r.episodes:
             by_seed.setdefault(e.get("seed"), []).append(e)
         for eps in by_seed.values():
-            eps = sorted(eps, key=lambda e: int(e.get("episode", 0)))
-            for i, e in enumerate(eps):
-                if int(e.get("episode", 0)) >= 1:
-                    later += 1
-                    remembered += any(x.get("task") == e.get("task") for x in eps[:i])
-    return remembered, later
+            if any(e.get("target_moved", False) for e in eps):
+                seeds += 1
+                remembered += any(
+                    bool(e["success"]) for e in eps if not e.get("target_moved", False)
+                )
+    return remembered, seeds
 
 
-def tours_against(runs: list[RunData], is_reference: Any) -> list[dict[str, Any]]:
-    """Per cell against its scene's reference cell, over the episodes k >= 1 both have: how
+def tours_against(
+    runs: list[RunData], is_reference: Any, episodes: str = "repeated"
+) -> list[dict[str, Any]]:
+    """Per cell against its scene's reference cell, over the episodes both have (``episodes``,
+    a :func:`_pick` rule): how
     many tours of experienced search differ (``experienced.targets_xy_m``, the targets in
     visiting order, to 1 cm), how many tour targets each side faded, and in how many of the
     cell's episodes the tour faded part of its targets, not all, with a later episode of the
@@ -1306,7 +1313,7 @@ def tours_against(runs: list[RunData], is_reference: Any) -> list[dict[str, Any]
         return n
 
     rows = []
-    for c in _against_reference(runs, is_reference, _pick("repeated")):
+    for c in _against_reference(runs, is_reference, _pick(episodes)):
         (scene, m, v), ref, eps, ref_eps, pairs = c.cell, c.reference, c.eps, c.ref_eps, c.pairs
         if ref is not None:
             rows.append(
@@ -2285,26 +2292,29 @@ def build_results(
                        files)  # fmt: skip
     if have("gmm_fading"):
         runs = data["gmm_fading"][0]
-        again, later = remembered_targets(runs)
+        known, seeds = remembered_old_places(runs)
+        none = _variant_is("fade_rate", "0.0")
         md += [SECTION_TITLES["gmm_fading"], "",
-               "Repeated search for a target that moves between episodes (`run.move_target`: "
-               "it trades places with another candidate of its tag), episodes k >= 1; each "
-               "fade rate against none (`memory.params.fade_rate`):", "",
-               md_comparisons(paired_comparisons(runs, _variant_is("fade_rate", "0.0"),
-                                                 "repeated", n_resamples), "Fade rate"),
-               "", "Tours of experienced search against no fading, episodes k >= 1. A faded "
-               "component loses weight (and is dropped below `memory.params.prune_weight`), so "
-               "fading changes an episode only through a later tour's targets or order. The "
-               "weights are relative: a tour that searches every remembered place without "
-               "finding the target fades them all alike and changes nothing, and only a tour "
-               "that fades part of its targets can change the next episode.", "",
-               *_md_fading_tours(tours_against(runs, _variant_is("fade_rate", "0.0"))),
-               "", f"Episodes k >= 1 whose target an earlier episode of the same seed searched "
-               f"for: {again} of {later}. The task map keeps one layer per target, and fading "
-               "acts only on the layer of the episode's own target, so only these episodes can "
-               "differ between the fade rates"
-               + (": here none can, and the comparison does not measure fading." if later and
-                  not again else "."), ""]  # fmt: skip
+               "Repeated search for a target whose place is out of date (`run.move_target`): "
+               "every episode looks for the same target from the same start, and from episode "
+               "`run.move_from_episode` on it stands at one other place of its tag, at least "
+               "`run.move_min_distance_m` away. Each fade rate against none "
+               "(`memory.params.fade_rate`), over the moved target's episodes:", "",
+               md_comparisons(paired_comparisons(runs, none, "moved", n_resamples),
+                              "Fade rate"),
+               "", "Tours of experienced search against no fading, over the same episodes. A "
+               "faded component loses weight (and is dropped below "
+               "`memory.params.prune_weight`), so fading changes an episode only through a "
+               "later tour's targets or order (Eq. (1)). The weights are relative: a tour that "
+               "searches every remembered place without finding the target fades them all "
+               "alike and changes nothing, and only a tour that fades part of its targets can "
+               "change the next episode.", "",
+               *_md_fading_tours(tours_against(runs, none, "moved")),
+               "", f"Seeds whose target was found at its old place before it moved, so that "
+               f"the task map remembers that place (over the fade rates' jobs): {known} of "
+               f"{seeds}. Only their tours can visit the old place"
+               + (": here none can, and the comparison does not measure fading." if seeds and
+                  not known else "."), ""]  # fmt: skip
     if have("proposer_ladder"):
         runs = data["proposer_ladder"][0]
         ladder = table_ladder(runs, problems)

@@ -382,8 +382,13 @@ class RunConfig:
     episodes: int = _f(1, gt=0)  # episodes per seed (same world, task and start)
     keep_map: bool = True  # repeated episodes start from the previous episode's octomap
     change_task: bool = False  # true: episodes after the first draw a new start and target
-    move_target: bool = False  # true: episodes after the first keep the task and start, and
-    # the target trades places with another candidate of its tag (Scene.moved_task)
+    move_target: bool = False  # true: every episode keeps the task and start, and from episode
+    # move_from_episode on the target stands at one other place of its tag, drawn once per seed
+    # at least move_min_distance_m from its own (Scene.moved_task): the task map's memory of
+    # the old place is out of date
+    move_from_episode: int = _f(1, gt=0)  # with move_target: the first episode of the moved target
+    move_min_distance_m: float = _f(30.0, ge=0)  # with move_target: the new place's least
+    # distance from the old (m), so that the old place's task-map component does not cover it
     task: str | None = None  # instance name (e.g. vehicle-3); null: drawn with the seed
     start: tuple[float, float, float] | None = None  # [x, y, yaw]; null: random free start
     time_budget_s: float | None = _f(None, gt=0)  # null: the scene's time_budget_s

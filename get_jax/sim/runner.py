@@ -13,9 +13,11 @@ the same task and start (repeated search: with ``run.keep_map`` the octomap is k
 each success the task map learns the target and is saved atomically). With ``run.change_task``
 every episode after the first draws a new start and target from the scene's priors (the paper's
 "changed task"), in the same world and with the same kept maps. With ``run.move_target`` every
-episode after the first looks for the same target from the same start, but the target has moved:
-it trades places with another target candidate of its prior tag
-(:meth:`~get_jax.sim.scene.Scene.moved_task`), so the task map's memory of it is out of date.
+episode looks for the same target from the same start, but from episode ``run.move_from_episode``
+on the target has moved: it trades places with another target candidate of its prior tag, at
+least ``run.move_min_distance_m`` away and drawn once per seed
+(:meth:`~get_jax.sim.scene.Scene.moved_task`), and stays there, so the task map's memory of its
+old place is out of date (the fading experiment).
 
 Outputs in ``output_dir``:
 
@@ -449,6 +451,10 @@ def run_from_config(
     if move_target and change_task:
         raise ValueError("run.move_target keeps the task and moves its target; run.change_task "
                          "draws a new one: set one of them")  # fmt: skip
+    move_from = int(run.get("move_from_episode", 1))
+    if move_target and not 1 <= move_from < n_eps:
+        raise ValueError(f"run.move_from_episode={move_from} must name one of episodes 1.."
+                         f"{n_eps - 1} (run.episodes={n_eps}) for run.move_target")  # fmt: skip
     records: list[dict[str, Any]] = []
     files: dict[str, list[str]] = {"png": [], "decisions": [], "sequences": [], "task_maps": []}
     jsonl = out / "episodes.jsonl"
@@ -478,14 +484,19 @@ def run_from_config(
         files["task_maps"].append(str(tm_path))
         agent = None
         task, start = run.get("task"), run.get("start")
+        moved = None  # run.move_target: the target at its other place, drawn once per seed
         for k in range(n_eps):
             if agent is None or not keep_map:
                 agent = build_agent(cfg, episode, store, proposer, seed=int(seed))
             label = f"{cfg['scene']['scene']}/{method}/seed{seed}/ep{k}"
             draw_k = int(seed) + CHANGED_TASK_SEED_STRIDE * k
             draw = draw_k if change_task else int(seed)
-            if move_target and k > 0:  # the previous episode's target, moved
-                task = episode.scene.moved_task(episode.info.task, draw_k)
+            if move_target and k >= move_from:
+                if moved is None:  # the earlier episodes' target, moved
+                    moved = episode.scene.moved_task(
+                        episode.info.task, draw_k, float(run.get("move_min_distance_m", 0.0))
+                    )
+                task = moved
             rec = run_episode(
                 episode, agent, int(seed), task, start, progress,
                 int(run.get("progress_every", 10)), label, draw_seed=draw, oracle=oracle,
@@ -495,6 +506,7 @@ def run_from_config(
             rec["task"] = episode.info.task.instance_name
             rec["change_task"] = change_task
             rec["move_target"] = move_target
+            rec["target_moved"] = move_target and k >= move_from
             if not change_task:  # repeated search: the first episode's task and start
                 task = episode.info.task.instance_name
                 start = episode.info.start_pose.tolist()

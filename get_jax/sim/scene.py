@@ -81,17 +81,31 @@ class Scene:
         ids = [i for i, t in self.target_candidates if t == tag]
         return self.task(self.world.instances[ids[rng.integers(len(ids))]].name)
 
-    def moved_task(self, task: Task, rng: np.random.Generator | int) -> Task:
+    def moved_task(
+        self, task: Task, rng: np.random.Generator | int, min_distance_m: float = 0.0
+    ) -> Task:
         """``task``'s target moved: it trades places with another target candidate of the same
-        prior tag (a vehicle parked elsewhere in its kind of place), drawn uniformly with
-        ``rng``. The name stays the task's; the place, size and instance become the other's
-        (the two objects swap, so the world's geometry is unchanged)."""
+        prior tag (a vehicle parked elsewhere in its kind of place) at least ``min_distance_m``
+        from it, drawn uniformly with ``rng``. The name stays the task's; the place, size and
+        instance become the other's (the two objects swap, so the world's geometry is
+        unchanged)."""
         rng = np.random.default_rng(rng)
-        others = [i for i, t in self.target_candidates if t == task.tag and i != task.instance_id]
+        here = np.asarray(task.position_world_m, np.float64)[:2]
+
+        def far_enough(i: int) -> bool:
+            there = np.asarray(self.world.instances[i].position_world_m, np.float64)[:2]
+            return bool(np.linalg.norm(there - here) >= min_distance_m)
+
+        others = [
+            i
+            for i, t in self.target_candidates
+            if t == task.tag and i != task.instance_id and far_enough(i)
+        ]
         if not others:
             raise ValueError(
                 f"target {task.instance_name!r} cannot move: scene {self.spec.scene!r} has no "
-                f"other target candidate with its tag {task.tag!r}"
+                f"other target candidate with its tag {task.tag!r} at least {min_distance_m} m "
+                "from it"
             )
         inst = self.world.instances[others[rng.integers(len(others))]]
         return dataclasses.replace(

@@ -107,6 +107,7 @@ def test_ablation_and_fading_compose() -> None:
     assert _sweep(cfg)["memory.params.fade_rate"] == ["0.0", "0.3", "0.9"]
     assert cfg.memory.params.fade_rate == 0.3  # configs/memory/default.yaml
     assert cfg.run.move_target and not cfg.run.change_task and cfg.run.episodes >= 4
+    assert cfg.run.move_from_episode == 1 and cfg.run.move_min_distance_m > 0
     assert cfg.method.name == "get" and _sweep(cfg)["scene"] == ["campus"]
 
 
@@ -162,7 +163,8 @@ TINY = {  # experiment -> overrides giving 2 sweep points
     "ablation_weights": ["evaluator.w_order=2.5", "evaluator.w_safety=10.0,0.0",
                          "evaluator.w_revisit=3.0", "evaluator.w_turn=1.5",
                          "run.time_budget_s=8"],
-    "gmm_fading": ["run.episodes=2", "memory.params.fade_rate=0.0,0.9", "run.time_budget_s=8"],
+    "gmm_fading": ["run.episodes=2", "memory.params.fade_rate=0.0,0.9", "run.time_budget_s=8",
+                   "run.move_min_distance_m=5.0"],  # the small scene's parking places
     "proposer_ladder": ["proposer=heading,oracle", "scene=small", "run.oracle_tau=true",
                         "run.time_budget_s=8"],
     "ablation_additions": ["+ablate=none,mark_checked", "scene=small", "run.time_budget_s=8"],
@@ -266,6 +268,7 @@ def test_tiny_gmm_fading(tmp_path: Path) -> None:
         fades.add(float(ov["memory.params.fade_rate"]))
         recs = _episodes(job)
         assert [r["episode"] for r in recs] == [0, 1] and all(r["move_target"] for r in recs)
+        assert [r["target_moved"] for r in recs] == [False, True]
         assert (
             recs[0]["task"] == recs[1]["task"] and recs[0]["target_xy_m"] != recs[1]["target_xy_m"]
         )

@@ -451,17 +451,16 @@ def test_ladder_table_and_span_against_a_hand_computed_case(tmp_path: Path) -> N
     assert "**no**" in _md_ladder_span([campus])[0]
 
 
-def test_remembered_targets_count_episodes_that_fading_can_change(tmp_path: Path) -> None:
-    """Seed 0 looks for a, b, a (the third episode's target was searched for before); seed 1
-    for c, d: 3 episodes with index >= 1, one of them remembered."""
-    from experiments.report import RunData, remembered_targets
+def test_remembered_old_places_count_seeds_whose_first_find_the_task_map_holds(tmp_path):
+    """Seed 0 found its target before the move, seed 1 did not, seed 2's target never moves
+    (not counted): 1 of 2."""
+    from experiments.report import RunData, remembered_old_places
 
-    eps = [
-        {**_ep(s, 100.0, True, k=k), "task": t}
-        for s, k, t in ((0, 0, "a"), (0, 1, "b"), (0, 2, "a"), (1, 0, "c"), (1, 1, "d"))
-    ]
-    assert remembered_targets([RunData(path=tmp_path, episodes=eps)]) == (1, 3)
-    assert remembered_targets([RunData(path=tmp_path, episodes=eps[3:])]) == (0, 1)
+    rows = ((0, 0, True, False), (0, 1, False, True), (1, 0, False, False),
+            (1, 1, True, True), (2, 0, True, False), (2, 1, True, False))  # fmt: skip
+    eps = [{**_ep(s, 100.0, ok, k=k), "target_moved": moved} for s, k, ok, moved in rows]
+    assert remembered_old_places([RunData(path=tmp_path, episodes=eps)]) == (1, 2)
+    assert remembered_old_places([RunData(path=tmp_path, episodes=eps[2:4])]) == (0, 1)
 
 
 def test_tours_against_no_fading_count_reordered_tours_of_later_episodes(tmp_path: Path):
@@ -489,6 +488,11 @@ def test_tours_against_no_fading_count_reordered_tours_of_later_episodes(tmp_pat
     assert "does not measure fading" not in "\n".join(_md_fading_tours([row]))
     assert "does not measure fading" in "\n".join(_md_fading_tours([{**row, "partial_fades": 0}]))
     assert tours_against([some], _variant_is("fade_rate", "0.0")) == []  # no reference cell
+    for r in (none, some):  # the moved rule keeps only the moved target's episodes: 1 and 2
+        r.episodes[1]["target_moved"] = r.episodes[2]["target_moved"] = True
+        r.episodes[1]["episode"] = 5  # not an index rule: a moved episode at any index
+    (row,) = tours_against([none, some], _variant_is("fade_rate", "0.0"), "moved")
+    assert (row["pairs"], row["tours_differ"], row["partial_fades"]) == (2, 1, 0)
 
 
 def test_table2_parts_speak_of_their_own_episodes_and_leave_moved_targets_out(tmp_path: Path):

@@ -130,16 +130,25 @@ def test_changed_task_draws_a_new_start_and_target(tmp_path):
     assert (r0["task"], r0["target_xy_m"]) != (r1["task"], r1["target_xy_m"])
 
 
-def test_moved_target_keeps_the_task_and_start_and_moves_the_target(tmp_path):
-    cfg = compose_search(["run.episodes=2", "run.move_target=true", "run.time_budget_s=30"])
+def test_moved_target_keeps_the_task_and_start_and_moves_the_target_once(tmp_path):
+    """Episode 0 at the target's own place; from run.move_from_episode on at one other place,
+    the same in every later episode and at least run.move_min_distance_m away."""
+    cfg = compose_search(["run.episodes=3", "run.move_target=true", "run.time_budget_s=20",
+                          "run.move_min_distance_m=8.0"])  # fmt: skip
     summary = run_from_config(cfg, tmp_path)
-    r0, r1 = summary["records"]
-    assert r1["move_target"] and not r1["change_task"]
-    assert (r0["task"], r0["start_pose"]) == (r1["task"], r1["start_pose"])
-    assert r0["target_xy_m"] != r1["target_xy_m"]
+    r0, r1, r2 = summary["records"]
+    assert all(r["move_target"] and not r["change_task"] for r in (r0, r1, r2))
+    assert [r["target_moved"] for r in (r0, r1, r2)] == [False, True, True]
+    assert r0["task"] == r1["task"] == r2["task"]
+    assert r0["start_pose"] == r1["start_pose"] == r2["start_pose"]
+    assert r1["target_xy_m"] == r2["target_xy_m"]
+    assert np.linalg.norm(np.subtract(r1["target_xy_m"], r0["target_xy_m"])) >= 8.0
     with pytest.raises(ValueError, match="move_target"):
         run_from_config(compose_search(["run.move_target=true", "run.change_task=true"]),
                         tmp_path / "both")  # fmt: skip
+    with pytest.raises(ValueError, match="move_from_episode=2 must name one of episodes 1..1"):
+        run_from_config(compose_search(["run.move_target=true", "run.episodes=2",
+                                        "run.move_from_episode=2"]), tmp_path / "late")  # fmt: skip
 
 
 def test_changed_task_refuses_a_fixed_task(tmp_path):

@@ -124,6 +124,12 @@ def test_a_moved_target_is_found_at_its_new_place_under_its_own_name(small_scene
     lone = dataclasses.replace(small_scene, target_candidates=((task.instance_id, task.tag),))
     with pytest.raises(ValueError, match="cannot move"):
         lone.moved_task(task, 0)
+    # a least distance: every draw keeps it, and one no candidate meets is refused
+    far = [small_scene.moved_task(task, r, min_distance_m=10.0) for r in range(8)]
+    gap = [np.linalg.norm((m.position_world_m - task.position_world_m)[:2]) for m in far]
+    assert min(gap) >= 10.0
+    with pytest.raises(ValueError, match="at least 10000.0 m"):
+        small_scene.moved_task(task, 0, min_distance_m=1e4)
 
 
 def test_timeout_failure_cause(small_scene):
