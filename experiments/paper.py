@@ -29,10 +29,11 @@ without the marker (a job that was stopped or failed) is cleared and run again, 
 job whose folder's ``.hydra/config.yaml`` reads, with today's schemas, as the job's own config
 (:func:`resumable`): it keeps its finished seeds (``run.resume``, see ``get_jax.sim.runner``)
 and its marker says ``"resumed": true`` and lists every sitting's commit (``"commits"``). A
-done job with other overrides (a small version run into the same root) is *stale*: it is left
-alone and reported, and ``--redo-stale`` runs it again. Each job's log (``<job>/<module>.log``)
-holds its progress lines, "job k of N" and the time remaining; this command logs the same per
-job.
+done job with other overrides (a small version run into the same root), or a done search job
+whose folder's config no longer equals the job's own (an experiment's config changed since), is
+*stale*: it is left alone and reported, and ``--redo-stale`` runs it again. Each job's log
+(``<job>/<module>.log``) holds its progress lines, "job k of N" and the time remaining; this
+command logs the same per job.
 
 Then ``python -m experiments.report --paper <root> --results <results>`` writes the results page
 (default ``docs/results.md``); the exit status is non-zero when a job failed or the report found
@@ -91,14 +92,18 @@ class Job:
         return ",".join(f"{_bare(k)}={v}" for k, v in self.swept) or "single"
 
     def state(self) -> str:
-        """``done``, ``stale`` (done with other overrides), ``partial`` or ``missing``."""
+        """``done``, ``stale`` (done with other overrides, or a search job whose folder's
+        config differs from the job's own today: :func:`written_config_differs`), ``partial``
+        or ``missing``."""
         marker = self.folder / DONE
         if marker.is_file():
             try:
                 got = json.loads(marker.read_text()).get("overrides")
             except (OSError, json.JSONDecodeError):
                 return "partial"
-            return "done" if list(got or []) == list(self.overrides) else "stale"
+            if list(got or []) != list(self.overrides):
+                return "stale"
+            return "stale" if self.module == "search" and written_config_differs(self) else "done"
         return "partial" if self.folder.exists() else "missing"
 
 
@@ -175,15 +180,13 @@ def plan(name: str, module: str, root: Path, extra: Sequence[str] = ()) -> tuple
     return jobs, multirun
 
 
-def resumable(job: Job) -> bool:
-    """Whether a partial search job can keep its finished seeds (``run.resume``): its folder
-    holds episode records and the config that wrote them, and that config, read by today's
-    schemas (so a key added since holds its default), equals the job's own group by group."""
+def written_config_differs(job: Job) -> list[str] | None:
+    """The config groups in which the config that wrote ``job``'s folder
+    (``.hydra/config.yaml``), read by today's schemas (so a key added since holds its default),
+    differs from the job's own; ``None`` when there is no such file or it does not read."""
     old_path = job.folder / ".hydra" / "config.yaml"
-    if job.module != "search" or not (job.folder / "episodes.jsonl").is_file():
-        return False
-    if not old_path.is_file():  # nothing says which config wrote the episodes
-        return False
+    if not old_path.is_file():
+        return None
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
@@ -197,12 +200,23 @@ def resumable(job: Job) -> bool:
         old.run.resume = False  # the earlier sitting may itself have been a resumed one
         got, want = check(old), check(new)
     except (ConfigError, ValueError, AttributeError, yaml.YAMLError) as e:
-        log.info("%s: its earlier config does not read (%s); the job reruns", job.folder, e)
+        log.info("%s: its earlier config does not read (%s)", job.folder, e)
+        return None
+    return sorted(g for g in set(got) | set(want) if got.get(g) != want.get(g))
+
+
+def resumable(job: Job) -> bool:
+    """Whether a partial search job can keep its finished seeds (``run.resume``): its folder
+    holds episode records and the config that wrote them, and that config equals the job's own
+    group by group (:func:`written_config_differs`)."""
+    if job.module != "search" or not (job.folder / "episodes.jsonl").is_file():
         return False
-    differ = sorted(g for g in set(got) | set(want) if got.get(g) != want.get(g))
-    if differ:
+    differ = written_config_differs(job)
+    if differ is None:
+        log.info("%s: no config of its earlier sitting reads; the job reruns", job.folder)
+    elif differ:
         log.info("%s: written with other %s; the job reruns", job.folder, ", ".join(differ))
-    return not differ
+    return differ == []
 
 
 def _sitting_commits(folder: Path) -> list[str]:
@@ -340,7 +354,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 yaml.safe_dump(multirun, sort_keys=False)
             )
     if stale:
-        print(f"{stale} stale jobs (done with other overrides) kept; --redo-stale reruns them")
+        print(f"{stale} stale jobs (done with other overrides or config) kept; --redo-stale "
+              "reruns them")  # fmt: skip
     if args.dry_run:
         print(f"{len(todo)} jobs to run")
         return 0

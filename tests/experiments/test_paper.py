@@ -148,6 +148,29 @@ def test_a_partial_job_resumes_only_with_the_config_that_wrote_it(tmp_path: Path
     assert not paper.resumable(job)
 
 
+def test_a_done_job_written_with_another_config_is_stale(tmp_path: Path) -> None:
+    """A done marker with the job's overrides is not enough: a search job whose folder's config
+    differs from the job's own today (the experiment's config changed since) is stale, and one
+    whose config matches, or that has none, is done."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    (job,) = [j for j in paper.plan("gmm_fading", "search", tmp_path)[0]
+              if j.label == "fade_rate=0.3"]  # fmt: skip
+    job.folder.mkdir(parents=True)
+    (job.folder / paper.DONE).write_text(json.dumps({"overrides": list(job.overrides)}))
+    assert job.state() == "done"  # no config written: nothing says otherwise
+    with initialize_config_dir(str(paper.CONFIGS), version_base="1.3"):
+        cfg = compose("config", overrides=list(job.overrides))
+    (job.folder / ".hydra").mkdir()
+    cfg = OmegaConf.create(OmegaConf.to_container(cfg))
+    OmegaConf.save(cfg, job.folder / ".hydra" / "config.yaml")
+    assert job.state() == "done" and paper.written_config_differs(job) == []
+    cfg.run.seeds, cfg.run.episodes = [0, 1, 2, 3, 4], 5  # the experiment as it was
+    OmegaConf.save(cfg, job.folder / ".hydra" / "config.yaml")
+    assert job.state() == "stale" and paper.written_config_differs(job) == ["run"]
+
+
 def test_progress_of_a_resumed_job_counts_the_kept_episodes() -> None:
     """28 of 40 episodes kept: the next finished one is episode 29 of 40, and the time left is
     the time per episode run here times the 11 still to run."""
