@@ -376,6 +376,16 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def _episode_files(out: Path, seed: int, k: int) -> dict[str, Path]:
+    """Episode ``k`` of ``seed``'s files in the output folder, by the summary's ``files`` kind:
+    its decisions, its reasoning decisions' sequence and its picture."""
+    return {
+        "decisions": out / f"decisions_{seed}_{k}.jsonl",
+        "sequences": out / f"sequence_{seed}_{k}.npz",
+        "png": out / f"episode_{seed}_{k}.png",
+    }
+
+
 def _task_map_file(out: Path, seed: int) -> Path:
     """A seed's own task map file in the output folder (without ``run.task_map_path``)."""
     return out / f"task_maps_seed{seed}.json"
@@ -465,11 +475,9 @@ def run_from_config(
         if seed in kept:  # run.resume: this seed's episodes are on disk
             records.extend(kept[seed])
             for k in range(n_eps):
-                for kind, name in (("decisions", f"decisions_{seed}_{k}.jsonl"),
-                                   ("sequences", f"sequence_{seed}_{k}.npz"),
-                                   ("png", f"episode_{seed}_{k}.png")):  # fmt: skip
-                    if (out / name).is_file():
-                        files[kind].append(str(out / name))
+                for kind, path in _episode_files(out, seed, k).items():
+                    if path.is_file():
+                        files[kind].append(str(path))
             files["task_maps"].append(str(_task_map_file(out, seed)))
             continue
         episode = build_episode(cfg, int(seed))
@@ -512,7 +520,8 @@ def run_from_config(
                 start = episode.info.start_pose.tolist()
             records.append(_jsonable(rec))
             atomic_write_text(jsonl, "".join(json.dumps(r) + "\n" for r in records))
-            dec_path = out / f"decisions_{seed}_{k}.jsonl"
+            ep_files = _episode_files(out, seed, k)
+            dec_path = ep_files["decisions"]
             atomic_write_text(
                 dec_path, "".join(json.dumps(_jsonable(r)) + "\n" for r in agent.records)
             )
@@ -521,11 +530,11 @@ def run_from_config(
                 seq = agent.strategy.decision_sequence(agent.maps.class_names,
                                                        f"search episode {label}")  # fmt: skip
                 if seq is not None:
-                    p = out / f"sequence_{seed}_{k}.npz"
+                    p = ep_files["sequences"]
                     seq.save(p)
                     files["sequences"].append(str(p))
             if run.get("png", True):
-                p = out / f"episode_{seed}_{k}.png"
+                p = ep_files["png"]
                 save_png(p, episode_picture(episode, agent, store))
                 files["png"].append(str(p))
     summary = {
