@@ -190,7 +190,7 @@ class Problem:
     """One missing, partial or unreadable input."""
 
     path: str  # the file or folder
-    kind: str  # "missing" | "partial" | "bad file" | "no data"
+    kind: str  # "missing" | "partial" | "bad file" | "no data" | "stale"
     message: str  # what is wrong, for a person
 
 
@@ -1961,6 +1961,31 @@ def _under(path: str, root: Path) -> str:
     return str(Path(root.name) / rel)
 
 
+def stale_jobs(folder: Path) -> list[Problem]:
+    """The done search jobs under an experiment ``folder`` of ``experiments.paper`` whose
+    config, as written (``.hydra/config.yaml``), differs from the one their own overrides (the
+    ``.paper_done.json``'s) compose today: the experiment's config changed since they ran, so
+    their episodes are not the experiment's any more (``experiments.paper --redo-stale``)."""
+    from experiments import paper
+
+    module = paper.experiments().get(folder.name)
+    out = []
+    for marker in sorted(folder.glob(f"*/{paper.DONE}")) if module == "search" else []:
+        try:
+            overrides = tuple(json.loads(marker.read_text()).get("overrides") or ())
+        except (OSError, json.JSONDecodeError, AttributeError):
+            continue  # an unreadable marker: experiments.paper runs the job again
+        job = paper.Job(folder.name, module, overrides, (), marker.parent)
+        differ = paper.written_config_differs(job)
+        if differ:
+            why = (
+                f"written with another {', '.join(differ)} config than the experiment's "
+                "today: rerun it (experiments.paper --redo-stale)"
+            )
+            out.append(Problem(str(marker.parent), "stale", why))
+    return out
+
+
 def _run_commits(folder: Path) -> str:
     """The commits the jobs under ``folder`` ran at (their ``.paper_done.json``: every sitting's
     of a resumed job), "–" if none says."""
@@ -2123,6 +2148,7 @@ def build_results(
                                       "not run"])  # fmt: skip
             continue
         runs, learning, _, probs = load_runs([folder])
+        probs += stale_jobs(folder)
         problems += probs
         data[name] = (runs, learning)
         done = sum(r.status == "ok" for r in runs) + len(learning)
@@ -2430,15 +2456,15 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def exit_status(problems: Sequence[Problem], any_data: bool, allow_missing: bool) -> int:
-    """The command's exit status: 1 without any data, 2 with missing, partial or unreadable
-    inputs (each printed to stderr) unless ``allow_missing``, else 0."""
+    """The command's exit status: 1 without any data, 2 with missing, partial, unreadable or
+    stale inputs (each printed to stderr) unless ``allow_missing``, else 0."""
     for p in problems:
         print(f"  {p.kind}: {p.path}: {p.message}", file=sys.stderr)
     if not any_data:
         return 1
     if problems and not allow_missing:
-        print(f"report: {len(problems)} missing, partial or unreadable inputs (listed above); "
-              "--allow-missing to accept them", file=sys.stderr)  # fmt: skip
+        print(f"report: {len(problems)} missing, partial, unreadable or stale inputs (listed "
+              "above); --allow-missing to accept them", file=sys.stderr)  # fmt: skip
         return 2
     return 0
 

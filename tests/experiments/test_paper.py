@@ -151,9 +151,11 @@ def test_a_partial_job_resumes_only_with_the_config_that_wrote_it(tmp_path: Path
 def test_a_done_job_written_with_another_config_is_stale(tmp_path: Path) -> None:
     """A done marker with the job's overrides is not enough: a search job whose folder's config
     differs from the job's own today (the experiment's config changed since) is stale, and one
-    whose config matches, or that has none, is done."""
+    whose config matches, or that has none, is done; the results page lists the stale one."""
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
+
+    from experiments.report import stale_jobs
 
     (job,) = [j for j in paper.plan("gmm_fading", "search", tmp_path)[0]
               if j.label == "fade_rate=0.3"]  # fmt: skip
@@ -166,9 +168,13 @@ def test_a_done_job_written_with_another_config_is_stale(tmp_path: Path) -> None
     cfg = OmegaConf.create(OmegaConf.to_container(cfg))
     OmegaConf.save(cfg, job.folder / ".hydra" / "config.yaml")
     assert job.state() == "done" and paper.written_config_differs(job) == []
+    assert stale_jobs(tmp_path / "gmm_fading") == []
     cfg.run.seeds, cfg.run.episodes = [0, 1, 2, 3, 4], 5  # the experiment as it was
     OmegaConf.save(cfg, job.folder / ".hydra" / "config.yaml")
     assert job.state() == "stale" and paper.written_config_differs(job) == ["run"]
+    (problem,) = stale_jobs(tmp_path / "gmm_fading")  # the results page lists it
+    assert problem.kind == "stale" and problem.path == str(job.folder)
+    assert "written with another run config" in problem.message
 
 
 def test_progress_of_a_resumed_job_counts_the_kept_episodes() -> None:
