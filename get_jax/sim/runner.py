@@ -461,7 +461,7 @@ def run_from_config(
     if move_target and change_task:
         raise ValueError("run.move_target keeps the task and moves its target; run.change_task "
                          "draws a new one: set one of them")  # fmt: skip
-    move_from = int(run.get("move_from_episode", 1))
+    move_from = int(run["move_from_episode"]) if move_target else n_eps
     if move_target and not 1 <= move_from < n_eps:
         raise ValueError(f"run.move_from_episode={move_from} must name one of episodes 1.."
                          f"{n_eps - 1} (run.episodes={n_eps}) for run.move_target")  # fmt: skip
@@ -502,7 +502,7 @@ def run_from_config(
             if move_target and k >= move_from:
                 if moved is None:  # the earlier episodes' target, moved
                     moved = episode.scene.moved_task(
-                        episode.info.task, draw_k, float(run.get("move_min_distance_m", 0.0))
+                        episode.info.task, draw_k, float(run["move_min_distance_m"])
                     )
                 task = moved
             rec = run_episode(
