@@ -1331,6 +1331,21 @@ def tours_against(
     return rows
 
 
+def _md_tour_discount(runs: list[RunData]) -> str:
+    """How far task-map weights can move a tour (Eq. (1), with the runs' ``tsp.beta``): each
+    leg to a remembered place costs ``d (1 - β π)``, between ``1 - β`` and 1 times ``d``."""
+    betas = sorted({float(b) for r in runs if (b := ((r.config or {}).get("tsp") or {}).get(
+        "beta")) is not None})  # fmt: skip
+    if len(betas) != 1 or not 0.0 < betas[0] < 1.0:
+        return ""
+    b = betas[0]
+    return (f"Eq. (1) scales each leg of a tour by (1 − β π) of its end, between 1 − β and 1 "
+            f"(β = `tsp.beta` = {b:g} here): weights change a leg's cost by at most a factor "
+            f"1/(1 − β) = {1.0 / (1.0 - b):.1f}, so fading can reorder a tour only where its "
+            "orders' distances are that close; elsewhere it acts by dropping a place below "
+            "`memory.params.prune_weight`.")  # fmt: skip
+
+
 def _md_fading_tours(rows: list[dict[str, Any]]) -> list[str]:
     """The :func:`tours_against` table, and what it allows: with no partial fade before a later
     episode in any cell, fading cannot change an episode in these runs, whatever its rate."""
@@ -2336,6 +2351,7 @@ def build_results(
                "alike and changes nothing, and only a tour that fades part of its targets can "
                "change the next episode.", "",
                *_md_fading_tours(tours_against(runs, none, "moved")),
+               *(["", x] if (x := _md_tour_discount(runs)) else []),
                "", f"Seeds whose target was found at its old place before it moved, so that "
                f"the task map remembers that place (over the fade rates' jobs): {known} of "
                f"{seeds}. Only their tours can visit the old place"

@@ -495,6 +495,19 @@ def test_tours_against_no_fading_count_reordered_tours_of_later_episodes(tmp_pat
     assert (row["pairs"], row["tours_differ"], row["partial_fades"]) == (2, 1, 0)
 
 
+def test_tour_discount_names_the_runs_beta_and_the_largest_factor(tmp_path: Path) -> None:
+    """β = 0.5: weights change a leg's cost by at most 2x; runs with two βs or none: no line."""
+    from experiments.report import RunData, _md_tour_discount
+
+    def run(beta: float | None) -> RunData:
+        return RunData(path=tmp_path, episodes=[], config={"tsp": {"beta": beta}})
+
+    assert "1/(1 − β) = 2.0" in _md_tour_discount([run(0.5), run(0.5)])
+    assert "`tsp.beta` = 0.5" in _md_tour_discount([run(0.5)])
+    assert _md_tour_discount([run(0.5), run(0.25)]) == ""
+    assert _md_tour_discount([run(None)]) == "" and _md_tour_discount([]) == ""
+
+
 def test_table2_parts_speak_of_their_own_episodes_and_leave_moved_targets_out(tmp_path: Path):
     """A same-task run's row for the same part is "ok" (no word of the changed part); a
     moved-target run (the fading experiment) gives neither part an episode."""
