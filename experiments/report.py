@@ -1289,13 +1289,12 @@ def tours_against(
     runs: list[RunData], is_reference: Any, episodes: str = "repeated"
 ) -> list[dict[str, Any]]:
     """Per cell against its scene's reference cell, over the episodes both have (``episodes``,
-    a :func:`_pick` rule): how
-    many tours of experienced search differ (``experienced.targets_xy_m``, the targets in
-    visiting order, to 1 cm), how many tour targets each side faded, and in how many of the
-    cell's episodes the tour faded part of its targets, not all, with a later episode of the
-    seed to follow. Task-map weights are relative, so fading every target of a tour alike
-    changes nothing: only such a partial fade can change a later tour, and equal tours mean
-    equal episodes."""
+    a :func:`_pick` rule): how many tours of experienced search differ
+    (``experienced.targets_xy_m``, the targets in visiting order, to 1 cm), how many tour
+    targets each side faded, and in how many of the cell's episodes the tour faded part of its
+    targets, not all, with a later episode of the seed to follow. Task-map weights are
+    relative, so fading every target of a tour alike changes nothing: only such a partial fade
+    can change a later tour, and equal tours mean equal episodes."""
 
     def tour(e: dict[str, Any]) -> list[tuple[float, ...]]:
         xy = (e.get("experienced") or {}).get("targets_xy_m") or []

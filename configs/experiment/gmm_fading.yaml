@@ -1,14 +1,15 @@
 # @package _global_
 # Task maps with and without fading when the target's place is out of date: GET on the campus,
 # repeated search with run.move_target=true. Every episode looks for the same vehicle from the
-# same start; episode 0 finds it at its own place, and from episode 1 on it stands at one other
-# place of its tag at least 30 m away (Scene.moved_task, drawn once per seed), so the task map
-# remembers a place where it no longer is. Octomap and task map kept, 4 episodes per seed,
-# 10 seeds; memory.params.fade_rate 0.0 (no fading: a searched-and-empty component keeps its
-# weight) vs 0.3 (configs/memory/default.yaml) and 0.9 (a strong fade). From episode 2 on a
-# tour can visit both the old and the new place: fading the old one when it is found empty
-# moves weight to the new one (Eq. (1) orders the tour by weight), which is what fading is for.
-# The report compares path length and time over the moved target's episodes, and the tours.
+# same start; episode 0 finds it at its own place, and from run.move_from_episode on it stands
+# at one other place of its tag at least run.move_min_distance_m away (Scene.moved_task, drawn
+# once per seed), so the task map remembers a place where it no longer is. Octomap and task
+# map kept, 4 episodes per seed, 10 seeds; memory.params.fade_rate 0.0 (no fading: a
+# searched-and-empty component keeps its weight) vs 0.3 (configs/memory/default.yaml) and 0.9
+# (a strong fade). From the episode after the move on, a tour can visit both the old and the
+# new place: fading the old one when it is found empty moves weight to the new one (Eq. (1)
+# orders the tour by weight), which is what fading is for. The report compares path length
+# and time over the moved target's episodes, and the tours.
 # Campus only: the buildings scene's targets are classrooms, which do not move.
 #   python -m experiments.search -m +experiment=gmm_fading
 # Small version: ... -m +experiment=gmm_fading run.seeds=[0] run.episodes=2
@@ -35,7 +36,5 @@ run:
   keep_map: true
   change_task: false
   move_target: true
-  move_from_episode: 1
-  move_min_distance_m: 30.0
   task: null
   start: null

@@ -499,7 +499,7 @@ def run_from_config(
             label = f"{cfg['scene']['scene']}/{method}/seed{seed}/ep{k}"
             draw_k = int(seed) + CHANGED_TASK_SEED_STRIDE * k
             draw = draw_k if change_task else int(seed)
-            if move_target and k >= move_from:
+            if k >= move_from:  # run.move_target (move_from is n_eps without it)
                 if moved is None:  # the earlier episodes' target, moved
                     moved = episode.scene.moved_task(
                         episode.info.task, draw_k, float(run["move_min_distance_m"])
@@ -514,7 +514,7 @@ def run_from_config(
             rec["task"] = episode.info.task.instance_name
             rec["change_task"] = change_task
             rec["move_target"] = move_target
-            rec["target_moved"] = move_target and k >= move_from
+            rec["target_moved"] = k >= move_from
             if not change_task:  # repeated search: the first episode's task and start
                 task = episode.info.task.instance_name
                 start = episode.info.start_pose.tolist()
