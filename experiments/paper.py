@@ -63,6 +63,7 @@ from pathlib import Path
 import yaml
 
 from experiments.progress import format_duration
+from get_jax.io import atomic_write_text
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
@@ -74,6 +75,11 @@ PRIMARY = {"search": "config", "dout_learning": "dout_learning"}
 ORDER = ("first_search", "first_search_heldout", "repeated_search_same",
          "repeated_search_changed", "module_timing", "dout_vs_dot",
          "proposer_learning")  # fmt: skip
+# Keys deleted from the schemas since earlier sittings wrote their configs, each with the value
+# that behaved as today's code does without it (the deleted addition switched off): a written
+# config holding that value reads as if the key were absent, any other value makes its group
+# differ (:func:`written_config_differs`), so a job run with the deleted behaviour is stale.
+RETIRED_KEYS: dict[str, object] = {"method.additions.approach_candidates": False}
 log = logging.getLogger("experiments.paper")
 
 
@@ -180,29 +186,53 @@ def plan(name: str, module: str, root: Path, extra: Sequence[str] = ()) -> tuple
     return jobs, multirun
 
 
+def _drop_retired(cfg) -> set[str]:
+    """Delete the :data:`RETIRED_KEYS` from the written config ``cfg`` (an OmegaConf mapping);
+    the groups where one held another value than its retired one."""
+    from omegaconf import OmegaConf
+
+    differ = set()
+    for key, value in RETIRED_KEYS.items():
+        parent, _, leaf = key.rpartition(".")
+        node = OmegaConf.select(cfg, parent)
+        if node is not None and leaf in node:
+            if node[leaf] != value:
+                differ.add(key.split(".", 1)[0])
+            del node[leaf]
+    return differ
+
+
 def written_config_differs(job: Job) -> list[str] | None:
     """The config groups in which the config that wrote ``job``'s folder
-    (``.hydra/config.yaml``), read by today's schemas (so a key added since holds its default),
-    differs from the job's own; ``None`` when there is no such file or it does not read."""
+    (``.hydra/config.yaml``), read by today's schemas (a key added since holds its default, a
+    key deleted since reads as :data:`RETIRED_KEYS` says), differs from the job's own; ``None``
+    when there is no such file or it does not read. ``ValueError`` when the job's overrides do
+    not compose today (e.g. an ``+ablate`` option deleted since)."""
     old_path = job.folder / ".hydra" / "config.yaml"
     if not old_path.is_file():
         return None
     from hydra import compose, initialize_config_dir
+    from hydra.errors import HydraException
     from omegaconf import OmegaConf
 
     from get_jax.config import ConfigError
     from get_jax.schemas import check
 
-    with initialize_config_dir(str(CONFIGS), version_base="1.3"):
-        new = compose(PRIMARY[job.module], overrides=list(job.overrides))
+    try:
+        with initialize_config_dir(str(CONFIGS), version_base="1.3"):
+            new = compose(PRIMARY[job.module], overrides=list(job.overrides))
+    except HydraException as e:
+        raise ValueError(f"its overrides ({' '.join(job.overrides)}) do not compose today: "
+                         f"{' '.join(str(e).split())}") from None  # fmt: skip
     try:
         old = OmegaConf.load(old_path)
         old.run.resume = False  # the earlier sitting may itself have been a resumed one
+        retired = _drop_retired(old)
         got, want = check(old), check(new)
     except (ConfigError, ValueError, AttributeError, yaml.YAMLError) as e:
         log.info("%s: its earlier config does not read (%s)", job.folder, e)
         return None
-    return sorted(g for g in set(got) | set(want) if got.get(g) != want.get(g))
+    return sorted(retired | {g for g in set(got) | set(want) if got.get(g) != want.get(g)})
 
 
 def resumable(job: Job) -> bool:
@@ -262,7 +292,7 @@ def _run_job(job: Job, k: int, n: int, resume: bool = False) -> tuple[int, float
                 "finished": time.strftime("%Y-%m-%d %H:%M:%S"),
                 "commit": sitting["commit"], "resumed": resume,
                 "commits": _sitting_commits(job.folder)}  # fmt: skip
-        (job.folder / DONE).write_text(json.dumps(done, indent=2))
+        atomic_write_text(job.folder / DONE, json.dumps(done, indent=2))
     return rc, wall
 
 
@@ -350,9 +380,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             stale += s == "stale" and not args.redo_stale
         if not args.dry_run and not args.report_only:
             (args.root / name).mkdir(parents=True, exist_ok=True)
-            (args.root / name / "multirun.yaml").write_text(
-                yaml.safe_dump(multirun, sort_keys=False)
-            )
+            atomic_write_text(args.root / name / "multirun.yaml",
+                              yaml.safe_dump(multirun, sort_keys=False))  # fmt: skip
     if stale:
         print(f"{stale} stale jobs (done with other overrides or config) kept; --redo-stale "
               "reruns them")  # fmt: skip

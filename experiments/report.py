@@ -989,8 +989,8 @@ def _paper_mode_cycles(counts: Mapping[str, int]) -> int:
 def table_goal_shares(runs: list[RunData], problems: list[Problem]) -> list[dict[str, Any]]:
     """Where GET's goals came from before the target was identified, per scene: the decision
     cycles of the first-time episodes of the complete GET runs among ``runs``, counted by
-    :func:`experiments.stats.goal_shares` (``dout``, ``experienced``, ``coverage:<trigger>``, an
-    addition such as ``approach_candidates``, or the shared ``recovery``). ``paper_modes`` is
+    :func:`experiments.stats.goal_shares` (``dout``, ``experienced``, ``coverage:<trigger>``, or
+    the shared ``recovery``). ``paper_modes`` is
     the share of the paper's three modes (issue 19: at least 90 %), pooled over the cycles,
     and ``min_episode_paper_modes`` its lowest value in one episode. Episodes without a
     readable decisions file are problems."""
@@ -1990,7 +1990,12 @@ def stale_jobs(folder: Path) -> list[Problem]:
         except (OSError, json.JSONDecodeError, AttributeError):
             continue  # an unreadable marker: experiments.paper runs the job again
         job = paper.Job(folder.name, module, overrides, (), marker.parent)
-        differ = paper.written_config_differs(job)
+        try:
+            differ = paper.written_config_differs(job)
+        except ValueError as e:  # a job the experiment no longer has
+            out.append(Problem(str(marker.parent), "stale", f"{e}: the experiment no longer "
+                               "has this job; move its folder out of the root"))  # fmt: skip
+            continue
         if differ:
             why = (
                 f"written with another {', '.join(differ)} config than the experiment's "

@@ -13,7 +13,7 @@ defaults:
 hydra:
   sweeper:
     params:
-      +ablate: none,approach_candidates,mark_checked,recovery_loop
+      +ablate: none,mark_checked,recovery_loop
       scene: campus,buildings
   sweep:
     dir: outputs/experiments/ablation_additions/${now:%Y-%m-%d_%H-%M-%S}

@@ -1,7 +1,7 @@
 # GET (the paper's method), get_jax.search.get.GetStrategy: experienced search first when a task
 # map or labelled regions exist, then reasoning search (DoUT), with the coverage fallback. Every
-# goal comes from one of these three modes or from a named addition beyond the paper
-# (`additions`, each one switch; the module docstring says what each does).
+# goal comes from one of these three modes; `additions` switches the behaviours beyond the paper
+# (the module docstring says what each does).
 defaults:
   - schema_get  # get_jax.schemas (keys, types, ranges, defaults)
   - _self_

@@ -9,9 +9,8 @@ for ``max_decisions`` decisions (given up), and a candidate is visited once reac
 unreachable, or left by a recovery. Detections seen up close and not identified
 (``StepContext.checked_now_xy_m``) count as visited.
 
-The baselines, which have no reasoning, use it before their frontier choice. For GET it is a
-measured addition beyond the paper (``method.additions.approach_candidates``), not one of its
-three modes.
+The baselines, which have no reasoning, use it before their frontier choice. GET does not: it
+was measured as an addition to GET and not kept (``docs/experiments.md``, "Tried and not kept").
 """
 
 from __future__ import annotations

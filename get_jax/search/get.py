@@ -14,16 +14,14 @@ goal comes from one of the paper's three modes:
    paper's trigger), or when no direction has a reachable local target for ``stall_decisions``
    decisions in a row (one leg, then reasoning again),
 
-or from one of the named additions beyond the paper (``method.additions``, each one switch; what
-each adds is below, what it measured is in ``docs/experiments.md``, "GET's additions"):
+GET's one addition beyond the paper (``method.additions``; what it measured is in
+``docs/experiments.md``, "GET's additions") changes the Proposer's input, not the modes:
 
-- ``approach_candidates``: an unidentified detection of the target class is driven to first
-  (``search.candidates``, the baselines' rule; not while a task-map tour runs);
 - ``mark_checked``: the Proposer is shown the objects of the target class already checked
-  (:mod:`~get_jax.search.checked`; changes its input, not the modes).
+  (:mod:`~get_jax.search.checked`).
 
 Each decision's record names where its goal came from (``goal_source``): ``dout``,
-``experienced``, ``coverage:<trigger>`` or ``approach_candidates``.
+``experienced`` or ``coverage:<trigger>``.
 """
 
 from __future__ import annotations
@@ -34,9 +32,9 @@ from typing import Any
 
 from get_jax.config import config_dict
 from get_jax.memory.store import TaskMapStore
-from get_jax.search.candidates import CandidateApproach, CandidateConfig
+from get_jax.search.candidates import CandidateConfig
 from get_jax.search.coverage import CoverageSearch
-from get_jax.search.experienced import TASK_MAP, ExperiencedSearch
+from get_jax.search.experienced import ExperiencedSearch
 from get_jax.search.mapstack import MapStack
 from get_jax.search.reasoning import ReasoningSearch
 from get_jax.search.strategy import (
@@ -81,7 +79,6 @@ class CoverageConfig:
 class AdditionsConfig:
     """``method.additions``: behaviours beyond the paper, each one switch (module docstring)."""
 
-    approach_candidates: bool = False
     mark_checked: bool = True
 
 
@@ -119,12 +116,10 @@ class GetStrategy(StrategyBase):
         experienced: ExperiencedSearch | None,
         coverage: CoverageSearch,
         store: TaskMapStore | None = None,
-        candidates: CandidateApproach | None = None,
     ):
         self.config = config
         self.name = config.name
         self.update_task_map = config.update_task_map
-        self.candidates = candidates if config.additions.approach_candidates else None
         self.reasoning = reasoning
         self.experienced = experienced
         self.coverage = coverage
@@ -143,24 +138,10 @@ class GetStrategy(StrategyBase):
         self.coverage.reset()
         if self.reasoning is not None:
             self.reasoning.reset(task)
-        if self.candidates is not None:
-            self.candidates.reset(task.target_class)
 
     # ------------------------------------------------------------------ hooks
-    def observe(self, ctx: StepContext) -> None:
-        """Every cycle, whatever the mode: the candidate rule's detections (when on)."""
-        if self.candidates is not None:
-            self.candidates.observe(ctx)
-
-    def on_interrupted(self, mode: str) -> None:
-        """The agent drove this cycle for its own reason (recovery, the identified target)."""
-        if self.candidates is not None:
-            self.candidates.on_interrupted(mode)
-
     def on_unreachable(self, mode: str) -> None:
         """The motion planner found no path to this mode's goal: skip that target."""
-        if self.candidates is not None:
-            self.candidates.on_unreachable(mode)
         if mode == EXPERIENCED and self.experienced is not None:
             self.experienced.skip_current()
         elif mode == COVERAGE:
@@ -178,14 +159,6 @@ class GetStrategy(StrategyBase):
         return None if self.reasoning is None else self.reasoning.sequence(class_names, source)
 
     # ------------------------------------------------------------------ the decision
-    def _tour_running(self, ctx: StepContext) -> bool:
-        """A task-map tour is under way (its plan is made on the first cycle)."""
-        if self.experienced_done:
-            return False
-        if not self.experienced.planned:
-            self.experienced.plan(ctx, allow_regions=self.prior_map)
-        return self.experienced.active and self.experienced.source == TASK_MAP
-
     def _coverage(self, ctx: StepContext, trigger: str, legs: int | None) -> Decision | None:
         if not self.config.coverage.enabled or not self.coverage.start(ctx, trigger, legs):
             return None
@@ -193,10 +166,6 @@ class GetStrategy(StrategyBase):
 
     def decide(self, ctx: StepContext) -> Decision:
         cfg = self.config
-        if self.candidates is not None and not self._tour_running(ctx):
-            d = self.candidates.decision(ctx)
-            if d is not None:
-                return _sourced(d, "approach_candidates")
         if not self.experienced_done:
             exp = self.experienced
             if not exp.planned:
@@ -262,9 +231,10 @@ def build_get(
 ) -> GetStrategy:
     """GET from the composed root config (``method``, ``proposer``, ``evaluator``, ``planner``,
     ``perception``, ``tsp`` nodes). ``proposer`` (default: built from ``cfg['proposer']``) is
-    used only with ``method.reasoning``; ``identify_range_m`` is part of the builders' signature
-    (``search.factory``), GET does not use it. ``kernels["select_local_target"]`` (e.g. a
-    bundle's) replaces the in-process local-target selection."""
+    used only with ``method.reasoning``; ``candidates`` and ``identify_range_m`` are part of the
+    builders' signature (``search.factory``: the baselines' candidate rule), GET uses neither.
+    ``kernels["select_local_target"]`` (e.g. a bundle's) replaces the in-process local-target
+    selection."""
     from get_jax.dout.evaluator import Evaluator
     from get_jax.dout.factory import make_proposer
     from get_jax.dout.loop import LoopConfig
@@ -273,7 +243,7 @@ def build_get(
     from get_jax.planning.tsp import TSPConfig
 
     gcfg = GetConfig.from_config(cfg["method"])
-    del identify_range_m
+    del candidates, identify_range_m
     add = gcfg.additions
     tsp = TSPConfig(**dict(cfg.get("tsp") or {}))
     reasoning = None
@@ -298,4 +268,4 @@ def build_get(
     experienced = ExperiencedSearch(store, tsp, e.visit_radius_m, e.fade_radius_m,
                                     e.min_region_cells, e.max_regions)  # fmt: skip
     coverage = CoverageSearch(tsp, c.visit_radius_m, c.min_area_m2, c.max_regions)
-    return GetStrategy(gcfg, reasoning, experienced, coverage, store, CandidateApproach(candidates))
+    return GetStrategy(gcfg, reasoning, experienced, coverage, store)

@@ -24,7 +24,7 @@ SIZES = {  # experiment -> jobs at the documented size (the product of its sweep
     "first_search": 10, "first_search_heldout": 10, "repeated_search_same": 10,
     "repeated_search_changed": 10,
     "module_timing": 2, "dout_vs_dot": 2, "proposer_learning": 6, "ablation_weights": 32,
-    "gmm_fading": 3, "proposer_ladder": 8, "ablation_additions": 8,
+    "gmm_fading": 3, "proposer_ladder": 8, "ablation_additions": 6,
 }  # fmt: skip
 
 
@@ -175,6 +175,44 @@ def test_a_done_job_written_with_another_config_is_stale(tmp_path: Path) -> None
     (problem,) = stale_jobs(tmp_path / "gmm_fading")  # the results page lists it
     assert problem.kind == "stale" and problem.path == str(job.folder)
     assert "written with another run config" in problem.message
+
+
+def test_a_key_deleted_since_reads_as_absent_only_at_its_retired_value(tmp_path: Path) -> None:
+    """A written config holding a deleted key (``paper.RETIRED_KEYS``) at the value that behaved
+    as today's code reads as today's config; at another value its group differs. A done job
+    whose overrides no longer compose (its ``+ablate`` option deleted) is listed as stale."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from experiments.report import stale_jobs
+
+    key, value = next(iter(paper.RETIRED_KEYS.items()))
+    group = key.split(".", 1)[0]
+    (job,) = [j for j in paper.plan("ablation_additions", "search", tmp_path)[0]
+              if j.label == "ablate=none,scene=campus"]  # fmt: skip
+    with initialize_config_dir(str(paper.CONFIGS), version_base="1.3"):
+        cfg = compose("config", overrides=list(job.overrides))
+    cfg = OmegaConf.create(OmegaConf.to_container(cfg))
+    OmegaConf.update(cfg, key, value, force_add=True)  # as a sitting before the deletion wrote it
+    (job.folder / ".hydra").mkdir(parents=True)
+    (job.folder / paper.DONE).write_text(json.dumps({"overrides": list(job.overrides)}))
+    OmegaConf.save(cfg, job.folder / ".hydra" / "config.yaml")
+    assert paper.written_config_differs(job) == [] and job.state() == "done"
+    OmegaConf.update(cfg, key, not value)  # the deleted behaviour switched on
+    OmegaConf.save(cfg, job.folder / ".hydra" / "config.yaml")
+    assert paper.written_config_differs(job) == [group] and job.state() == "stale"
+    written = OmegaConf.load(job.folder / ".hydra" / "config.yaml")
+    assert OmegaConf.select(written, key) is (not value)  # the file itself is not rewritten
+    gone = tmp_path / "ablation_additions" / "ablate=deleted_toggle,scene=campus"
+    (gone / ".hydra").mkdir(parents=True)
+    OmegaConf.save(cfg, gone / ".hydra" / "config.yaml")
+    (gone / paper.DONE).write_text(
+        json.dumps({"overrides": ["+experiment=ablation_additions", "+ablate=deleted_toggle"]})
+    )
+    problems = {p.path: p for p in stale_jobs(tmp_path / "ablation_additions")}
+    assert set(problems) == {str(job.folder), str(gone)}
+    assert "no longer has this job" in problems[str(gone)].message
+    assert "+ablate=deleted_toggle" in problems[str(gone)].message
 
 
 def test_progress_of_a_resumed_job_counts_the_kept_episodes() -> None:

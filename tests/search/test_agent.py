@@ -112,17 +112,3 @@ def test_a_loop_of_recoveries_on_the_target_approaches_it_from_another_side(setu
     monkeypatch.setattr(agent.monitor, "update", lambda *a, **k: (False, False))
     agent.act(obs)
     assert agent.last_mode == "approach" and agent.records[-1]["approach"] == "via"
-
-
-def test_with_approach_candidates_the_candidate_rule_comes_first(monkeypatch):
-    """With GET's addition approach_candidates the candidate rule comes first."""
-    from get_jax.testing import compose_search
-
-    cfg = compose_search(["method.additions.approach_candidates=true"])
-    ep = build_episode(cfg, seed=0)
-    agent = build_agent(cfg, ep, None)
-    obs = _start(ep, agent)
-    cand = obs.pose.position_m[:2] + np.array([0.0, 8.0])
-    monkeypatch.setattr(agent.strategy.candidates, "choose", lambda *a, **k: cand.copy())
-    agent.act(obs)
-    assert agent.last_mode == "approach" and agent.records[-1]["approach"] == "candidate"

@@ -119,14 +119,13 @@ def _agent_at_start(overrides):
 
 def _proposer_inputs(monkeypatch, agent) -> list:
     """The list the ``ProposerObservation`` of each of the agent's DoUT decisions is appended
-    to (GET's default: no candidate approach, DoUT decides)."""
+    to."""
     seen = []
     proposer = agent.strategy.reasoning.proposer
     orig = proposer.propose
     monkeypatch.setattr(
         proposer, "propose", lambda t, o, m, **k: seen.append(o) or orig(t, o, m, **k)
     )
-    assert agent.strategy.candidates is None
     return seen
 
 
