@@ -683,21 +683,24 @@ def _label(method: str, variant: str) -> str:
 
 
 def _cells(runs: list[RunData]) -> dict[tuple[str, str, str], list[RunData]]:
-    """(scene, method, variant) -> runs; every seen scene x seen (method, variant) is a cell."""
+    """(scene, method, variant) -> runs. Within one sweep (a multirun folder; the single runs
+    together) every seen scene x seen (method, variant) is a cell, so a hole in it is a row
+    without data; a sweep over one scene has no cells in the scenes of another."""
     by: dict[tuple[str, str, str], list[RunData]] = {}
-    mv: set[tuple[str, str]] = set()
-    scenes: set[str] = set()
+    mv: dict[Path | None, set[tuple[str, str]]] = {}
+    scenes: dict[Path | None, set[str]] = {}
     for r in runs:
         s, m = _scene_of(r), _method_of(r)
         if s is None or m is None:
             continue
         by.setdefault((s, m, r.variant), []).append(r)
-        mv.add((m, r.variant))
-        scenes.add(s)
-    order = {m: i for i, m in enumerate(_method_order(m for m, _ in mv))}
+        mv.setdefault(r.sweep, set()).add((m, r.variant))
+        scenes.setdefault(r.sweep, set()).add(s)
+    keys = {(s, m, v) for k in mv for s in scenes[k] for m, v in mv[k]}
+    order = {m: i for i, m in enumerate(_method_order(m for _, m, _ in keys))}
     out = {}
-    for s in _scene_order(scenes):
-        for m, v in sorted(mv, key=lambda x: (order[x[0]], x[1])):
+    for s in _scene_order({s for s, _, _ in keys}):
+        for _, m, v in sorted((k for k in keys if k[0] == s), key=lambda x: (order[x[1]], x[2])):
             out[(s, m, v)] = by.get((s, m, v), [])
     return out
 

@@ -224,6 +224,27 @@ def test_a_method_scene_cell_without_data_is_a_row_that_says_so(results: Path, t
     assert any(p.kind == "no data" and p.path == "campus/get" for p in rep.problems)
 
 
+def test_a_sweep_over_one_scene_has_no_cells_in_the_scenes_of_another(
+    results: Path, tmp_path: Path
+) -> None:
+    """The single runs span two scenes, the weight sweep one: the sweep's variants get rows in
+    its own scene only, and no "no data" problem for the other (the results page pools every
+    experiment's runs into these tables)."""
+    res = _copy(results, tmp_path)
+    fn = res / "single" / "fn_changed"
+    for name in ("episodes.jsonl", "summary.json"):  # this single run was in the campus
+        (fn / name).write_text((fn / name).read_text().replace('"small"', '"campus"'))
+    rep = build_report([res / "single", res / "ablation"], tmp_path / "out")
+    t1 = rep.tables["table1_first_search"]
+    swept = {(r["scene"], r["variant"]) for r in t1 if r["variant"]}
+    assert swept == {("small", "evaluator.w_turn=0"), ("small", "evaluator.w_turn=1.5")}
+    assert {(r["scene"], r["method"]) for r in t1 if not r["variant"]} == {
+        (s, m) for s in ("campus", "small") for m in ("get", "frontier_nearest")
+    }  # the single runs keep their cross product
+    no_data = {p.path for p in rep.problems if p.kind == "no data"}
+    assert "campus/get" in no_data and not [p for p in no_data if "w_turn" in p], no_data
+
+
 def test_bad_files_are_named_and_the_rest_still_builds(results: Path, tmp_path: Path) -> None:
     res = _copy(results, tmp_path)
     bad_summary = res / "single" / "get_same" / "summary.json"
