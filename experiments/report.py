@@ -754,6 +754,15 @@ def table_first_search(runs: list[RunData]) -> list[dict[str, Any]]:
     return rows
 
 
+def _moves_target(run: RunData) -> bool:
+    """A run whose target moves between episodes (``run.move_target``, from its config, else
+    from its records)."""
+    cfg_run = (run.config or {}).get("run") or {}
+    if "move_target" in cfg_run:
+        return bool(cfg_run["move_target"])
+    return any(e.get("move_target", False) for e in run.episodes)
+
+
 def _is_repeated(run: RunData) -> bool:
     """A run with ``run.episodes > 1`` (from its config, else from its records)."""
     cfg_run = (run.config or {}).get("run") or {}
@@ -775,9 +784,9 @@ def table_repeated_search(
 ) -> list[dict[str, Any]]:
     """Paper Table 2: episodes with index >= 1, split by ``change_task`` (``parts``: same /
     changed; a cell's status speaks of those parts only). Episodes of a moved target
-    (``move_target``: the fading experiment) are neither."""
+    (``move_target``: the fading experiment) are neither, so its runs have no rows."""
     rows = []
-    repeated = [r for r in runs if _is_repeated(r)]
+    repeated = [r for r in runs if _is_repeated(r) and not _moves_target(r)]
     for (scene, method, variant), rs in _cells(repeated).items():
         row: dict[str, Any] = {"scene": scene, "method": method, "variant": variant}
         notes = []

@@ -531,7 +531,8 @@ def test_tour_discount_names_the_runs_beta_and_the_largest_factor(tmp_path: Path
 
 def test_table2_parts_speak_of_their_own_episodes_and_leave_moved_targets_out(tmp_path: Path):
     """A same-task run's row for the same part is "ok" (no word of the changed part); a
-    moved-target run (the fading experiment) gives neither part an episode."""
+    moved-target run (the fading experiment) has no row: its repeated episodes are of neither
+    part, and a row without data would be reported missing on a complete root."""
     from experiments.report import RunData, table_repeated_search
 
     same = RunData(path=tmp_path / "s", episodes=[_ep(0, 100.0, True, k=k) for k in (0, 1)])
@@ -543,9 +544,8 @@ def test_table2_parts_speak_of_their_own_episodes_and_leave_moved_targets_out(tm
         path=tmp_path / "m",
         episodes=[{**_ep(0, 100.0, True, k=k), "move_target": True} for k in (0, 1)],
     )
-    (row,) = table_repeated_search([moved])
-    assert row["same_episodes"] == row["changed_episodes"] == 0
-    assert row["status"].startswith("missing")
+    assert table_repeated_search([moved]) == []
+    assert len(table_repeated_search([moved, same])) == 1
 
 
 def test_goal_shares_count_gets_first_time_cycles_by_source(results: Path, tmp_path: Path):
