@@ -697,12 +697,10 @@ def _cells(runs: list[RunData]) -> dict[tuple[str, str, str], list[RunData]]:
         mv.setdefault(r.sweep, set()).add((m, r.variant))
         scenes.setdefault(r.sweep, set()).add(s)
     keys = {(s, m, v) for k in mv for s in scenes[k] for m, v in mv[k]}
-    order = {m: i for i, m in enumerate(_method_order(m for _, m, _ in keys))}
-    out = {}
-    for s in _scene_order({s for s, _, _ in keys}):
-        for _, m, v in sorted((k for k in keys if k[0] == s), key=lambda x: (order[x[1]], x[2])):
-            out[(s, m, v)] = by.get((s, m, v), [])
-    return out
+    s_rank = {s: i for i, s in enumerate(_scene_order(s for s, _, _ in keys))}
+    m_rank = {m: i for i, m in enumerate(_method_order(m for _, m, _ in keys))}
+    ordered = sorted(keys, key=lambda k: (s_rank[k[0]], m_rank[k[1]], k[2]))
+    return {k: by.get(k, []) for k in ordered}
 
 
 def _cell_status(runs: list[RunData], n: int, what: str) -> str:
